@@ -1,0 +1,4 @@
+"""The MuJoCo two-link arm: model, kinematics, references, controllers, trial loop.
+
+This subpackage never imports mcap or rerun.
+"""

@@ -1,0 +1,1 @@
+"""Recording and viewing: MCAP logs, URDF from the MJCF, Rerun live view and replay."""
