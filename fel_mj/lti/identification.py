@@ -1,0 +1,708 @@
+"""Closed-loop plant identification by frequency response, 001 Sections IV and V-B.
+
+Two ways to the plant's coefficients from closed-loop experiments with
+sinusoidal references, both ending in the same linear least-squares fit:
+
+* **FEL** (001 Section IV). Run FEL with :math:`r_i^k(t) = \\gamma_i^k \\sin(\\omega_i t)`
+  (001 eq. (35)). Once the error has vanished, :math:`P(j\\omega_i) Q_{\\Theta_i^k}(j\\omega_i)
+  \\gamma_i^k = \\gamma_i^k` (eq. (36)): the learned feedforward is the plant inverse *at
+  that frequency*, although :math:`\\Theta` need not reach :math:`\\Theta_0`. No knowledge of
+  :math:`K_{fb}` is used. :func:`identify_by_fel` runs the 6-step algorithm of
+  Section IV, detecting convergence from the error signal.
+* **Conventional, one degree of freedom** (001 Section V-B). No feedforward: measure the
+  closed-loop response :math:`T(j\\omega) = Y/R` by correlation over whole periods after
+  the transients, recover :math:`P = T (I - T)^{-1} K^{-1}` (SISO :math:`T / (K(1-T))`)
+  with knowledge of :math:`K_{fb}`. :func:`identify_by_closed_loop_response`.
+
+The fit (:func:`fit_left_factorization`) solves 001 eq. (37) for the left factorization
+:math:`P = \\mathcal D^{-1}\\mathcal N` of eqs. (33)-(34),
+
+.. math::
+
+    \\mathcal N(j\\omega_i)[\\xi_i^1 \\cdots \\xi_i^m] = \\mathcal D(j\\omega_i)[\\gamma_i^1 \\cdots \\gamma_i^m],
+    \\quad \\mathcal D(s) = s^\\mu I + \\dots + D_\\mu,\\;
+    \\mathcal N(s) = s^\\mu N_0 + \\dots + N_\\mu,
+
+real and imaginary parts stacked, by least squares when more frequencies are given
+than needed. Counting: :math:`(2\\mu+1)m^2` unknowns, :math:`2m^2` real equations per
+frequency (:math:`m^2` at :math:`\\omega = 0`), so :math:`\\mu` frequencies determine
+everything but :math:`N_0`; 001's example (eq. (38)-(39)) takes :math:`N_0 = 1` as known,
+which is what ``n0=`` does here; without it one more frequency is needed.
+
+Printed-number note: 001 Section IV's 4x4 system below eq. (39) is the same as eq. (39)
+reordered, with the unknowns ordered (d1, d2, n1, n2); the implementation builds the
+general eq. (37) instead and the tests check it reproduces that special case.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Sequence
+
+import numpy as np
+
+from fel_mj.errors import FelValueError, ParameterError
+
+__all__ = [
+    "FrequencyPoint",
+    "LeftFactorization",
+    "fit_left_factorization",
+    "points_from_inverse",
+    "points_from_response",
+    "phasor",
+    "whole_period_window",
+    "plant_from_closed_loop",
+    "detect_convergence",
+    "FelRun",
+    "FelIdentification",
+    "ConventionalRun",
+    "ConventionalIdentification",
+    "identify_by_fel",
+    "identify_by_closed_loop_response",
+    "siso_coefficient_errors",
+]
+
+
+# --------------------------------------------------------------------------- data
+
+def _check_square(a, m: int | None, name: str, dtype=complex) -> np.ndarray:
+    """The one checker of an (m, m) matrix (scalars read as 1 x 1)."""
+    x = np.asarray(a, dtype=dtype)
+    if x.ndim == 0:
+        x = x.reshape(1, 1)
+    if x.ndim != 2 or x.shape[0] != x.shape[1] or (m is not None and x.shape[0] != m):
+        want = "(m, m)" if m is None else f"({m}, {m})"
+        raise FelValueError(f"{name} must be a square matrix {want} (or a scalar for SISO), got shape {x.shape}")
+    if not np.all(np.isfinite(x)):
+        raise FelValueError(f"{name} must be finite, got NaN or inf")
+    return x
+
+
+@dataclass(frozen=True)
+class FrequencyPoint:
+    """The data of 001 eq. (37) at one frequency.
+
+    Attributes
+    ----------
+    w : float [rad/s]
+        omega_i >= 0.
+    xi : (m, m) complex ndarray
+        Columns xi_i^k = Q_Theta(j omega_i) gamma_i^k, estimates of P(j omega_i)^-1 gamma_i^k.
+    gamma : (m, m) complex ndarray
+        Columns gamma_i^k, linearly independent (001 eq. (35)).
+    """
+
+    w: float
+    xi: np.ndarray
+    gamma: np.ndarray
+
+    def __post_init__(self):
+        if not (np.isscalar(self.w) and np.isfinite(self.w) and self.w >= 0):
+            raise FelValueError(f"w must be a non-negative frequency [rad/s], got {self.w!r}")
+        xi = _check_square(self.xi, None, "xi")
+        gamma = _check_square(self.gamma, xi.shape[0], "gamma")
+        if abs(np.linalg.det(gamma)) < 1e-12 * max(1.0, np.abs(gamma).max()) ** gamma.shape[0]:
+            raise FelValueError("gamma's columns (the directions gamma_i^k) must be linearly independent")
+        object.__setattr__(self, "w", float(self.w))
+        object.__setattr__(self, "xi", xi)
+        object.__setattr__(self, "gamma", gamma)
+
+    @property
+    def m(self) -> int:
+        return self.xi.shape[0]
+
+
+def points_from_inverse(w, q_inv) -> list[FrequencyPoint]:
+    """Frequency points from estimates of the plant inverse P(j w)^-1 (gamma = I).
+
+    Parameters
+    ----------
+    w : (K,) array_like [rad/s]
+    q_inv : (K,) or (K, m, m) array_like, complex
+        Q(j w_i), e.g. the learned feedforward's frequency response.
+    """
+    ww = np.atleast_1d(np.asarray(w, dtype=float))
+    q = np.asarray(q_inv, dtype=complex)
+    if q.ndim == 1:
+        q = q[:, None, None]
+    if q.shape[0] != ww.size:
+        raise FelValueError(f"q_inv must have one entry per frequency ({ww.size}), got shape {q.shape}")
+    return [FrequencyPoint(wi, qi, np.eye(qi.shape[0])) for wi, qi in zip(ww, q)]
+
+
+def points_from_response(w, p_hat) -> list[FrequencyPoint]:
+    """Frequency points from estimates of the plant response P(j w) (xi = I, gamma = P).
+
+    ``N(jw) I = D(jw) P(jw)`` is 001 eq. (37) with these points, so a measured P feeds
+    the same fit as a learned inverse.
+    """
+    ww = np.atleast_1d(np.asarray(w, dtype=float))
+    p = np.asarray(p_hat, dtype=complex)
+    if p.ndim == 1:
+        p = p[:, None, None]
+    if p.shape[0] != ww.size:
+        raise FelValueError(f"p_hat must have one entry per frequency ({ww.size}), got shape {p.shape}")
+    return [FrequencyPoint(wi, np.eye(pi.shape[0]), pi) for wi, pi in zip(ww, p)]
+
+
+@dataclass(frozen=True)
+class LeftFactorization:
+    """A plant as a left polynomial fraction P(s) = D(s)^-1 N(s), 001 eqs. (33)-(34).
+
+    Attributes
+    ----------
+    D : (mu+1, m, m) ndarray
+        D[0] = I, D[k] = D_k: :math:`\\mathcal D(s) = \\sum_k D_k s^{\\mu-k}`.
+    N : (mu+1, m, m) ndarray
+        N[k] = N_k: :math:`\\mathcal N(s) = \\sum_k N_k s^{\\mu-k}`; N_0 nonsingular (biproper).
+    residual : float
+        Norm of the least-squares residual of eq. (37) (0 when exactly determined).
+    """
+
+    D: np.ndarray
+    N: np.ndarray
+    residual: float = 0.0
+
+    def __post_init__(self):
+        D = np.asarray(self.D, dtype=float)
+        N = np.asarray(self.N, dtype=float)
+        if D.ndim != 3 or D.shape != N.shape or D.shape[1] != D.shape[2] or D.shape[0] < 2:
+            raise ParameterError(f"D and N must both have shape (mu+1, m, m) with mu >= 1, got {D.shape}, {N.shape}")
+        if not np.allclose(D[0], np.eye(D.shape[1])):
+            raise ParameterError("D must be monic: D[0] = I")
+        object.__setattr__(self, "D", D)
+        object.__setattr__(self, "N", N)
+
+    @property
+    def mu(self) -> int:
+        return self.D.shape[0] - 1
+
+    @property
+    def m(self) -> int:
+        return self.D.shape[1]
+
+    @property
+    def num(self) -> np.ndarray:
+        """SISO numerator coefficients (mu+1,), highest power first."""
+        self._need_siso()
+        return self.N[:, 0, 0].copy()
+
+    @property
+    def den(self) -> np.ndarray:
+        """SISO monic denominator coefficients (mu+1,), highest power first."""
+        self._need_siso()
+        return self.D[:, 0, 0].copy()
+
+    def _need_siso(self):
+        if self.m != 1:
+            raise FelValueError(f"num/den are for SISO factorizations, this one has m = {self.m}")
+
+    def freqresp(self, w) -> np.ndarray:
+        """P(j w) = D(jw)^-1 N(jw), (K, m, m) complex for w of shape (K,) [rad/s]."""
+        ww = np.atleast_1d(np.asarray(w, dtype=float))
+        s = 1j * ww
+        powers = s[:, None] ** np.arange(self.mu, -1, -1)[None, :]  # (K, mu+1)
+        Dw = np.einsum("kp,pij->kij", powers, self.D)
+        Nw = np.einsum("kp,pij->kij", powers, self.N)
+        return np.linalg.solve(Dw, Nw)
+
+    def state_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Block observer-form realization (A, B, C, D) of D^-1 N.
+
+        With :math:`\\mathcal N = N_0 \\mathcal D + \\tilde{\\mathcal N}`,
+        :math:`\\tilde N_k = N_k - N_0 D_k`, the realization has A with first block
+        column :math:`-D_1, \\dots, -D_\\mu` and identities above the diagonal,
+        :math:`B = [\\tilde N_1; \\dots; \\tilde N_\\mu]`, :math:`C = [I\\; 0 \\cdots 0]`,
+        feedthrough :math:`N_0`.
+        """
+        mu, m = self.mu, self.m
+        A = np.zeros((mu * m, mu * m))
+        B = np.zeros((mu * m, m))
+        for k in range(1, mu + 1):
+            A[(k - 1) * m:k * m, :m] = -self.D[k]
+            if k < mu:
+                A[(k - 1) * m:k * m, k * m:(k + 1) * m] = np.eye(m)
+            B[(k - 1) * m:k * m] = self.N[k] - self.D[k] @ self.N[0]
+        C = np.zeros((m, mu * m))
+        C[:, :m] = np.eye(m)
+        return A, B, C, self.N[0].copy()
+
+    def to_plant(self):
+        """The estimate as a continuous-time :class:`fel_mj.lti.plant.Plant`."""
+        from fel_mj.lti.plant import Plant
+
+        if self.m == 1:
+            return Plant.from_tf(self.num, self.den)
+        A, B, C, D = self.state_space()
+        return Plant.from_ss(A, B, C, D)
+
+
+def fit_left_factorization(points: Sequence[FrequencyPoint], mu: int, *, n0=None) -> LeftFactorization:
+    """Solve 001 eq. (37) for the coefficient matrices of eq. (34), by least squares.
+
+    Parameters
+    ----------
+    points : sequence of FrequencyPoint
+        One per frequency, all of the same size m.
+    mu : int
+        Degree of D(s) and N(s) (the plant's McMillan degree per channel for SISO).
+    n0 : (m, m) array_like or float, optional
+        Known high-frequency gain N_0 = P(inf) (001's example takes N_0 = 1). If None it is
+        estimated, which needs one more frequency.
+
+    Returns
+    -------
+    LeftFactorization
+
+    Raises
+    ------
+    FelValueError
+        When the data do not determine the unknowns (too few frequencies/directions).
+    """
+    if isinstance(mu, bool) or not isinstance(mu, (int, np.integer)) or mu < 1:
+        raise FelValueError(f"mu must be a positive integer degree, got {mu!r}")
+    pts = list(points)
+    if not pts or not all(isinstance(p, FrequencyPoint) for p in pts):
+        raise FelValueError("points must be a non-empty sequence of FrequencyPoint")
+    m = pts[0].m
+    if any(p.m != m for p in pts):
+        raise FelValueError(f"all points must have the same size m, got {[p.m for p in pts]}")
+    N0 = None if n0 is None else _check_square(n0, m, "n0", dtype=float)
+    n_unknown_blocks = 2 * mu + (1 if N0 is None else 0)
+    cols, rhs = [], []
+    for p in pts:
+        s = 1j * p.w
+        blocks = []
+        if N0 is None:
+            blocks.append(s ** mu * p.xi)
+        blocks += [s ** (mu - k) * p.xi for k in range(1, mu + 1)]          # N_1 .. N_mu
+        blocks += [-(s ** (mu - k)) * p.gamma for k in range(1, mu + 1)]    # D_1 .. D_mu
+        phi = np.vstack(blocks)                                             # 001 eq. (37)
+        b = s ** mu * p.gamma
+        if N0 is not None:
+            b = b - N0 @ (s ** mu * p.xi)
+        cols += [phi.real, phi.imag]
+        rhs += [b.real, b.imag]
+    Phi = np.hstack(cols)          # (n_unknown_blocks*m, ncols)
+    Bm = np.hstack(rhs)            # (m, ncols)
+    need = n_unknown_blocks * m
+    rank = np.linalg.matrix_rank(Phi)
+    if rank < need:
+        raise FelValueError(
+            f"{len(pts)} frequency point(s) give rank {rank} < {need} unknown rows for mu={mu}, m={m}"
+            f"{'' if N0 is not None else ' with N_0 unknown'}: give more frequencies"
+            f"{' or the known high-frequency gain n0' if N0 is None else ''}")
+    Xt, res, *_ = np.linalg.lstsq(Phi.T, Bm.T, rcond=None)
+    X = Xt.T                       # (m, n_unknown_blocks*m)
+    resid = float(np.linalg.norm(Phi.T @ Xt - Bm.T))
+    blocks = [X[:, i * m:(i + 1) * m] for i in range(n_unknown_blocks)]
+    if N0 is None:
+        N0 = blocks.pop(0)
+    Nk = [N0] + blocks[:mu]
+    Dk = [np.eye(m)] + blocks[mu:]
+    return LeftFactorization(D=np.array(Dk), N=np.array(Nk), residual=resid)
+
+
+def siso_coefficient_errors(est: LeftFactorization, num, den) -> dict[str, float]:
+    """Coefficient errors of a SISO estimate against a true num/den (den made monic).
+
+    Returns
+    -------
+    dict
+        ``"n1".. "n_mu"``, ``"d1".. "d_mu"`` (estimate minus true), ``"max_abs"``, and
+        ``"max_rel"`` (largest |error| / |true| over the non-zero true coefficients).
+    """
+    num = np.atleast_1d(np.asarray(num, dtype=float))
+    den = np.atleast_1d(np.asarray(den, dtype=float))
+    if den.size != est.mu + 1 or num.size > den.size:
+        raise FelValueError(f"true den must have degree mu={est.mu} and num degree <= mu, got {den}, {num}")
+    num = np.concatenate([np.zeros(den.size - num.size), num]) / den[0]
+    den = den / den[0]
+    out: dict[str, float] = {}
+    errs, rels = [], []
+    for name, e_coef, t_coef in (("n", est.num, num), ("d", est.den, den)):
+        for k in range(1, est.mu + 1):
+            err = float(e_coef[k] - t_coef[k])
+            out[f"{name}{k}"] = err
+            errs.append(abs(err))
+            if t_coef[k] != 0:
+                rels.append(abs(err) / abs(t_coef[k]))
+    if est.num[0] != num[0]:
+        out["n0"] = float(est.num[0] - num[0])
+        errs.append(abs(out["n0"]))
+    out["max_abs"] = max(errs)
+    out["max_rel"] = max(rels) if rels else float("nan")
+    return out
+
+
+# --------------------------------------------------------------------------- measurement
+
+def whole_period_window(t, w: float, *, t_start: float | None = None, t_end: float | None = None,
+                        periods: int | None = None) -> np.ndarray:
+    """Boolean mask of the last whole number of periods 2 pi / w inside [t_start, t_end].
+
+    Parameters
+    ----------
+    t : (N,) ndarray [s]
+    w : float [rad/s], positive
+    t_start, t_end : float [s], optional
+        Default the record's ends.
+    periods : int, optional
+        Use exactly this many periods ending at t_end (default: as many as fit).
+    """
+    tt = np.asarray(t, dtype=float)
+    if not (np.isscalar(w) and w > 0 and np.isfinite(w)):
+        raise FelValueError(f"w must be a positive frequency [rad/s], got {w!r}")
+    lo = tt[0] if t_start is None else float(t_start)
+    hi = tt[-1] if t_end is None else float(t_end)
+    period = 2 * np.pi / w
+    fit = int(np.floor((hi - lo) / period + 1e-9))
+    n = fit if periods is None else int(periods)
+    if n < 1 or n > fit:
+        raise FelValueError(f"[{lo:g}, {hi:g}] s holds {fit} whole period(s) of {period:.4g} s, "
+                            f"need at least {max(n, 1)}")
+    start = hi - n * period
+    return (tt >= start - 1e-12) & (tt <= hi + 1e-12)
+
+
+def phasor(x, t, w: float, mask=None) -> np.ndarray:
+    """Complex amplitude X of x(t) ~ Im(X e^{j w t}) + c by least squares (a lock-in).
+
+    With x = a sin(w t) + b cos(w t) + c, X = a + j b; so for r = gamma sin(w t) the
+    phasor is gamma and Y/R is the frequency response. Over whole periods this is the
+    single-bin DFT; the least-squares form also stays exact when the window's ends fall
+    between samples.
+
+    Parameters
+    ----------
+    x : (N,) or (N, m) array_like
+    t : (N,) array_like [s]
+    w : float [rad/s]
+    mask : (N,) bool array_like, optional
+        Samples to use (e.g. :func:`whole_period_window`).
+
+    Returns
+    -------
+    X : complex or (m,) complex ndarray
+    """
+    xx = np.asarray(x, dtype=float)
+    tt = np.asarray(t, dtype=float)
+    squeeze = xx.ndim == 1
+    if squeeze:
+        xx = xx[:, None]
+    if xx.shape[0] != tt.shape[0]:
+        raise FelValueError(f"x and t must have the same length, got {xx.shape[0]} and {tt.shape[0]}")
+    if mask is not None:
+        xx, tt = xx[mask], tt[mask]
+    if tt.size < 4:
+        raise FelValueError(f"phasor needs at least 4 samples, got {tt.size}")
+    basis = np.column_stack([np.sin(w * tt), np.cos(w * tt), np.ones_like(tt)])
+    coef, *_ = np.linalg.lstsq(basis, xx, rcond=None)
+    X = coef[0] + 1j * coef[1]
+    return complex(X[0]) if squeeze else X
+
+
+def plant_from_closed_loop(T, K) -> np.ndarray:
+    """Plant response from the 1DOF closed-loop response T = (I + P K)^-1 P K, 001 Section V-B.
+
+    .. math:: P = T (I - T)^{-1} K^{-1}   \\quad (\\text{SISO: } T / (K (1 - T)))
+
+    Parameters
+    ----------
+    T : (m, m) complex array_like or complex
+        Measured response from r to y at one frequency.
+    K : (m, m) array_like or float
+        The feedback controller's response K(j w) at that frequency (known to this method).
+    """
+    Tm = _check_square(T, None, "T")
+    Km = _check_square(K, Tm.shape[0], "K")
+    eye = np.eye(Tm.shape[0])
+    return Tm @ np.linalg.solve(eye - Tm, np.linalg.inv(Km))
+
+
+def detect_convergence(t, e, r, w: float, *, tol: float, t_end: float | None = None,
+                       periods: int = 1) -> tuple[bool, float]:
+    """First time the tracking error at the test frequency has vanished.
+
+    The criterion: the error's lock-in amplitude over the last ``periods`` whole periods is
+    below ``tol`` times the reference's, :math:`|E(j\\omega)| \\le tol\\,|R(j\\omega)|`
+    (vector norms over the channels). A lock-in rather than a plain RMS, so that sensor
+    noise, which has little power at one frequency, does not hide convergence. Checked at
+    every period boundary.
+
+    Returns
+    -------
+    converged : bool
+    t_c : float [s]
+        First time the criterion holds, or ``t_end`` (default the record's end) if never.
+    """
+    tt = np.asarray(t, dtype=float)
+    if not (np.isscalar(tol) and tol > 0):
+        raise FelValueError(f"tol must be a positive relative error, got {tol!r}")
+    period = 2 * np.pi / w
+    hi = tt[-1] if t_end is None else float(t_end)
+    k = periods
+    while tt[0] + k * period <= hi + 1e-9:
+        tc = tt[0] + k * period
+        mask = (tt >= tc - periods * period - 1e-12) & (tt <= tc + 1e-12)
+        E = np.linalg.norm(np.atleast_1d(phasor(e, tt, w, mask)))
+        R = np.linalg.norm(np.atleast_1d(phasor(r, tt, w, mask)))
+        if R > 0 and E <= tol * R:
+            return True, float(tt[mask][-1])
+        k += 1
+    return False, float(hi)
+
+
+# --------------------------------------------------------------------------- experiments
+
+def _directions(m: int, directions) -> np.ndarray:
+    if directions is None:
+        return np.eye(m)
+    g = np.asarray(directions, dtype=float)
+    if g.ndim == 1 and m == 1:
+        g = g.reshape(1, -1)
+    if g.shape != (m, m) or abs(np.linalg.det(g)) < 1e-12:
+        raise FelValueError(f"directions must be an ({m}, {m}) matrix of linearly independent columns "
+                            f"gamma^k, got shape {g.shape}")
+    return g
+
+
+def _budgets(frequencies, budget) -> tuple[np.ndarray, np.ndarray]:
+    w = np.atleast_1d(np.asarray(frequencies, dtype=float))
+    if w.ndim != 1 or w.size < 1 or np.any(~np.isfinite(w)) or np.any(w <= 0):
+        raise FelValueError(f"frequencies must be positive [rad/s], got {frequencies!r}")
+    b = np.broadcast_to(np.asarray(budget, dtype=float), w.shape).copy() if np.ndim(budget) == 0 \
+        else np.asarray(budget, dtype=float)
+    if b.shape != w.shape or np.any(~np.isfinite(b)) or np.any(b <= 0):
+        raise FelValueError(f"budget must be a positive time [s] or one per frequency ({w.size}), got {budget!r}")
+    return w, b
+
+
+@dataclass(frozen=True)
+class FelRun:
+    """One FEL run of step 3 of 001's algorithm (one frequency, one direction).
+
+    Attributes
+    ----------
+    w : float [rad/s]
+    gamma : (m,) ndarray
+    converged : bool
+        Whether the error criterion of :func:`detect_convergence` was met within the budget.
+    t_converged : float [s]
+        When it was met (or the budget's end).
+    theta : (m, l) ndarray
+        The learned Theta taken at t_converged (averaged over the last period if asked).
+    xi : (m,) complex ndarray
+        Q_Theta(j w) gamma, 001 eq. (37).
+    result : object
+        The simulation's FelResult.
+    """
+
+    w: float
+    gamma: np.ndarray
+    converged: bool
+    t_converged: float
+    theta: np.ndarray
+    xi: np.ndarray
+    result: object = field(repr=False)
+
+
+@dataclass(frozen=True)
+class FelIdentification:
+    """Outcome of :func:`identify_by_fel`: the estimate and every run behind it."""
+
+    estimate: LeftFactorization
+    runs: tuple
+    points: tuple
+
+    @property
+    def time_used(self) -> float:
+        """Sum of the runs' convergence times [s]: the experiment time the estimate needed."""
+        return float(sum(r.t_converged for r in self.runs))
+
+
+def identify_by_fel(plant, ff, *, k_fb, frequencies, mu: int, alpha, budget, dt: float, tol: float = 1e-3,
+                    directions=None, n0=None, theta0=None, warm_start: bool = False,
+                    theta_window: str = "instant", output_noise_std: float = 0.0, rng=None,
+                    periods: int = 1) -> FelIdentification:
+    """Closed-loop identification by FEL frequency response, the 6-step algorithm of 001 Section IV.
+
+    For every frequency omega_i and direction gamma^k: run FEL with
+    r = gamma^k sin(omega_i t) (001 eq. (35)) under the learning law (7) for at most
+    ``budget`` seconds; stop at the first period boundary where the error at omega_i has
+    vanished (:func:`detect_convergence` with ``tol``); take Theta there; compute
+    xi_i^k = Q_Theta(j omega_i) gamma^k. Then solve eq. (37) (:func:`fit_left_factorization`).
+    K_fb is used only to run the loop, never in the estimate.
+
+    Parameters
+    ----------
+    plant : Plant
+        Continuous-time, m x m, biproper.
+    ff : Feedforward
+        The parameterization Q(Theta) (001 eqs. (3)-(6)).
+    k_fb : float or (m, m) array_like or Plant
+        The fixed feedback controller.
+    frequencies : (K,) array_like [rad/s]
+    mu : int
+        Degree of the left factorization (eq. (34)).
+    alpha : float or (l, l) array_like
+        Adaptation gain of eq. (7).
+    budget : float or (K,) array_like [s]
+        Longest run per frequency (the paper's t_1, t_2).
+    dt : float [s]
+        Simulation step.
+    tol : float
+        Relative error amplitude at omega_i that counts as "the error has vanished".
+    directions : (m, m) array_like, optional
+        Columns gamma^k (default the unit vectors).
+    n0 : optional
+        Known high-frequency gain N_0 (see :func:`fit_left_factorization`).
+    theta0 : (m, l) array_like, optional
+        Initial Theta of every run (default zeros).
+    warm_start : bool
+        Start each run from the previous run's Theta instead of theta0.
+    theta_window : {"instant", "period"}
+        Take Theta at t_c, or average it over the last ``periods`` periods before t_c
+        (smooths the jitter sensor noise puts on Theta).
+    output_noise_std : float
+        Standard deviation of the seeded sensor noise on y.
+    rng : numpy Generator, int or None
+        Seed of the noise; each run draws from one generator in turn.
+    periods : int
+        Periods in the convergence window.
+    """
+    from fel_mj.lti.simulate import simulate_fel
+
+    if theta_window not in ("instant", "period"):
+        raise FelValueError(f"theta_window must be 'instant' or 'period', got {theta_window!r}")
+    w_all, b_all = _budgets(frequencies, budget)
+    m = int(ff.m)
+    G = _directions(m, directions)
+    gen = np.random.default_rng(rng)
+    theta_start = None if theta0 is None else np.asarray(theta0, dtype=float)
+    runs, points = [], []
+    for wi, bi in zip(w_all, b_all):
+        xis = []
+        for k in range(m):
+            gamma = G[:, k].copy()
+            ref = _sine_reference(gamma, wi)
+            res = simulate_fel(plant, ff, k_fb=k_fb, reference=ref, t_final=float(bi), dt=dt, alpha=alpha,
+                               theta0=theta_start, output_noise_std=output_noise_std,
+                               rng=gen if output_noise_std > 0 else None)
+            t = np.asarray(res.t)
+            ok, tc = detect_convergence(t, res.e, res.r, wi, tol=tol, periods=periods)
+            ic = int(np.searchsorted(t, tc - 1e-12))
+            ic = min(ic, t.size - 1)
+            th = np.asarray(res.theta)
+            if theta_window == "instant":
+                theta = th[ic].copy()
+            else:
+                mask = whole_period_window(t, wi, t_end=t[ic], periods=periods) if t[ic] - t[0] >= periods * 2 * np.pi / wi \
+                    else slice(0, ic + 1)
+                theta = th[mask].mean(axis=0)
+            q = np.asarray(ff.freqresp(theta, np.array([wi])))
+            q = q.reshape(m, m) if q.size == m * m else q[0]
+            xi = q @ gamma  # 001 eq. (37): xi = Q_Theta(j w) gamma
+            xis.append(xi)
+            runs.append(FelRun(w=float(wi), gamma=gamma, converged=ok, t_converged=float(t[ic] - t[0]),
+                               theta=theta, xi=xi, result=res))
+            if warm_start:
+                theta_start = theta
+        points.append(FrequencyPoint(float(wi), np.column_stack(xis), G))
+    est = fit_left_factorization(points, mu, n0=n0)  # step 6
+    return FelIdentification(estimate=est, runs=tuple(runs), points=tuple(points))
+
+
+class _SineReference:
+    """r(t) = gamma sin(w t) as a picklable callable (001 eq. (35))."""
+
+    def __init__(self, gamma: np.ndarray, w: float):
+        self.gamma = np.asarray(gamma, dtype=float)
+        self.w = float(w)
+
+    def __call__(self, t):
+        return self.gamma * np.sin(self.w * t) if self.gamma.size > 1 else float(self.gamma[0] * np.sin(self.w * t))
+
+
+def _sine_reference(gamma, w):
+    return _SineReference(gamma, w)
+
+
+@dataclass(frozen=True)
+class ConventionalRun:
+    """One 1DOF run of 001 Section V-B: the measured closed-loop response at one frequency."""
+
+    w: float
+    window: tuple
+    T: np.ndarray
+    P: np.ndarray
+    result: object = field(repr=False)
+
+
+@dataclass(frozen=True)
+class ConventionalIdentification:
+    """Outcome of :func:`identify_by_closed_loop_response`."""
+
+    estimate: LeftFactorization
+    runs: tuple
+    points: tuple
+
+
+def _k_response(k_fb, w: float, m: int) -> np.ndarray:
+    if hasattr(k_fb, "freqresp"):
+        kr = np.asarray(k_fb.freqresp(np.array([w])))
+        return kr.reshape(m, m) if kr.size == m * m else kr[0]
+    return _check_square(k_fb, m, "k_fb", dtype=float).astype(complex) if np.ndim(k_fb) else \
+        np.eye(m) * float(k_fb)
+
+
+def identify_by_closed_loop_response(plant, ff, *, k_fb, frequencies, mu: int, budget, dt: float,
+                                     settle: float | None = None, directions=None, n0=None,
+                                     output_noise_std: float = 0.0, rng=None) -> ConventionalIdentification:
+    """The conventional one-degree-of-freedom method of 001 Section V-B.
+
+    No feedforward (the loop is run with Theta = 0 frozen). For every frequency and
+    direction gamma^k, r = gamma^k sin(w t) for ``budget`` seconds; the measured output
+    (what the sensor gives, noise included) and the reference are correlated with
+    sin/cos over the last whole periods after ``settle`` (:func:`phasor`); the columns
+    Y_k / R_k give T(jw); then P(jw) = T (I - T)^-1 K^-1 with the known K_fb, and the same
+    coefficient fit as the FEL method.
+
+    Parameters
+    ----------
+    settle : float [s], optional
+        Transient to discard (default half the budget).
+    Other parameters as in :func:`identify_by_fel`.
+    """
+    from fel_mj.lti.simulate import simulate_fel
+
+    w_all, b_all = _budgets(frequencies, budget)
+    m = int(ff.m)
+    G = _directions(m, directions)
+    gen = np.random.default_rng(rng)
+    runs, pts = [], []
+    zero = np.zeros((m, int(ff.n_params)))
+    for wi, bi in zip(w_all, b_all):
+        s_time = 0.5 * bi if settle is None else float(settle)
+        if not 0 <= s_time < bi:
+            raise FelValueError(f"settle must be in [0, budget={bi:g}) s, got {settle!r}")
+        Y = np.zeros((m, m), dtype=complex)
+        R = np.zeros((m, m), dtype=complex)
+        res = None
+        for k in range(m):
+            ref = _sine_reference(G[:, k], wi)
+            res = simulate_fel(plant, ff, k_fb=k_fb, reference=ref, t_final=float(bi), dt=dt, alpha=1.0,
+                               theta0=zero, learn=False, output_noise_std=output_noise_std,
+                               rng=gen if output_noise_std > 0 else None)
+            t = np.asarray(res.t)
+            mask = whole_period_window(t, wi, t_start=t[0] + s_time)
+            y_meas = np.asarray(res.target) - np.asarray(res.e)  # the sensor's y (noise included)
+            Y[:, k] = np.atleast_1d(phasor(y_meas, t, wi, mask))
+            R[:, k] = np.atleast_1d(phasor(res.r, t, wi, mask))
+        T = Y @ np.linalg.inv(R)
+        P = plant_from_closed_loop(T, _k_response(k_fb, wi, m))
+        tm = t[mask]
+        runs.append(ConventionalRun(w=float(wi), window=(float(tm[0]), float(tm[-1])), T=T, P=P, result=res))
+        pts += points_from_response([wi], P[None])
+    est = fit_left_factorization(pts, mu, n0=n0)
+    return ConventionalIdentification(estimate=est, runs=tuple(runs), points=tuple(pts))
