@@ -1,0 +1,102 @@
+"""Command-line options of recording and live viewing, shared by every run script.
+
+A run script calls :func:`add_arguments` on its parser and
+:func:`make_listeners` after it has made the run folder::
+
+    parser = argparse.ArgumentParser()
+    ...
+    fel_mj.record.cli.add_arguments(parser)
+    args = parser.parse_args()
+    listeners = fel_mj.record.cli.make_listeners(args, run_dir)
+
+By default a run writes ``run_dir/run.mcap`` and streams nothing live. The
+standard Rerun flags (``--connect``, ``--url``, ``--serve``, ``--save``,
+``--stdout``, from :func:`rerun.script_add_args`) or ``--spawn`` turn on the
+live Rerun view; a viewer is spawned only on ``--spawn`` and only with a
+display.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+from typing import Any
+
+from fel_mj.arm.types import RunListener
+from fel_mj.errors import ConfigError
+
+__all__ = ["add_arguments", "make_listeners", "live_requested", "DEFAULT_VIEW_RATE_HZ"]
+
+#: Rate [Hz] of the per-step viewer topics (joint states, TF, internals) in the MCAP log.
+#: The full-rate signals are always kept, in one bulk message per segment.
+DEFAULT_VIEW_RATE_HZ = 200.0
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """Add the recording and Rerun options to ``parser`` (one argument group each).
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+    """
+    g = parser.add_argument_group("recording (MCAP log in the run folder)")
+    g.add_argument("--no-mcap", action="store_true",
+                   help="do not write run.mcap (the log of every signal, event and setting)")
+    g.add_argument("--view-rate", type=float, default=DEFAULT_VIEW_RATE_HZ, metavar="HZ",
+                   help="rate of the per-step viewer topics (/joint_states, /tf, /fel/internals) "
+                        f"in the log and the live view [Hz] (default {DEFAULT_VIEW_RATE_HZ:g}; "
+                        "0 = every control step); the full-rate signals are always logged")
+    r = parser.add_argument_group("live Rerun view (off unless one of these is given)")
+    import rerun as rr
+
+    rr.script_add_args(r)
+    r.add_argument("--spawn", action="store_true",
+                   help="spawn a Rerun viewer and stream the run to it live (needs a display)")
+
+
+def live_requested(args: argparse.Namespace) -> bool:
+    """True when a Rerun option asks for a live view."""
+    return bool(getattr(args, "spawn", False) or getattr(args, "connect", False)
+                or getattr(args, "serve", False) or getattr(args, "save", None)
+                or getattr(args, "stdout", False) or getattr(args, "url", None))
+
+
+def _view_rate(args: argparse.Namespace) -> float:
+    rate = float(getattr(args, "view_rate", DEFAULT_VIEW_RATE_HZ))
+    if not (rate >= 0 and rate == rate and rate != float("inf")):
+        raise ConfigError(f"--view-rate must be a rate >= 0 Hz (0 = every step), got {rate!r}")
+    return rate
+
+
+def make_listeners(args: argparse.Namespace, run_dir: str | os.PathLike[str]) -> list[RunListener]:
+    """The listeners a run script's options ask for.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Parsed options, from a parser that went through :func:`add_arguments`.
+    run_dir : path
+        The run's (new) folder; the MCAP log is ``run_dir/run.mcap``.
+
+    Returns
+    -------
+    list of RunListener
+        The MCAP writer (unless ``--no-mcap``), then the live Rerun streamer
+        when a Rerun option asks for one.
+
+    Raises
+    ------
+    ConfigError
+        For a bad option (negative rate, ``--spawn`` with no display, ...).
+    """
+    rate = _view_rate(args)
+    listeners: list[Any] = []
+    if not getattr(args, "no_mcap", False):
+        from fel_mj.record.mcap_writer import McapRunWriter
+
+        listeners.append(McapRunWriter(os.path.join(os.fspath(run_dir), "run.mcap"), view_rate_hz=rate))
+    if live_requested(args):
+        from fel_mj.record.rerun_live import RerunLive
+
+        listeners.append(RerunLive.from_args(args, view_rate_hz=rate))
+    return listeners

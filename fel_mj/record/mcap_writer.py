@@ -1,0 +1,312 @@
+"""The MCAP log of a run: a :class:`~fel_mj.arm.types.RunListener` writing ``run.mcap``.
+
+One file per run, ZSTD-compressed, chunked (128 KiB), indexed, with a summary;
+the simulation time is the log time [ns]. Topics (see :data:`TOPICS`):
+
+=====================  ==============================  ============================================
+topic                  schema                          what
+=====================  ==============================  ============================================
+``robot_description``  ``std_msgs/msg/String`` (ROS2)  URDF made from the MJCF, once at t = 0
+``/joint_states``      ``sensor_msgs/msg/JointState``  q [rad], qd [rad/s], applied tau [N m]
+``/tf``                ``tf2_msgs/msg/TFMessage``      link frames (world, upper_arm, forearm, pen)
+``/fel/internals``     ``fel_mj.ControllerState``      e, u_ff, u_fb per joint, param norm, trial,
+                                                       phase
+``/fel/segment``       ``fel_mj.Segment``              every signal of a segment at the full
+                                                       control rate, and the trial's metrics
+``/pen/trace``         ``foxglove.PointCloud``         the written pen path of a trial (at its end)
+``/pen/reference``     ``foxglove.PointCloud``         the intended pen path of a trial
+``/events``            ``foxglove.Log``                run start, trial ends with metrics, warnings,
+                                                       errors
+=====================  ==============================  ============================================
+
+The per-step topics (joint states, TF, internals) are written at
+``view_rate_hz`` (default 200 Hz, every control step with 0) since each MCAP
+message costs a few microseconds in the pure-Python writer; ``/fel/segment``
+keeps every step. Metadata records: ``fel_mj`` (version, git commit, seed, task,
+controller, dt, joint names, link lengths, the log format), ``config`` (the
+resolved configuration as JSON) and, at the end, ``run_end`` (status, error).
+Attachments: the MJCF file, and at the end ``params.npz`` (the learned
+parameters) and ``trials.json`` (per-trial metrics).
+
+A chunk is flushed at the end of every segment, so after a SIGKILL every
+segment but the one under way can be recovered (``scripts/recover_mcap.py``).
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import sys
+from typing import Any
+
+import numpy as np
+
+from fel_mj.arm.types import RunInfo, RunSummary, TrialData
+from fel_mj.errors import ConfigError
+from fel_mj.record import schemas
+from fel_mj.record.urdf import chain_from_mjcf, mjcf_to_urdf
+
+__all__ = ["McapRunWriter", "TOPICS", "LOG_FORMAT", "CHUNK_SIZE"]
+
+#: Written into the ``fel_mj`` metadata record; the reader checks it.
+LOG_FORMAT = "fel_mj-mcap/1"
+#: Chunk size [bytes] before compression (NOTES: 64-256 KiB was smallest and fastest to read).
+CHUNK_SIZE = 128 * 1024
+
+TOPICS = {
+    "robot_description": "std_msgs/msg/String",
+    "/joint_states": "sensor_msgs/msg/JointState",
+    "/tf": "tf2_msgs/msg/TFMessage",
+    "/fel/internals": "fel_mj.ControllerState",
+    "/fel/segment": "fel_mj.Segment",
+    "/pen/trace": "foxglove.PointCloud",
+    "/pen/reference": "foxglove.PointCloud",
+    "/events": "foxglove.Log",
+}
+
+
+def decimation_indices(n: int, stride: int) -> np.ndarray:
+    """Indices ``0, stride, 2 stride, ...`` of ``n`` samples, always with the last one."""
+    idx = np.arange(0, n, max(1, int(stride)))
+    if idx.size == 0 or idx[-1] != n - 1:
+        idx = np.append(idx, n - 1)
+    return idx
+
+
+def view_stride(dt: float, view_rate_hz: float) -> int:
+    """Steps between logged samples for a control period ``dt`` [s] and a rate [Hz] (0 = every step)."""
+    if view_rate_hz <= 0:
+        return 1
+    return max(1, int(round(1.0 / (view_rate_hz * dt))))
+
+
+def _ns(t: np.ndarray) -> np.ndarray:
+    return np.maximum(np.round(np.asarray(t, dtype=float) * 1e9), 0).astype(np.int64)
+
+
+def _foxglove_fds(cls: Any) -> bytes:
+    from mcap_protobuf.schema import build_file_descriptor_set
+
+    return build_file_descriptor_set(cls).SerializeToString()
+
+
+def _params_npz(params: Any) -> bytes:
+    buf = io.BytesIO()
+    np.savez(buf, **{str(k): np.asarray(v) for k, v in dict(params or {}).items()})
+    return buf.getvalue()
+
+
+class McapRunWriter:
+    """Writes every run to one MCAP file (a :class:`~fel_mj.arm.types.RunListener`).
+
+    Parameters
+    ----------
+    path : path
+        The file to create (``run_dir/run.mcap``); it must not exist.
+    view_rate_hz : float
+        Rate of the per-step topics [Hz]; 0 = every control step.
+    chunk_size : int
+        MCAP chunk size [bytes].
+
+    Raises
+    ------
+    ConfigError
+        From :meth:`on_run_start` if the file exists or cannot be created.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], view_rate_hz: float = 200.0,
+                 chunk_size: int = CHUNK_SIZE) -> None:
+        if not (view_rate_hz >= 0 and np.isfinite(view_rate_hz)):
+            raise ConfigError(f"view_rate_hz must be >= 0 (0 = every step), got {view_rate_hz!r}")
+        self.path = os.fspath(path)
+        self.view_rate_hz = float(view_rate_hz)
+        self.chunk_size = int(chunk_size)
+        self._file = None
+        self._w = None
+        self._last_ns = 0
+        self._last_params: dict[str, np.ndarray] = {}
+        self._trials: list[dict[str, Any]] = []
+        self._finished = False
+
+    # -- RunListener -------------------------------------------------------------------------
+    def on_run_start(self, info: RunInfo) -> None:
+        from foxglove_schemas_protobuf.Log_pb2 import Log
+        from foxglove_schemas_protobuf.PointCloud_pb2 import PointCloud
+        from mcap.writer import CompressionType, Writer
+
+        try:
+            self._file = open(self.path, "xb")  # never overwrite a log
+        except FileExistsError:
+            raise ConfigError(f"{self.path} already exists; a run never overwrites a log") from None
+        except OSError as exc:
+            raise ConfigError(f"cannot create {self.path}: {exc.strerror}") from None
+        self.info = info
+        self.joint_names = tuple(info.joint_names)
+        self.stride = view_stride(info.dt, self.view_rate_hz)
+        chain = chain_from_mjcf(info.model_xml_path)
+        self.chain = chain
+        self.tf_frames = [(j.parent, j.child) for j in chain.joints]
+        self._js = schemas.joint_state_layout(self.joint_names)
+        self._tf = schemas.tf_layout(self.tf_frames)
+        self._cs = schemas.controller_state_layout(len(self.joint_names))
+        # pen height in the world frame, for the 3-D pen paths (the arm moves in a plane)
+        zero = np.zeros((1, len(self.joint_names)))
+        self.pen_z = float(chain.world_positions(zero, self.joint_names).get("pen", np.zeros((1, 3)))[0, 2])
+
+        w = Writer(self._file, chunk_size=self.chunk_size, compression=CompressionType.ZSTD)
+        self._w = w
+        w.start(profile="", library=f"fel_mj {info.version}")
+        ros = {name: w.register_schema(name, "ros2msg", text.encode())
+               for name, text in (("sensor_msgs/msg/JointState", schemas.JOINT_STATE_MSGDEF),
+                                  ("tf2_msgs/msg/TFMessage", schemas.TF_MESSAGE_MSGDEF),
+                                  ("std_msgs/msg/String", schemas.STRING_MSGDEF))}
+        fel = schemas.fel_file_descriptor_set()
+        pb = {"foxglove.Log": w.register_schema("foxglove.Log", "protobuf", _foxglove_fds(Log)),
+              "foxglove.PointCloud": w.register_schema("foxglove.PointCloud", "protobuf",
+                                                       _foxglove_fds(PointCloud)),
+              "fel_mj.ControllerState": w.register_schema("fel_mj.ControllerState", "protobuf", fel),
+              "fel_mj.Segment": w.register_schema("fel_mj.Segment", "protobuf", fel)}
+        self.ch = {}
+        for topic, schema in TOPICS.items():
+            if schema in ros:
+                self.ch[topic] = w.register_channel(topic, "cdr", ros[schema])
+            else:
+                self.ch[topic] = w.register_channel(topic, "protobuf", pb[schema])
+
+        meta = {
+            "log_format": LOG_FORMAT,
+            "version": str(info.version),
+            "git_commit": str(info.git_commit or ""),
+            "seed": "" if info.seed is None else str(int(info.seed)),
+            "task": str(info.task),
+            "controller": str(info.controller),
+            "dt": repr(float(info.dt)),
+            "joint_names": json.dumps(list(self.joint_names)),
+            "link_lengths": json.dumps([float(x) for x in info.link_lengths]),
+            "model_file": os.path.basename(info.model_xml_path),
+            "view_rate_hz": repr(self.view_rate_hz),
+            "view_stride": str(self.stride),
+            "tf_frames": json.dumps(self.tf_frames),
+            "pen_z": repr(self.pen_z),
+        }
+        w.add_metadata("fel_mj", meta)
+        w.add_metadata("config", {"json": json.dumps(info.config, sort_keys=True, default=str)})
+        with open(info.model_xml_path, "rb") as f:
+            w.add_attachment(0, 0, os.path.basename(info.model_xml_path), "application/xml", f.read())
+        urdf = mjcf_to_urdf(info.model_xml_path)
+        enc = schemas._ros2_encoder("std_msgs/msg/String", schemas.STRING_MSGDEF)
+        w.add_message(self.ch["robot_description"], 0, enc({"data": urdf}), 0)
+        self._log(0, "info", f"run started: task {info.task}, controller {info.controller}, "
+                             f"seed {info.seed}, dt {info.dt:g} s, fel_mj {info.version}"
+                             + (f" ({info.git_commit})" if info.git_commit else ""))
+        w.flush()
+
+    def on_segment(self, seg: TrialData) -> None:
+        w = self._w
+        if w is None:
+            return
+        n = seg.n_steps
+        t_ns = _ns(seg.t)
+        idx = decimation_indices(n, self.stride)
+        ti = t_ns[idx]
+        sec, nsec = schemas.time_split(ti)
+        m = idx.size
+        nj = len(self.joint_names)
+
+        v: dict[str, Any] = {"sec": sec, "nanosec": nsec}
+        for i in range(nj):
+            v[f"position_{i}"] = seg.q[idx, i]
+            v[f"velocity_{i}"] = seg.qd[idx, i]
+            v[f"effort_{i}"] = seg.tau[idx, i]
+        js = self._js.encode(m, v).tobytes()
+
+        v = {"sec": sec, "nanosec": nsec}
+        for k, (_j, xyz, quat) in enumerate(self.chain.transforms(seg.q[idx], self.joint_names)):
+            v[f"tx_{k}"], v[f"ty_{k}"], v[f"tz_{k}"] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
+            v[f"qw_{k}"], v[f"qx_{k}"], v[f"qy_{k}"], v[f"qz_{k}"] = quat[:, 0], quat[:, 1], quat[:, 2], quat[:, 3]
+        tf = self._tf.encode(m, v).tobytes()
+
+        v = {"t": seg.t[idx], "trial": seg.index, "phase": schemas.PHASE_CODES[seg.phase],
+             "param_norm": seg.param_norm[idx]}
+        for i in range(nj):
+            v[f"e_{i}"] = seg.e[idx, i]
+            v[f"u_ff_{i}"] = seg.tau_ff[idx, i]
+            v[f"u_fb_{i}"] = seg.tau_fb[idx, i]
+        cs = self._cs.encode(m, v).tobytes()
+
+        add = w.add_message
+        cj, ct, cc = self.ch["/joint_states"], self.ch["/tf"], self.ch["/fel/internals"]
+        Lj, Lt, Lc = self._js.size, self._tf.size, self._cs.size
+        for r, tn in enumerate(ti.tolist()):
+            add(cj, tn, js[r * Lj:(r + 1) * Lj], tn, r)
+            add(ct, tn, tf[r * Lt:(r + 1) * Lt], tn, r)
+            add(cc, tn, cs[r * Lc:(r + 1) * Lc], tn, r)
+
+        t_end = int(t_ns[-1])
+        metrics = seg.metrics.as_dict() if seg.metrics is not None else None
+        arrays = {name: getattr(seg, name) for name in schemas.SEGMENT_ARRAYS}
+        add(self.ch["/fel/segment"], t_end, schemas.encode_segment(seg.index, seg.phase, arrays, metrics), t_end)
+        if seg.phase == "write":
+            z = np.full((m, 1), self.pen_z)
+            add(self.ch["/pen/trace"], t_end,
+                schemas.pointcloud_bytes(t_end, "world", np.hstack([seg.pen[idx], z])), t_end)
+            add(self.ch["/pen/reference"], t_end,
+                schemas.pointcloud_bytes(t_end, "world", np.hstack([seg.pen_ref[idx], z])), t_end)
+        if metrics is not None:
+            self._trials.append({"trial": int(seg.index), **metrics})
+            self._log(t_end, "info", _trial_line(seg.index, metrics))
+        self._last_params = {k: np.array(v_) for k, v_ in dict(seg.params).items()}
+        self._last_ns = max(self._last_ns, t_end)
+        w.flush()  # a chunk per segment at least: everything before it survives a SIGKILL
+
+    def on_event(self, t: float, level: str, message: str) -> None:
+        if self._w is None:
+            return
+        t_ns = int(_ns(np.array([t]))[0])
+        self._last_ns = max(self._last_ns, t_ns)
+        self._log(t_ns, level, message)
+
+    def on_run_end(self, summary: RunSummary | None, error: BaseException | None) -> None:
+        if self._w is None or self._finished:
+            return
+        self._finished = True
+        w = self._w
+        try:
+            t = self._last_ns
+            if error is not None:
+                what = f"{type(error).__name__}: {error}".rstrip(": ")
+                self._log(t, "error", f"run failed: {what}")
+            params = summary.params if summary is not None else self._last_params
+            w.add_attachment(t, t, "params.npz", "application/x-npz", _params_npz(params))
+            w.add_attachment(t, t, "trials.json", "application/json",
+                             json.dumps(self._trials, indent=1).encode())
+            end = {"status": "ok" if error is None else "error",
+                   "error": "" if error is None else f"{type(error).__name__}: {error}",
+                   "n_trials": str(len(self._trials))}
+            if summary is not None:
+                end["wall_time_s"] = repr(float(summary.wall_time_s))
+                end["sim_time_s"] = repr(float(summary.sim_time_s))
+            w.add_metadata("run_end", end)
+            w.finish()
+        except Exception as exc:  # a listener must not raise out of on_run_end
+            print(f"fel_mj: could not finish {self.path}: {type(exc).__name__}: {exc}", file=sys.stderr)
+        finally:
+            try:
+                self._file.close()
+            except Exception:
+                pass
+
+    # -- helpers -----------------------------------------------------------------------------
+    def _log(self, t_ns: int, level: str, message: str) -> None:
+        if level not in schemas.LOG_LEVELS:
+            message = f"[{level}] {message}"
+            level = "info"
+        self._w.add_message(self.ch["/events"], int(t_ns), schemas.log_bytes(int(t_ns), level, message), int(t_ns))
+
+
+def _trial_line(index: int, metrics: dict[str, float]) -> str:
+    return (f"trial {index} done: pen error rms {metrics['pen_error_rms_mm']:.3f} mm, "
+            f"max {metrics['pen_error_max_mm']:.3f} mm, joint error rms {metrics['joint_error_rms_rad']:.2e} rad, "
+            f"feedback share {metrics['feedback_share']:.3f}, param norm {metrics['param_norm']:.4g}, "
+            f"torque peak {metrics['torque_peak']:.3f} N m")
