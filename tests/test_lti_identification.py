@@ -1,0 +1,148 @@
+"""Frequency-response identification, 001 Section IV and V-B: the fit, the lock-in, the recovery of P."""
+
+import numpy as np
+import pytest
+
+from fel_mj.errors import FelValueError
+from fel_mj.lti.identification import (
+    FrequencyPoint,
+    LeftFactorization,
+    detect_convergence,
+    fit_left_factorization,
+    phasor,
+    plant_from_closed_loop,
+    points_from_inverse,
+    points_from_response,
+    siso_coefficient_errors,
+    whole_period_window,
+)
+
+# 001 Section V: P(s) = (s^2 + 3s + 2) / (s^2 + 7s + 12)
+NUM, DEN = [1.0, 3.0, 2.0], [1.0, 7.0, 12.0]
+
+
+def P(w):
+    s = 1j * np.asarray(w, dtype=float)
+    return np.polyval(NUM, s) / np.polyval(DEN, s)
+
+
+def test_exact_siso_fit_with_known_n0_reproduces_the_papers_4x4_system():
+    w = np.array([1.0, 2.0])
+    q = 1 / P(w)
+    est = fit_left_factorization(points_from_inverse(w, q), 2, n0=1.0)
+    np.testing.assert_allclose(est.num, NUM, atol=1e-10)
+    np.testing.assert_allclose(est.den, DEN, atol=1e-10)
+    # the printed system below 001 eq. (39), unknowns (d1, d2, n1, n2)
+    (a1, a2), (b1, b2), (w1, w2) = q.real, q.imag, w
+    A = np.array([[w1, 0, -a1 * w1, -b1], [w2, 0, -a2 * w2, -b2],
+                  [0, 1, b1 * w1, -a1], [0, 1, b2 * w2, -a2]])
+    rhs = np.array([-b1 * w1 ** 2, -b2 * w2 ** 2, w1 ** 2 - a1 * w1 ** 2, w2 ** 2 - a2 * w2 ** 2])
+    d1, d2, n1, n2 = np.linalg.solve(A, rhs)
+    np.testing.assert_allclose([d1, d2, n1, n2], [est.den[1], est.den[2], est.num[1], est.num[2]], atol=1e-10)
+
+
+def test_papers_printed_learned_q_give_a_different_estimate_than_printed_p_fel():
+    # 001 Section V-A prints Q_Theta1, Q_Theta2 and P_FEL = (s^2+2.8387s+1.8611)/(s^2+6.8567s+11.1334).
+    # Fed to eq. (37), the printed Q's give (s^2+2.954s+1.960)/(s^2+6.958s+11.756) (computed
+    # here): closer to the true plant than the printed P_FEL. The printed Q coefficients are
+    # rounded to 4 digits and the 4x4 system has condition number ~400, so the printed P_FEL
+    # cannot be recovered from the printed Q's; we report this disagreement, not a typo fix.
+    q1 = np.polyval([3.421, 16.77, 18.28], 1j) / np.polyval([1, 5.428, 1.232], 1j)
+    q2 = np.polyval([1.66, 7.978, 10.6], 2j) / np.polyval([1, 2.666, 0.3708], 2j)
+    # the printed Q's are the plant inverse at their frequencies to 2e-4 (eq. (36))
+    assert abs(q1 * P(1.0) - 1) < 3e-4 and abs(q2 * P(2.0) - 1) < 3e-4
+    est = fit_left_factorization(points_from_inverse([1.0, 2.0], [q1, q2]), 2, n0=1.0)
+    np.testing.assert_allclose(est.num, [1, 2.954, 1.960], atol=2e-3)
+    np.testing.assert_allclose(est.den, [1, 6.958, 11.756], atol=2e-3)
+
+
+def test_n0_unknown_needs_a_third_frequency_and_then_is_exact():
+    with pytest.raises(FelValueError, match="give more frequencies or the known high-frequency gain"):
+        fit_left_factorization(points_from_inverse([1.0, 2.0], 1 / P([1.0, 2.0])), 2)
+    w = np.array([0.5, 1.0, 2.0])
+    est = fit_left_factorization(points_from_inverse(w, 1 / P(w)), 2)
+    np.testing.assert_allclose(est.num, NUM, atol=1e-9)
+    np.testing.assert_allclose(est.den, DEN, atol=1e-9)
+    assert est.residual < 1e-9
+
+
+def test_least_squares_with_more_frequencies_is_exact_on_noise_free_data():
+    w = np.array([0.3, 1.0, 2.0, 4.0, 9.0])
+    est = fit_left_factorization(points_from_response(w, P(w)), 2, n0=1.0)
+    np.testing.assert_allclose(est.num, NUM, atol=1e-9)
+    np.testing.assert_allclose(est.den, DEN, atol=1e-9)
+
+
+def test_mimo_left_factorization_exact_and_realized():
+    rng = np.random.default_rng(7)
+    m, mu = 2, 2
+    true = LeftFactorization(D=np.array([np.eye(m), rng.normal(size=(m, m)), rng.normal(size=(m, m))]),
+                             N=np.array([np.eye(m) + 0.2 * rng.normal(size=(m, m)),
+                                         rng.normal(size=(m, m)), rng.normal(size=(m, m))]))
+    w = np.array([0.5, 1.5, 3.0])
+    # FEL-style data: directions gamma (not the unit vectors), xi = P^-1 gamma
+    gamma = np.array([[1.0, 0.5], [-0.3, 1.0]])
+    pts = [FrequencyPoint(wi, np.linalg.solve(Pi, gamma), gamma) for wi, Pi in zip(w, true.freqresp(w))]
+    est = fit_left_factorization(pts, mu)
+    np.testing.assert_allclose(est.D, true.D, atol=1e-9)
+    np.testing.assert_allclose(est.N, true.N, atol=1e-9)
+    A, B, C, D = est.state_space()
+    s = 1.7j
+    np.testing.assert_allclose(C @ np.linalg.solve(s * np.eye(A.shape[0]) - A, B) + D,
+                               true.freqresp([1.7])[0], atol=1e-10)
+
+
+def test_coefficient_errors():
+    est = LeftFactorization(D=np.array([1, 6.8567, 11.1334]).reshape(3, 1, 1),
+                            N=np.array([1, 2.8387, 1.8611]).reshape(3, 1, 1))
+    err = siso_coefficient_errors(est, NUM, DEN)
+    assert err["d2"] == pytest.approx(11.1334 - 12, abs=1e-12)
+    assert err["max_abs"] == pytest.approx(0.8666, abs=1e-9)
+
+
+def test_phasor_is_exact_on_windows_not_aligned_with_samples():
+    t = np.arange(0, 20, 1e-3)
+    x = 2.5 * np.sin(2.0 * t + 0.7) + 0.3
+    mask = whole_period_window(t, 2.0, t_start=3.0)
+    assert phasor(x, t, 2.0, mask) == pytest.approx(2.5 * np.exp(0.7j), abs=1e-10)
+    # r = gamma sin(w t) has phasor gamma, so Y/R is the frequency response
+    assert phasor(np.sin(2 * t), t, 2.0, mask) == pytest.approx(1.0, abs=1e-12)
+
+
+def test_closed_loop_recovery_inverts_the_1dof_loop():
+    K = 5.0
+    for w in (1.0, 2.0):
+        T = P(w) * K / (1 + P(w) * K)
+        assert plant_from_closed_loop(T, K)[0, 0] == pytest.approx(P(w), abs=1e-12)
+    rng = np.random.default_rng(1)
+    Pm = rng.normal(size=(2, 2)) + 1j * rng.normal(size=(2, 2))
+    Km = rng.normal(size=(2, 2)) + 3 * np.eye(2)
+    Tm = np.linalg.solve(np.eye(2) + Pm @ Km, Pm @ Km)
+    np.testing.assert_allclose(plant_from_closed_loop(Tm, Km), Pm, atol=1e-12)
+
+
+def test_detect_convergence_finds_the_first_quiet_period():
+    t = np.arange(0, 30, 1e-3)
+    r = np.sin(t)
+    e = np.exp(-0.5 * t) * np.sin(t)
+    ok, tc = detect_convergence(t, e, r, 1.0, tol=1e-2)
+    # |E| over the period ending at tc is ~ the decay mean; it first falls below 1e-2 near 10 s
+    assert ok and 2 * np.pi <= tc <= 20.0
+    mask = (t >= tc - 2 * np.pi) & (t <= tc)
+    assert abs(phasor(e, t, 1.0, mask)) <= 1e-2
+    ok2, tc2 = detect_convergence(t, np.sin(t), r, 1.0, tol=1e-2)
+    assert not ok2 and tc2 == pytest.approx(t[-1])
+
+
+@pytest.mark.parametrize("call, match", [
+    (lambda: FrequencyPoint(-1.0, 1.0, 1.0), "non-negative frequency"),
+    (lambda: FrequencyPoint(1.0, np.ones((2, 3)), np.eye(2)), "square matrix"),
+    (lambda: FrequencyPoint(1.0, np.eye(2), np.ones((2, 2))), "linearly independent"),
+    (lambda: fit_left_factorization([], 2), "non-empty"),
+    (lambda: fit_left_factorization(points_from_inverse([1.0], [1.0]), 0), "positive integer degree"),
+    (lambda: whole_period_window(np.arange(0, 1, 1e-3), 1.0), "whole period"),
+    (lambda: points_from_inverse([1.0, 2.0], [1.0]), "one entry per frequency"),
+])
+def test_bad_inputs(call, match):
+    with pytest.raises(FelValueError, match=match):
+        call()
