@@ -1,0 +1,296 @@
+"""The trial loop: a run is a sequence of trials of one task.
+
+The loop only calls hooks (DESIGN.md, "The loop"): read the (delayed, noisy)
+sensors, ``controller.step``, ``arm.apply``, ``arm.step``, and store into
+preallocated per-segment arrays. After each segment it builds one
+:class:`~fel_mj.arm.types.TrialData` and hands it to every listener's
+``on_segment``; it never calls a listener per step. No FEL math and no log
+format lives here.
+
+A run::
+
+    write trial 0 -> return 0 -> write trial 1 -> return 1 -> ... -> write trial n-1
+
+Between trials the arm goes back to the start along a smooth unscored path
+(:func:`fel_mj.arm.references.transfer_reference`). On the way back the
+controller keeps running its PD and its feedforward (so the return is
+accurate), but does not learn: the parameters learned on the task carry over
+to the next trial unchanged by the return path.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from fel_mj.arm.controllers import Controller
+from fel_mj.arm.kinematics import forward
+from fel_mj.arm.metrics import trial_metrics
+from fel_mj.arm.types import Reference, RunInfo, RunListener, RunSummary, TrialData, TrialMetrics
+from fel_mj.errors import ConfigError, PhysicsError
+
+__all__ = ["SensorOptions", "run_trials", "run_segment", "Sensors"]
+
+
+@dataclass(frozen=True)
+class SensorOptions:
+    """What the controller's sensors add to the true state.
+
+    Attributes
+    ----------
+    delay_ms : float
+        Sensor delay in the feedback path [ms] (rounded to whole control steps).
+    noise_std : float
+        Standard deviation of white noise on the measured angles [rad].
+    noise_std_qd : float or None
+        On the measured velocities [rad/s]; None means ``10 * noise_std`` per second.
+    """
+
+    delay_ms: float = 0.0
+    noise_std: float = 0.0
+    noise_std_qd: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("delay_ms", "noise_std"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+                raise ConfigError(f"{name} must be a finite number >= 0, got {v!r}")
+        v = self.noise_std_qd
+        if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+            raise ConfigError(f"noise_std_qd must be a finite number >= 0 or None, got {v!r}")
+
+    def delay_steps(self, dt: float) -> int:
+        return int(round(self.delay_ms * 1e-3 / dt))
+
+    @property
+    def velocity_noise(self) -> float:
+        return 10.0 * self.noise_std if self.noise_std_qd is None else float(self.noise_std_qd)
+
+
+class Sensors:
+    """A preallocated ring buffer of the true state: delay and noise in the feedback path.
+
+    The ring holds ``d + 1`` rows (q0, q1, qd0, qd1); at step k the controller
+    reads the row written at step k - d. Before the first d steps of the run it
+    reads the initial state.
+    """
+
+    def __init__(self, options: SensorOptions, dt: float, rng: np.random.Generator) -> None:
+        self.options = options
+        self.d = options.delay_steps(dt)
+        self.ring = np.zeros((self.d + 1, 4))
+        self._rng = rng
+        self._i = 0
+
+    def start(self, q, qd) -> None:
+        self.ring[:, :2] = q
+        self.ring[:, 2:] = qd
+        self._i = 0
+
+    def noise(self, n: int) -> list | None:
+        o = self.options
+        if o.noise_std == 0 and o.velocity_noise == 0:
+            return None
+        z = self._rng.standard_normal((n, 4))
+        z[:, :2] *= o.noise_std
+        z[:, 2:] *= o.velocity_noise
+        return z.tolist()
+
+
+def run_segment(arm, controller: Controller, reference: Reference, sensors: Sensors, *,
+                index: int, phase: str, t0: float, learn: bool) -> TrialData:
+    """Run one segment (a scored trial or a return path) and return its arrays.
+
+    Parameters
+    ----------
+    arm : ArmModel
+    controller : Controller
+    reference : Reference
+        The segment's intended path; the arm should be at its first sample.
+    sensors : Sensors
+    index : int
+        Trial index.
+    phase : {"write", "return"}
+    t0 : float [s]
+        Run time at the start of the segment.
+    learn : bool
+        Whether the controller updates its parameters during the segment.
+
+    Returns
+    -------
+    TrialData
+        ``metrics`` is set for ``"write"`` segments.
+    """
+    controller.prepare(reference, learn=learn)
+    n = reference.n_steps
+    Q = np.empty((n, 2))     # what the controller saw
+    QD = np.empty((n, 2))
+    QT = np.empty((n, 2))    # the true angles (for the pen and the joint error)
+    TAU = np.empty((n, 2))
+    ring = sensors.ring
+    d = sensors.d
+    size = d + 1
+    i = sensors._i
+    noise = sensors.noise(n)
+    qv, qdv, ctrl = arm.q, arm.qd, arm.data.ctrl
+    step = controller.step
+    apply = arm.apply
+    phys = arm.step
+    for k in range(n):
+        # sensors: true state into the ring, the controller reads the row d steps old
+        ring[i, :2] = qv
+        ring[i, 2:] = qdv
+        QT[k] = qv
+        j = i - d
+        if j < 0:
+            j += size
+        q0, q1, qd0, qd1 = ring[j].tolist()
+        if noise is not None:
+            z = noise[k]
+            q0 += z[0]
+            q1 += z[1]
+            qd0 += z[2]
+            qd1 += z[3]
+        Q[k] = (q0, q1)
+        QD[k] = (qd0, qd1)
+        i += 1
+        if i == size:
+            i = 0
+        tau = step(k, q0, q1, qd0, qd1)
+        apply(tau)
+        TAU[k] = ctrl
+        phys()
+    sensors._i = i
+    pen = forward(QT, arm.link_lengths)
+    metrics = None
+    if phase == "write":
+        metrics = trial_metrics(pen=pen, pen_ref=reference.pen, q=QT, q_ref=reference.q,
+                                tau_ff=controller.tau_ff, tau_fb=controller.tau_fb, tau=TAU,
+                                param_norm=controller.param_norm())
+    params = controller.params()
+    if not all(np.all(np.isfinite(v)) for v in params.values()):
+        raise PhysicsError(f"the learned parameters of {controller.kind} became non-finite in "
+                           f"{phase} segment {index}")
+    return TrialData(
+        index=index, phase=phase, t=t0 + reference.t, q=Q, qd=QD,
+        q_ref=np.asarray(reference.q), qd_ref=np.asarray(reference.qd),
+        tau=TAU, tau_ff=controller.tau_ff, tau_fb=controller.tau_fb,
+        pen=pen, pen_ref=np.asarray(reference.pen), e=controller.e,
+        param_norm=controller.param_trace, params=params, metrics=metrics,
+    )
+
+
+def _emit(listeners, method: str, *args) -> None:
+    for lst in listeners:
+        getattr(lst, method)(*args)
+
+
+def run_trials(arm, controller: Controller, reference: Reference, *, trials: int,
+               return_path: Reference | None = None, listeners: Sequence[RunListener] = (),
+               info: RunInfo | None = None, sensors: SensorOptions | None = None,
+               rng: np.random.Generator | int | None = None, learn: bool = True,
+               return_duration: float = 1.0) -> RunSummary:
+    """Run ``trials`` trials of one task, learning across them.
+
+    Parameters
+    ----------
+    arm : ArmModel
+        It is reset to rest at the reference's first sample.
+    controller : Controller
+        Keeps its learned parameters (load them before to continue learning).
+    reference : Reference
+        The task (a digit, an ellipse).
+    trials : int
+        Number of scored trials (>= 1).
+    return_path : Reference, optional
+        The path from the task's end back to its start; by default
+        ``transfer_reference(reference.q[-1], reference.q[0], duration=return_duration)``.
+    listeners : sequence of RunListener
+        Receive ``on_run_start(info)``, one ``on_segment`` per segment,
+        ``on_event`` (trial ends, warnings) and always ``on_run_end``.
+    info : RunInfo, optional
+        Required when there are listeners.
+    sensors : SensorOptions, optional
+        Delay and noise of the feedback path.
+    rng : numpy Generator, int or None
+        Seed of the sensor noise (the only randomness).
+    learn : bool
+        False replays the loaded parameters frozen.
+    return_duration : float [s]
+
+    Returns
+    -------
+    RunSummary
+
+    Raises
+    ------
+    PhysicsError
+        The simulation or the learning diverged (listeners get ``on_run_end(None, error)``).
+    """
+    if isinstance(trials, bool) or not isinstance(trials, (int, np.integer)) or trials < 1:
+        raise ConfigError(f"trials must be a positive integer, got {trials!r}")
+    if listeners and info is None:
+        raise ConfigError("run_trials needs a RunInfo when it has listeners")
+    dt = reference.dt
+    if abs(dt - arm.timestep) > 1e-12:
+        raise ConfigError(f"reference dt {dt} s must equal the model timestep {arm.timestep} s")
+    sensors = sensors or SensorOptions()
+    gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+    if return_path is None and trials > 1:
+        from fel_mj.arm.references import transfer_reference
+        return_path = transfer_reference(reference.q[-1], reference.q[0], duration=return_duration, dt=dt)
+    listeners = list(listeners)
+    started: list = []
+    wall0 = time.perf_counter()
+    t_run = 0.0
+    results: list[TrialMetrics] = []
+    error: BaseException | None = None
+    summary: RunSummary | None = None
+    try:
+        for lst in listeners:
+            lst.on_run_start(info)
+            started.append(lst)
+        controller.reset(dt)
+        arm.reset(reference.q[0], reference.qd[0])
+        sens = Sensors(sensors, dt, gen)
+        sens.start(reference.q[0], reference.qd[0])
+        _emit(started, "on_event", 0.0, "info",
+              f"run start: {controller.kind} on {reference.name}, {trials} trial(s), "
+              f"{'learning' if learn else 'frozen parameters'}")
+        limits = np.asarray(arm.torque_limits)
+        for trial in range(trials):
+            seg = run_segment(arm, controller, reference, sens, index=trial, phase="write",
+                              t0=t_run, learn=learn)
+            t_run = float(seg.t[-1] + dt)
+            m = seg.metrics
+            results.append(m)
+            _emit(started, "on_segment", seg)
+            _emit(started, "on_event", t_run, "info",
+                  f"trial {trial}: pen error rms {m.pen_error_rms_mm:.3f} mm, max {m.pen_error_max_mm:.3f} mm, "
+                  f"feedback share {m.feedback_share:.3f}")
+            sat = float(np.mean(np.any(np.abs(seg.tau) >= limits * (1 - 1e-9), axis=1)))
+            if sat > 0.01:
+                _emit(started, "on_event", t_run, "warning",
+                      f"trial {trial}: torque at the motor limit during {100 * sat:.1f}% of the steps")
+            if trial + 1 < trials:
+                seg = run_segment(arm, controller, return_path, sens, index=trial, phase="return",
+                                  t0=t_run, learn=False)
+                t_run = float(seg.t[-1] + dt)
+                _emit(started, "on_segment", seg)
+                # the return ends at rest at the start: the next trial starts from the true state
+        summary = RunSummary(trials=tuple(results), params=controller.params(),
+                             wall_time_s=time.perf_counter() - wall0, sim_time_s=t_run)
+        return summary
+    except BaseException as exc:  # also KeyboardInterrupt / SystemExit: listeners must finish
+        error = exc
+        raise
+    finally:
+        for lst in started:
+            try:
+                lst.on_run_end(summary if error is None else None, error)
+            except Exception:  # a listener must not raise out of on_run_end; never mask the run's error
+                pass

@@ -1,0 +1,62 @@
+"""Per-trial metrics, computed once after each trial from whole arrays (never per step)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fel_mj.arm.types import TrialMetrics
+
+__all__ = ["trial_metrics", "pen_error"]
+
+
+def pen_error(pen: np.ndarray, pen_ref: np.ndarray) -> np.ndarray:
+    """Cartesian distance between the pen and the intended path at each step.
+
+    Parameters
+    ----------
+    pen, pen_ref : (N, 2) ndarray [m]
+
+    Returns
+    -------
+    (N,) ndarray [m]
+    """
+    d = np.asarray(pen, float) - np.asarray(pen_ref, float)
+    return np.hypot(d[:, 0], d[:, 1])
+
+
+def trial_metrics(*, pen: np.ndarray, pen_ref: np.ndarray, q: np.ndarray, q_ref: np.ndarray,
+                  tau_ff: np.ndarray, tau_fb: np.ndarray, tau: np.ndarray,
+                  param_norm: float) -> TrialMetrics:
+    """What one trial achieved (see :class:`~fel_mj.arm.types.TrialMetrics`).
+
+    Parameters
+    ----------
+    pen, pen_ref : (N, 2) ndarray [m]
+        Pen position and the intended (not prefiltered) pen path.
+    q, q_ref : (N, 2) ndarray [rad]
+        True joint angles and the intended joint path.
+    tau_ff, tau_fb, tau : (N, 2) ndarray [N m]
+        Feedforward, feedback, and applied (clipped) torque.
+    param_norm : float
+        Norm of the learned parameters at the end of the trial.
+
+    Returns
+    -------
+    TrialMetrics
+        RMS and max pen error [mm]; RMS joint error over time and joints [rad];
+        feedback share ||u_fb|| / (||u_ff|| + ||u_fb||) with 2-norms over the
+        trial (1 for feedback alone); parameter norm; torque peak [N m].
+    """
+    dist = pen_error(pen, pen_ref)
+    ej = np.asarray(q_ref, float) - np.asarray(q, float)
+    nff = float(np.linalg.norm(tau_ff))
+    nfb = float(np.linalg.norm(tau_fb))
+    share = nfb / (nff + nfb) if (nff + nfb) > 0 else 0.0
+    return TrialMetrics(
+        pen_error_rms_mm=float(np.sqrt(np.mean(dist ** 2)) * 1e3),
+        pen_error_max_mm=float(dist.max() * 1e3),
+        joint_error_rms_rad=float(np.sqrt(np.mean(ej ** 2))),
+        feedback_share=share,
+        param_norm=float(param_norm),
+        torque_peak=float(np.abs(tau).max()),
+    )
