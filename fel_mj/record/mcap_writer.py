@@ -97,6 +97,111 @@ def _params_npz(params: Any) -> bytes:
     return buf.getvalue()
 
 
+def _batch_writer_class():
+    """An ``mcap.writer.Writer`` that also writes many fixed-size messages in one numpy pass.
+
+    The library's ``add_message`` costs about 3.7 us a message (NOTES.md); a
+    segment at 200 Hz has thousands. :meth:`add_rows` builds the Message
+    records of several channels (interleaved by time) as one structured numpy
+    array, appends them to the chunk under construction and extends the chunk's
+    message indexes, with the same bytes as ``add_message`` would write
+    (``tests/test_record_mcap.py`` compares the two). It reaches into the
+    writer's private chunk state; if a future ``mcap`` renames it, it falls back to
+    ``add_message`` per message.
+    """
+    from mcap.records import MessageIndex
+    from mcap.writer import Writer
+
+    class _FastMessageIndex(MessageIndex):
+        def write(self, stream):  # same bytes as MessageIndex.write, in one pass
+            from mcap.opcode import Opcode
+
+            body = np.asarray(self.records, dtype="<u8").tobytes()
+            stream.start_record(Opcode.MESSAGE_INDEX)
+            stream.write2(self.channel_id)
+            stream.write4(len(body))
+            stream.write(body)
+            stream.finish_record()
+
+    class BatchWriter(Writer):
+        def _private(self):
+            try:
+                return (self._Writer__chunk_builder, self._Writer__statistics, self._Writer__chunk_size)
+            except AttributeError:
+                return None
+
+        def add_rows(self, channel_ids, log_times, payloads, sequence=None) -> None:
+            """Write ``M`` messages on each channel: row ``r`` of every payload at ``log_times[r]``.
+
+            Parameters
+            ----------
+            channel_ids : sequence of int
+            log_times : (M,) int64 ndarray [ns] (also the publish times)
+            payloads : sequence of (M, L_c) uint8 ndarray, one per channel
+            sequence : (M,) ndarray, optional
+            """
+            m = int(len(log_times))
+            if m == 0:
+                return
+            lt = np.asarray(log_times, dtype=np.int64)
+            seq = np.arange(m, dtype=np.uint32) if sequence is None else np.asarray(sequence, dtype=np.uint32)
+            priv = self._private()
+            if priv is None:
+                for r in range(m):
+                    for c, pl in zip(channel_ids, payloads):
+                        self.add_message(c, int(lt[r]), pl[r].tobytes(), int(lt[r]), int(seq[r]))
+                return
+            cb, stats, chunk_size = priv
+            fields = []
+            for k, pl in enumerate(payloads):
+                fields += [(f"op{k}", "u1"), (f"len{k}", "<u8"), (f"ch{k}", "<u2"), (f"seq{k}", "<u4"),
+                           (f"lt{k}", "<u8"), (f"pt{k}", "<u8"), (f"data{k}", "u1", (pl.shape[1],))]
+            rec = np.empty(m, dtype=np.dtype(fields))
+            rec_sizes = []
+            for k, (c, pl) in enumerate(zip(channel_ids, payloads)):
+                rec[f"op{k}"] = 0x05
+                rec[f"len{k}"] = 2 + 4 + 8 + 8 + pl.shape[1]
+                rec[f"ch{k}"] = c
+                rec[f"seq{k}"] = seq
+                rec[f"lt{k}"] = lt
+                rec[f"pt{k}"] = lt
+                rec[f"data{k}"] = pl
+                rec_sizes.append(9 + 2 + 4 + 8 + 8 + pl.shape[1])
+            row_bytes = rec.dtype.itemsize
+            within = np.concatenate([[0], np.cumsum(rec_sizes)[:-1]]).astype(np.int64)
+            r0 = 0
+            while r0 < m:
+                room = max(1, (chunk_size - cb.count) // row_bytes + 1)
+                r1 = min(m, r0 + room)
+                start = cb.count
+                if cb.num_messages == 0:
+                    cb.message_start_time = int(lt[r0])
+                else:
+                    cb.message_start_time = min(cb.message_start_time, int(lt[r0:r1].min()))
+                cb.message_end_time = max(cb.message_end_time, int(lt[r0:r1].max()))
+                base = start + row_bytes * np.arange(r1 - r0, dtype=np.int64)
+                lts = lt[r0:r1].tolist()
+                for k, c in enumerate(channel_ids):
+                    idx = cb.message_indices.get(c)
+                    if idx is None:
+                        idx = cb.message_indices[c] = _FastMessageIndex(channel_id=c, records=[])
+                    idx.records.extend(zip(lts, (base + within[k]).tolist()))
+                    stats.channel_message_counts[c] += r1 - r0
+                cb.record_writer.write(rec[r0:r1].tobytes())
+                cb.num_messages += (r1 - r0) * len(channel_ids)
+                if stats.message_count == 0:
+                    stats.message_start_time = int(lt[r0])
+                else:
+                    stats.message_start_time = min(stats.message_start_time, int(lt[r0:r1].min()))
+                stats.message_end_time = max(stats.message_end_time, int(lt[r0:r1].max()))
+                stats.message_count += (r1 - r0) * len(channel_ids)
+                if cb.count > chunk_size:
+                    self._Writer__finalize_chunk()
+                r0 = r1
+
+    return BatchWriter
+
+
 class McapRunWriter:
     """Writes every run to one MCAP file (a :class:`~fel_mj.arm.types.RunListener`).
 
@@ -133,7 +238,7 @@ class McapRunWriter:
     def on_run_start(self, info: RunInfo) -> None:
         from foxglove_schemas_protobuf.Log_pb2 import Log
         from foxglove_schemas_protobuf.PointCloud_pb2 import PointCloud
-        from mcap.writer import CompressionType, Writer
+        from mcap.writer import CompressionType
 
         try:
             self._file = open(self.path, "xb")  # never overwrite a log
@@ -154,7 +259,7 @@ class McapRunWriter:
         zero = np.zeros((1, len(self.joint_names)))
         self.pen_z = float(chain.world_positions(zero, self.joint_names).get("pen", np.zeros((1, 3)))[0, 2])
 
-        w = Writer(self._file, chunk_size=self.chunk_size, compression=CompressionType.ZSTD)
+        w = _batch_writer_class()(self._file, chunk_size=self.chunk_size, compression=CompressionType.ZSTD)
         self._w = w
         w.start(profile="", library=f"fel_mj {info.version}")
         ros = {name: w.register_schema(name, "ros2msg", text.encode())
@@ -219,13 +324,13 @@ class McapRunWriter:
             v[f"position_{i}"] = seg.q[idx, i]
             v[f"velocity_{i}"] = seg.qd[idx, i]
             v[f"effort_{i}"] = seg.tau[idx, i]
-        js = self._js.encode(m, v).tobytes()
+        js = self._js.encode(m, v)
 
         v = {"sec": sec, "nanosec": nsec}
         for k, (_j, xyz, quat) in enumerate(self.chain.transforms(seg.q[idx], self.joint_names)):
             v[f"tx_{k}"], v[f"ty_{k}"], v[f"tz_{k}"] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
             v[f"qw_{k}"], v[f"qx_{k}"], v[f"qy_{k}"], v[f"qz_{k}"] = quat[:, 0], quat[:, 1], quat[:, 2], quat[:, 3]
-        tf = self._tf.encode(m, v).tobytes()
+        tf = self._tf.encode(m, v)
 
         v = {"t": seg.t[idx], "trial": seg.index, "phase": schemas.PHASE_CODES[seg.phase],
              "param_norm": seg.param_norm[idx]}
@@ -233,16 +338,11 @@ class McapRunWriter:
             v[f"e_{i}"] = seg.e[idx, i]
             v[f"u_ff_{i}"] = seg.tau_ff[idx, i]
             v[f"u_fb_{i}"] = seg.tau_fb[idx, i]
-        cs = self._cs.encode(m, v).tobytes()
+        cs = self._cs.encode(m, v)
 
+        w.add_rows([self.ch["/joint_states"], self.ch["/tf"], self.ch["/fel/internals"]], ti, [js, tf, cs],
+                   sequence=idx)
         add = w.add_message
-        cj, ct, cc = self.ch["/joint_states"], self.ch["/tf"], self.ch["/fel/internals"]
-        Lj, Lt, Lc = self._js.size, self._tf.size, self._cs.size
-        for r, tn in enumerate(ti.tolist()):
-            add(cj, tn, js[r * Lj:(r + 1) * Lj], tn, r)
-            add(ct, tn, tf[r * Lt:(r + 1) * Lt], tn, r)
-            add(cc, tn, cs[r * Lc:(r + 1) * Lc], tn, r)
-
         t_end = int(t_ns[-1])
         metrics = seg.metrics.as_dict() if seg.metrics is not None else None
         arrays = {name: getattr(seg, name) for name in schemas.SEGMENT_ARRAYS}

@@ -1,0 +1,176 @@
+"""Recover a truncated MCAP log (a run killed with SIGKILL, a full disk, a power cut).
+
+:func:`recover` reads the file front to back with the streaming reader (which
+needs no footer or index), keeps every schema, channel, metadata record,
+attachment and every message of every *complete* chunk (checked against its
+CRC), stops at the first incomplete record, and writes a new, indexed,
+summarized file next to the damaged one. The writer flushes a chunk at the end
+of every segment, so what is lost is at most the segment under way.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+
+from fel_mj.errors import LogFormatError
+
+__all__ = ["RecoveryReport", "recover", "recovered_path"]
+
+
+@dataclass(frozen=True)
+class RecoveryReport:
+    """What :func:`recover` did.
+
+    Attributes
+    ----------
+    source, output : str
+    chunks : int
+        Complete chunks recovered.
+    messages : int
+        Messages recovered.
+    metadata, attachments : int
+        Metadata records and attachments recovered.
+    truncated : bool
+        True when the source ended inside a record (it had no valid footer).
+    reason : str
+        Why reading stopped ("end of file", or the error met).
+    """
+
+    source: str
+    output: str
+    chunks: int
+    messages: int
+    metadata: int
+    attachments: int
+    truncated: bool
+    reason: str
+
+    def summary_line(self) -> str:
+        state = "truncated" if self.truncated else "complete"
+        return (f"recovered {self.messages} messages in {self.chunks} chunks, {self.metadata} metadata records, "
+                f"{self.attachments} attachments from {self.source} ({state}: {self.reason}) -> {self.output}")
+
+
+def recovered_path(path: str) -> str:
+    """``BROKEN.recovered.mcap`` (or ``.recovered-2.mcap``, ... if taken): never an existing file."""
+    stem = path[:-5] if path.endswith(".mcap") else path
+    out = f"{stem}.recovered.mcap"
+    k = 2
+    while os.path.exists(out):
+        out = f"{stem}.recovered-{k}.mcap"
+        k += 1
+    return out
+
+
+def recover(path: str | os.PathLike[str], output: str | os.PathLike[str] | None = None) -> RecoveryReport:
+    """Write every complete chunk of a (possibly truncated) MCAP file to a new file.
+
+    Parameters
+    ----------
+    path : path
+        The damaged file.
+    output : path, optional
+        Where to write (must not exist); default :func:`recovered_path`.
+
+    Returns
+    -------
+    RecoveryReport
+
+    Raises
+    ------
+    LogFormatError
+        Missing file, not an MCAP file, an existing output, or nothing to recover.
+    """
+    from mcap.records import Attachment, Channel, Chunk, Footer, Message, Metadata, Schema
+    from mcap.stream_reader import StreamReader, breakup_chunk
+    from mcap.writer import CompressionType, Writer
+
+    from fel_mj.record.mcap_reader import MCAP_MAGIC
+    from fel_mj.record.mcap_writer import CHUNK_SIZE
+
+    src = os.fspath(path)
+    if not os.path.isfile(src):
+        raise LogFormatError(f"{src}: no such file; expected an .mcap log to recover")
+    with open(src, "rb") as f:
+        if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+            raise LogFormatError(f"{src} is not an MCAP file (no MCAP magic bytes); nothing to recover")
+    out = os.fspath(output) if output is not None else recovered_path(src)
+    if os.path.exists(out):
+        raise LogFormatError(f"{out} already exists; recovery never overwrites a file")
+
+    schemas: dict[int, Schema] = {}
+    channels: dict[int, Channel] = {}
+    messages: list[Message] = []
+    metadata: list[Metadata] = []
+    attachments: list[Attachment] = []
+    header_library = "fel_mj recover"
+    profile = ""
+    n_chunks = 0
+    truncated = True
+    reason = "end of file"
+    with open(src, "rb") as f:
+        reader = StreamReader(f, emit_chunks=True, record_size_limit=2 ** 31)
+        try:
+            for rec in reader.records:
+                if isinstance(rec, Chunk):
+                    inner = breakup_chunk(rec, validate_crc=True)  # raises on a damaged chunk
+                    n_chunks += 1
+                    for r in inner:
+                        if isinstance(r, Schema):
+                            schemas[r.id] = r
+                        elif isinstance(r, Channel):
+                            channels[r.id] = r
+                        elif isinstance(r, Message):
+                            messages.append(r)
+                elif isinstance(rec, Schema):
+                    schemas[rec.id] = rec
+                elif isinstance(rec, Channel):
+                    channels[rec.id] = rec
+                elif isinstance(rec, Message):
+                    messages.append(rec)
+                elif isinstance(rec, Metadata):
+                    metadata.append(rec)
+                elif isinstance(rec, Attachment):
+                    attachments.append(rec)
+                elif isinstance(rec, Footer):
+                    truncated = False
+                elif type(rec).__name__ == "Header":
+                    profile = rec.profile
+                    header_library = f"{rec.library} (recovered by fel_mj)"
+        except Exception as exc:  # the first incomplete or damaged record ends the data
+            reason = f"stopped at a damaged or incomplete record: {type(exc).__name__}"
+    if not channels and not metadata and not attachments:
+        raise LogFormatError(f"{src} holds no complete schema, channel, chunk or metadata record; nothing to recover")
+
+    tmp = out + ".part"
+    try:
+        with open(tmp, "xb") as f:
+            w = Writer(f, chunk_size=CHUNK_SIZE, compression=CompressionType.ZSTD)
+            w.start(profile=profile, library=header_library)
+            schema_ids = {0: 0}
+            for sid, s in sorted(schemas.items()):
+                schema_ids[sid] = w.register_schema(s.name, s.encoding, s.data)
+            channel_ids = {}
+            for cid, c in sorted(channels.items()):
+                if c.schema_id not in schema_ids:
+                    continue
+                channel_ids[cid] = w.register_channel(c.topic, c.message_encoding, schema_ids[c.schema_id],
+                                                      dict(c.metadata))
+            for md in metadata:
+                w.add_metadata(md.name, dict(md.metadata))
+            for a in attachments:
+                w.add_attachment(a.create_time, a.log_time, a.name, a.media_type, a.data)
+            kept = 0
+            for m in sorted(messages, key=lambda m: m.log_time):
+                if m.channel_id in channel_ids:
+                    w.add_message(channel_ids[m.channel_id], m.log_time, m.data, m.publish_time, m.sequence)
+                    kept += 1
+            w.finish()
+        os.replace(tmp, out)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise
+    return RecoveryReport(source=src, output=out, chunks=n_chunks, messages=kept, metadata=len(metadata),
+                          attachments=len(attachments), truncated=truncated, reason=reason)

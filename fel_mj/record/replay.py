@@ -1,0 +1,134 @@
+"""Replay a run's MCAP log in Rerun, with the prepared blueprint.
+
+:func:`replay` reads the log with :func:`~fel_mj.record.mcap_reader.read_run`
+and logs it with :class:`~fel_mj.record.rerun_views.ArmRerunLogger` (the same
+code the live view uses) to a file (``save``), a running viewer (``connect``),
+or a spawned viewer (``spawn``, only with a display).
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import numpy as np
+
+from fel_mj.errors import ConfigError
+from fel_mj.record.mcap_reader import RunLog, read_run
+from fel_mj.record.rerun_views import ArmRerunLogger, arm_blueprint
+from fel_mj.record.urdf import chain_from_mjcf
+
+__all__ = ["replay", "log_run", "has_display"]
+
+
+def has_display() -> bool:
+    """True when a GUI can open (an X11 or Wayland display is set)."""
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+def _chain_of(log: RunLog):
+    xml = log.model_xml
+    if xml is None:
+        raise ConfigError(f"{log.path} has no MJCF attachment; cannot draw the arm")
+    return chain_from_mjcf(xml.decode())
+
+
+def _center(log: RunLog) -> tuple[float, float] | None:
+    trials = log.trials
+    if not trials:
+        return None
+    ref = trials[0].arrays["pen_ref"]
+    lo, hi = ref.min(axis=0), ref.max(axis=0)
+    return (float(0.5 * (lo[0] + hi[0])), float(0.5 * (lo[1] + hi[1])))
+
+
+def log_run(rec: Any, log: RunLog, view_rate_hz: float | None = None) -> ArmRerunLogger:
+    """Log everything of ``log`` into the recording ``rec`` (columns, one call per entity per segment)."""
+    meta = log.meta
+    rate = meta.get("view_rate_hz", 200.0) if view_rate_hz is None else view_rate_hz
+    lg = ArmRerunLogger(rec, _chain_of(log), meta["joint_names"], meta["dt"], view_rate_hz=rate,
+                        pen_z=meta.get("pen_z", 0.0))
+    lg.log_static()
+    for seg in log.segments:
+        lg.log_segment(seg.index, seg.phase, seg.arrays, seg.metrics)
+    ev = log.events
+    lg.log_events([e.t for e in ev], [e.level for e in ev], [e.message for e in ev])
+    params = log.params
+    if params:
+        lg.log_params(params)
+    return lg
+
+
+def replay(path: str | os.PathLike[str], *, save: str | None = None, connect: str | None = None,
+           spawn: bool | None = None, view_rate_hz: float | None = None) -> str:
+    """Build a Rerun recording of a run's log and send it where asked.
+
+    Parameters
+    ----------
+    path : path
+        The run's ``.mcap`` log.
+    save : str, optional
+        Write an ``.rrd`` file here (never overwriting; works headless).
+    connect : str, optional
+        gRPC URL of a running viewer (``rerun+http://127.0.0.1:9876/proxy``; "" for the default).
+    spawn : bool, optional
+        Spawn a viewer. Default: when neither ``save`` nor ``connect`` is given and a
+        display exists. Never spawns without a display.
+    view_rate_hz : float, optional
+        Rate of the plots [Hz] (default: the log's view rate).
+
+    Returns
+    -------
+    str
+        What was done, one line (for the script to print).
+
+    Raises
+    ------
+    LogFormatError
+        The log cannot be read (see :func:`~fel_mj.record.mcap_reader.read_run`).
+    ConfigError
+        ``save`` exists already, or ``spawn`` without a display.
+    """
+    import rerun as rr
+
+    log = read_run(path)
+    if save is not None and os.path.exists(save):
+        raise ConfigError(f"{save} already exists; choose another --save path (nothing is overwritten)")
+    if spawn is None:
+        spawn = save is None and connect is None and has_display()
+    if spawn and not has_display():
+        raise ConfigError("no display to spawn a viewer on; use --save out.rrd (then `rerun out.rrd`) "
+                          "or --connect to a running viewer")
+    if save is None and connect is None and not spawn:
+        raise ConfigError(f"no display: nothing to show {log.path} on; use --save out.rrd and open it with "
+                          f"`rerun out.rrd`, or open the log directly with `rerun {log.path}`")
+
+    app = f"fel_mj-{log.meta.get('task', 'run')}"
+    rec = rr.RecordingStream(app)
+    bp = arm_blueprint(log.meta["joint_names"], log.meta.get("link_lengths", [0.25, 0.22]), _center(log))
+    sinks = []
+    tmp = None
+    if save is not None:
+        tmp = f"{save}.part"
+        sinks.append(rr.FileSink(tmp))
+    if spawn:
+        rec.spawn(connect=False, default_blueprint=bp)
+        sinks.append(rr.GrpcSink())
+    if connect is not None:
+        sinks.append(rr.GrpcSink(connect or None) if connect else rr.GrpcSink())
+    rec.set_sinks(*sinks, default_blueprint=bp)
+    try:
+        log_run(rec, log, view_rate_hz)
+        rec.flush()
+    finally:
+        rec.disconnect()
+    done = []
+    if save is not None:
+        os.replace(tmp, save)
+        done.append(f"saved {save} (open it with: rerun {save})")
+    if connect is not None:
+        done.append(f"streamed to {connect or 'the default viewer'}")
+    if spawn:
+        done.append("sent to a spawned viewer")
+    n_trials = len(log.trials)
+    return f"{log.path}: {n_trials} trials, {len(log.segments)} segments; " + "; ".join(done)

@@ -1,0 +1,142 @@
+"""Stream a run to Rerun while it runs: a :class:`~fel_mj.arm.types.RunListener`.
+
+Each segment goes out in columns (one ``send_columns`` per entity per segment),
+with the same views as the replay (:mod:`fel_mj.record.rerun_views`), so the
+control loop stays fast. Sinks: a file (``save``), a running viewer
+(``connect``), a gRPC server with a web viewer (``serve``), standard output
+(``stdout``) or a spawned viewer (``spawn``, only with a display).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+
+from fel_mj.arm.types import RunInfo, RunSummary, TrialData
+from fel_mj.errors import ConfigError
+from fel_mj.record.rerun_views import ArmRerunLogger, arm_blueprint
+from fel_mj.record.urdf import chain_from_mjcf
+
+__all__ = ["RerunLive"]
+
+
+def _has_display() -> bool:
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
+
+
+class RerunLive:
+    """Streams every segment of a run to Rerun.
+
+    Parameters
+    ----------
+    save : str, optional
+        Write the live recording to this ``.rrd`` file (must not exist).
+    connect : str, optional
+        URL of a running viewer ("" = the default ``rerun+http://127.0.0.1:9876/proxy``).
+    serve : bool
+        Host a gRPC server and a web viewer (kept up after the run until Ctrl-C).
+    stdout : bool
+        Write the stream to standard output (pipe it into ``rerun -``).
+    spawn : bool
+        Spawn a viewer (raises ConfigError without a display).
+    view_rate_hz : float
+        Rate of the plots [Hz] (0 = every step).
+    """
+
+    def __init__(self, *, save: str | None = None, connect: str | None = None, serve: bool = False,
+                 stdout: bool = False, spawn: bool = False, view_rate_hz: float = 200.0) -> None:
+        if spawn and not _has_display():
+            raise ConfigError("--spawn needs a display and there is none; use --save out.rrd "
+                              "or --connect to a viewer running elsewhere")
+        if save is not None and os.path.exists(save):
+            raise ConfigError(f"{save} already exists; choose another --save path (nothing is overwritten)")
+        if not (save is not None or connect is not None or serve or stdout or spawn):
+            raise ConfigError("RerunLive needs a sink: save, connect, serve, stdout or spawn")
+        self.save, self.connect, self.serve, self.stdout, self.spawn = save, connect, serve, stdout, spawn
+        self.view_rate_hz = float(view_rate_hz)
+        self.rec = None
+        self.logger: ArmRerunLogger | None = None
+        self._last_t = 0.0
+
+    @classmethod
+    def from_args(cls, args: argparse.Namespace, view_rate_hz: float = 200.0) -> "RerunLive":
+        """From the options of :func:`fel_mj.record.cli.add_arguments`."""
+        connect = None
+        if getattr(args, "connect", False) or getattr(args, "url", None):
+            connect = getattr(args, "url", None) or ""
+        return cls(save=getattr(args, "save", None), connect=connect, serve=bool(getattr(args, "serve", False)),
+                   stdout=bool(getattr(args, "stdout", False)), spawn=bool(getattr(args, "spawn", False)),
+                   view_rate_hz=view_rate_hz)
+
+    # -- RunListener -------------------------------------------------------------------------
+    def on_run_start(self, info: RunInfo) -> None:
+        import rerun as rr
+
+        rec = rr.RecordingStream(f"fel_mj-{info.task}")
+        bp = arm_blueprint(info.joint_names, info.link_lengths)
+        sinks = []
+        if self.save is not None:
+            sinks.append(rr.FileSink(self.save))
+        if self.connect is not None:
+            sinks.append(rr.GrpcSink(self.connect) if self.connect else rr.GrpcSink())
+        if self.spawn:
+            rec.spawn(connect=False, default_blueprint=bp)
+            sinks.append(rr.GrpcSink())
+        if sinks:
+            rec.set_sinks(*sinks, default_blueprint=bp)
+        elif self.serve:
+            url = rec.serve_grpc(default_blueprint=bp)
+            rr.serve_web_viewer(open_browser=False, connect_to=url)
+            print(f"fel_mj: Rerun stream served at {url}", file=sys.stderr)
+        elif self.stdout:
+            rec.stdout(default_blueprint=bp)
+        self.rec = rec
+        chain = chain_from_mjcf(info.model_xml_path)
+        zero = [[0.0] * len(info.joint_names)]
+        pen_z = float(chain.world_positions(zero, info.joint_names).get("pen", [[0, 0, 0]])[0][2])
+        self.logger = ArmRerunLogger(rec, chain, info.joint_names, info.dt, self.view_rate_hz, pen_z)
+        self.logger.log_static()
+        self.logger.log_events([0.0], ["info"], [f"run started: task {info.task}, controller {info.controller}, "
+                                                 f"seed {info.seed}"])
+
+    def on_segment(self, segment: TrialData) -> None:
+        if self.logger is None:
+            return
+        arrays = {k: getattr(segment, k) for k in ("t", "q", "tau_ff", "tau_fb", "pen", "pen_ref", "e",
+                                                   "param_norm")}
+        metrics = segment.metrics.as_dict() if segment.metrics is not None else None
+        self.logger.log_segment(segment.index, segment.phase, arrays, metrics)
+        if metrics is not None:
+            self.logger.log_events([float(segment.t[-1])], ["info"],
+                                   [f"trial {segment.index} done: pen error rms {metrics['pen_error_rms_mm']:.3f} mm, "
+                                    f"feedback share {metrics['feedback_share']:.3f}"])
+        if segment.params:
+            self.logger.log_params(segment.params)
+        self._last_t = float(segment.t[-1])
+
+    def on_event(self, t: float, level: str, message: str) -> None:
+        if self.logger is not None:
+            self.logger.log_events([float(t)], [level], [message])
+
+    def on_run_end(self, summary: RunSummary | None, error: BaseException | None) -> None:
+        if self.rec is None:
+            return
+        try:
+            if error is not None:
+                self.logger.log_events([self._last_t], ["error"], [f"run failed: {type(error).__name__}: {error}"])
+            if summary is not None and summary.params:
+                self.logger.log_params(summary.params)
+            self.rec.flush()
+            if self.serve and error is None:
+                print("fel_mj: serving the recording until Ctrl-C", file=sys.stderr)
+                try:
+                    while True:
+                        time.sleep(1.0)
+                except KeyboardInterrupt:
+                    pass
+            self.rec.disconnect()
+        except Exception as exc:  # a listener must not raise out of on_run_end
+            print(f"fel_mj: the live Rerun stream did not finish cleanly: {type(exc).__name__}: {exc}",
+                  file=sys.stderr)

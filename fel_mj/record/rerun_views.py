@@ -1,0 +1,236 @@
+"""What the Rerun views show, shared by the live stream and the replay.
+
+One :class:`ArmRerunLogger` logs a run into a :class:`rerun.RecordingStream`
+in columns (``send_columns``: one call per entity per segment, never one per
+control step), and :func:`arm_blueprint` lays the views out:
+
+* ``/arm`` — a top view of the arm (a 3-D view looking down -z with x right
+  and y up, so a planar arm is not mirrored): the links as a line strip, the
+  joints and the pen as points, the reference path of the current trial
+  (``/arm/reference``) and the written trace of every trial
+  (``/arm/trials/NNN/trace``, appearing when the trial ends);
+* ``/plots/pen_error_mm`` — the Cartesian pen error [mm];
+* ``/plots/u_ff/<joint>``, ``/plots/u_fb/<joint>`` — feedforward and feedback torques [N m];
+* ``/plots/e/<joint>`` — the error the controller fed back [rad];
+* ``/plots/param_norm`` — the norm of the learned parameters at every logged step;
+* ``/trials/feedback_share``, ``/trials/pen_error_rms_mm`` — one point per trial (at its end);
+* ``/params/<name>`` — the final learned parameters (bar charts);
+* ``/events`` — the text log.
+
+Timelines: ``sim_time`` (duration [s], simulation time) and ``trial`` (sequence).
+"""
+
+from __future__ import annotations
+
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from fel_mj.record.urdf import KinematicChain
+
+__all__ = ["ArmRerunLogger", "arm_blueprint", "TIMELINE", "ARM_VIEW_RATE_HZ"]
+
+TIMELINE = "sim_time"
+#: Rate [Hz] of the 3-D arm pose in the views (a smooth animation; the plots use the view rate).
+ARM_VIEW_RATE_HZ = 50.0
+
+_TRIAL_COLORS = np.array([[31, 119, 180], [255, 127, 14], [44, 160, 44], [214, 39, 40], [148, 103, 189],
+                          [140, 86, 75], [227, 119, 194], [127, 127, 127], [188, 189, 34], [23, 190, 207]],
+                         dtype=np.uint8)
+_JOINT_COLORS = [(31, 119, 180), (214, 39, 40), (44, 160, 44), (148, 103, 189)]
+
+
+def _stride(dt: float, rate: float) -> int:
+    return 1 if rate <= 0 else max(1, int(round(1.0 / (rate * dt))))
+
+
+def _idx(n: int, stride: int) -> np.ndarray:
+    idx = np.arange(0, n, stride)
+    if idx[-1] != n - 1:
+        idx = np.append(idx, n - 1)
+    return idx
+
+
+def arm_blueprint(joint_names: Sequence[str], link_lengths: Sequence[float],
+                  center_xy: Sequence[float] | None = None):
+    """The Rerun blueprint of a run (top view, time series, per-trial plots, parameters, events).
+
+    Parameters
+    ----------
+    joint_names : sequence of str
+    link_lengths : (2,) sequence of float [m]
+        Sets the camera height so the whole reach is in view.
+    center_xy : (2,) sequence of float [m], optional
+        Point the top view looks at (default: the middle of the reach along +y).
+    """
+    import rerun.blueprint as rrb
+
+    reach = float(sum(link_lengths)) or 0.5
+    cx, cy = (0.0, 0.45 * reach) if center_xy is None else (float(center_xy[0]), float(center_xy[1]))
+    eye = rrb.EyeControls3D(position=(cx, cy, 1.7 * reach), look_target=(cx, cy, 0.0), eye_up=(0.0, 1.0, 0.0))
+    top = rrb.Spatial3DView(name="Arm, top view (x right, y up)", origin="/arm", eye_controls=eye,
+                            background=(250, 250, 250))
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(top, rrb.TextLogView(name="Events", origin="/events"), row_shares=[4, 1]),
+            rrb.Vertical(
+                rrb.TimeSeriesView(name="Pen error [mm]", origin="/plots/pen_error_mm"),
+                rrb.TimeSeriesView(name="Feedforward u_ff [N m]", origin="/plots/u_ff"),
+                rrb.TimeSeriesView(name="Feedback u_fb [N m]", origin="/plots/u_fb"),
+                rrb.Horizontal(
+                    rrb.TimeSeriesView(name="Feedback share per trial", origin="/trials/feedback_share"),
+                    rrb.TimeSeriesView(name="Parameter norm", origin="/plots/param_norm"),
+                    rrb.BarChartView(name="Final parameters", origin="/params"),
+                ),
+                row_shares=[1, 1, 1, 1],
+            ),
+            column_shares=[5, 6],
+        ),
+        rrb.TimePanel(state="collapsed", timeline=TIMELINE, play_state="following"),
+        collapse_panels=True,
+    )
+
+
+class ArmRerunLogger:
+    """Logs a run into a Rerun recording, a segment at a time, in columns.
+
+    Parameters
+    ----------
+    rec : rerun.RecordingStream
+    chain : KinematicChain
+        The arm's frames (from the MJCF), for the link positions.
+    joint_names : sequence of str
+        Joint order of the arrays.
+    dt : float
+        Control period [s].
+    view_rate_hz : float
+        Rate of the time-series plots [Hz] (0 = every step).
+    pen_z : float
+        Height of the pen paths in the 3-D view [m].
+    """
+
+    def __init__(self, rec: Any, chain: KinematicChain, joint_names: Sequence[str], dt: float,
+                 view_rate_hz: float = 200.0, pen_z: float = 0.0) -> None:
+        self.rec = rec
+        self.chain = chain
+        self.joint_names = tuple(joint_names)
+        self.dt = float(dt)
+        self.plot_stride = _stride(dt, view_rate_hz)
+        self.arm_stride = _stride(dt, ARM_VIEW_RATE_HZ)
+        self.pen_z = float(pen_z)
+        self._last_ref: np.ndarray | None = None
+        # the links drawn: the moving-joint frames and the pen, in chain order
+        self._arm_frames = [chain.root] + [j.child for j in chain.joints]
+
+    # -- helpers -----------------------------------------------------------------------------
+    def _time(self, t: np.ndarray):
+        import rerun as rr
+
+        return [rr.TimeColumn(TIMELINE, duration=np.asarray(t, dtype=float))]
+
+    def _send(self, path: str, t: np.ndarray, columns) -> None:
+        self.rec.send_columns(path, indexes=self._time(t), columns=columns)
+
+    def _xyz(self, xy: np.ndarray) -> np.ndarray:
+        return np.column_stack([xy[:, 0], xy[:, 1], np.full(xy.shape[0], self.pen_z)])
+
+    # -- what is logged ----------------------------------------------------------------------
+    def log_static(self) -> None:
+        """Styles of the plots, the view axes, and the reachable annulus of the pen."""
+        import rerun as rr
+
+        rec = self.rec
+        rec.log("/arm", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
+        rec.log("/arm/links", rr.LineStrips3D.from_fields(colors=[(120, 135, 160)], radii=[0.008]), static=True)
+        rec.log("/arm/joints", rr.Points3D.from_fields(colors=[(40, 44, 52)], radii=[0.013]), static=True)
+        rec.log("/arm/pen", rr.Points3D.from_fields(colors=[(220, 60, 30)], radii=[0.007]), static=True)
+        rec.log("/plots/pen_error_mm", rr.SeriesLines(colors=[(200, 30, 30)], names=["|pen - reference| [mm]"],
+                                                      widths=[1.5]), static=True)
+        for k, name in enumerate(self.joint_names):
+            c = _JOINT_COLORS[k % len(_JOINT_COLORS)]
+            for sig in ("u_ff", "u_fb", "e"):
+                rec.log(f"/plots/{sig}/{name}", rr.SeriesLines(colors=[c], names=[f"{sig} {name}"]), static=True)
+        rec.log("/plots/param_norm", rr.SeriesLines(colors=[(90, 90, 90)], names=["||theta||"]), static=True)
+        rec.log("/trials/feedback_share", rr.SeriesPoints(colors=[(31, 119, 180)], names=["feedback share"],
+                                                          marker_sizes=[4.0]), static=True)
+        rec.log("/trials/pen_error_rms_mm", rr.SeriesPoints(colors=[(200, 30, 30)], names=["pen error rms [mm]"],
+                                                            marker_sizes=[4.0]), static=True)
+        # the pen's reachable annulus, from the kinematic chain at q2 = 0 and q2 = pi
+        n_j = len(self.joint_names)
+        q = np.zeros((2, n_j))
+        if n_j >= 2:
+            q[1, 1] = np.pi
+        pens = self.chain.world_positions(q, self.joint_names).get("pen")
+        if pens is not None:
+            radii = np.linalg.norm(pens[:, :2], axis=1)
+            ang = np.linspace(0, 2 * np.pi, 181)
+            rings = [np.column_stack([r * np.cos(ang), r * np.sin(ang), np.full(ang.size, self.pen_z)])
+                     for r in sorted(set(np.round(radii, 6))) if r > 1e-6]
+            rec.log("/arm/workspace", rr.LineStrips3D(rings, colors=[(200, 200, 200)], radii=[0.0008]), static=True)
+
+    def log_segment(self, index: int, phase: str, arrays: Mapping[str, np.ndarray],
+                    metrics: Mapping[str, float] | None) -> None:
+        """Log one segment (the fields of a TrialData or a SegmentLog's arrays).
+
+        ``arrays`` needs ``t q tau_ff tau_fb pen pen_ref e param_norm``.
+        """
+        import rerun as rr
+
+        t = np.asarray(arrays["t"], dtype=float)
+        n = t.size
+        if n == 0:
+            return
+        # arm pose (links, joints, pen) at the arm rate
+        ia = _idx(n, self.arm_stride)
+        pos = self.chain.world_positions(np.asarray(arrays["q"])[ia], self.joint_names)
+        pts = np.stack([pos[f] for f in self._arm_frames if f in pos], axis=1)  # (M, F, 3)
+        m, nf = pts.shape[0], pts.shape[1]
+        self._send("/arm/links", t[ia], rr.LineStrips3D.columns(strips=list(pts)))
+        self._send("/arm/joints", t[ia], rr.Points3D.columns(positions=pts.reshape(m * nf, 3)).partition([nf] * m))
+        self._send("/arm/pen", t[ia], rr.Points3D.columns(positions=self._xyz(np.asarray(arrays["pen"])[ia])))
+
+        # time series at the plot rate
+        ip = _idx(n, self.plot_stride)
+        tp = t[ip]
+        err_mm = 1e3 * np.linalg.norm(np.asarray(arrays["pen"])[ip] - np.asarray(arrays["pen_ref"])[ip], axis=1)
+        self._send("/plots/pen_error_mm", tp, rr.Scalars.columns(scalars=err_mm))
+        for k, name in enumerate(self.joint_names):
+            for sig, key in (("u_ff", "tau_ff"), ("u_fb", "tau_fb"), ("e", "e")):
+                self._send(f"/plots/{sig}/{name}", tp, rr.Scalars.columns(scalars=np.asarray(arrays[key])[ip, k]))
+        self._send("/plots/param_norm", tp, rr.Scalars.columns(scalars=np.asarray(arrays["param_norm"])[ip]))
+
+        if phase == "write":
+            ref = self._xyz(np.asarray(arrays["pen_ref"])[ip])
+            if self._last_ref is None or self._last_ref.shape != ref.shape or not np.allclose(self._last_ref, ref):
+                self._send("/arm/reference", t[:1],
+                           rr.LineStrips3D.columns(strips=[ref], colors=[(120, 120, 120)], radii=[0.0012]))
+                self._last_ref = ref
+            color = _TRIAL_COLORS[index % len(_TRIAL_COLORS)]
+            self._send(f"/arm/trials/{index:03d}/trace", t[-1:],
+                       rr.LineStrips3D.columns(strips=[self._xyz(np.asarray(arrays["pen"])[ip])],
+                                               colors=[color], radii=[0.0015], labels=[f"trial {index}"]))
+        if metrics:
+            idx = [rr.TimeColumn(TIMELINE, duration=t[-1:]), rr.TimeColumn("trial", sequence=[int(index)])]
+            for key in ("feedback_share", "pen_error_rms_mm"):
+                if key in metrics:
+                    self.rec.send_columns(f"/trials/{key}", indexes=idx,
+                                          columns=rr.Scalars.columns(scalars=[float(metrics[key])]))
+
+    def log_events(self, t: Sequence[float], levels: Sequence[str], messages: Sequence[str]) -> None:
+        """Text log entries (``/events``)."""
+        import rerun as rr
+
+        if len(t) == 0:
+            return
+        lv = {"info": "INFO", "warning": "WARN", "error": "ERROR", "debug": "DEBUG", "fatal": "CRITICAL"}
+        self._send("/events", np.asarray(t, dtype=float),
+                   rr.TextLog.columns(text=list(messages), level=[lv.get(x, "INFO") for x in levels]))
+
+    def log_params(self, params: Mapping[str, np.ndarray]) -> None:
+        """The final learned parameters (flattened), one static bar chart per array (``/params/<name>``)."""
+        import rerun as rr
+
+        for name, value in params.items():
+            a = np.asarray(value, dtype=float).reshape(-1)
+            if a.size:
+                self.rec.log(f"/params/{name}", rr.BarChart(a), static=True)
