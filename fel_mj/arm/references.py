@@ -39,7 +39,6 @@ import math
 from typing import Any
 
 import numpy as np
-from scipy.integrate import cumulative_trapezoid
 from scipy.interpolate import CubicSpline
 from scipy.ndimage import gaussian_filter1d, maximum_filter1d
 
@@ -249,10 +248,12 @@ def character_reference(
         kappa = maximum_filter1d(kappa, max(int(round(corner_radius / 2 / h)), 1), mode=mode)
         kappa = gaussian_filter1d(kappa, corner_radius / 4 / h, mode=mode, truncate=4.0)
     rho = np.sqrt(1.0 + corner_radius * kappa)
-    u = cumulative_trapezoid(rho, s, initial=0.0)
+    # u(s) as the antiderivative of a C2 spline of rho, and s(u) as a C2 spline of the inverse:
+    # smooth to O(h^4), so the path's jerk carries no resampling ripple.
+    u = CubicSpline(s, rho).antiderivative()(s)
     U = float(u[-1])
     uk = np.linspace(0.0, U, n_grid + 1)
-    pk = path(np.interp(uk, u, s))
+    pk = path(np.clip(CubicSpline(u, s)(uk), 0.0, L))
     if g.closed:
         pk[-1] = pk[0]
         spline = CubicSpline(uk, pk, bc_type="periodic")
