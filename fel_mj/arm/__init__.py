@@ -1,4 +1,38 @@
 """The MuJoCo two-link arm: model, kinematics, references, controllers, trial loop.
 
-This subpackage never imports mcap or rerun.
+This subpackage never imports mcap or rerun. The public API, re-exported here:
+
+- the arm (:mod:`~fel_mj.arm.model`, :mod:`~fel_mj.arm.kinematics`) and its tasks
+  (:mod:`~fel_mj.arm.references`);
+- the controllers (:mod:`~fel_mj.arm.controllers`): PD, MIMO-FEL, regressor FEL, oracle;
+- the trial loop (:mod:`~fel_mj.arm.loop`), metrics, parameter files;
+- the high-level runs (:mod:`~fel_mj.arm.api`): :func:`write_character`,
+  :func:`draw_ellipse`, :class:`RunConfig`.
 """
+
+from fel_mj.arm.api import (RunConfig, RunResult, ProgressBar, compare_controllers, draw_ellipse,
+                            format_table, run_task, write_character)
+from fel_mj.arm.controllers import (CONTROLLER_KINDS, DEFAULT_KD, DEFAULT_KP, Controller, MimoFelController,
+                                    OracleFeedforward, PDController, Prefilter, RegressorFelController,
+                                    make_controller, spr_margins, two_link_regressor)
+from fel_mj.arm.kinematics import forward, inverse, jacobian
+from fel_mj.arm.loop import SensorOptions, run_trials
+from fel_mj.arm.metrics import trial_metrics
+from fel_mj.arm.model import DEFAULT_MODEL, HEAVY_MODEL, ArmModel
+from fel_mj.arm.params import load_into, read_params, save_params
+from fel_mj.arm.references import (character_reference, ellipse_reference, supported_characters,
+                                   transfer_reference)
+from fel_mj.arm.types import Reference, RunInfo, RunListener, RunSummary, TrialData, TrialMetrics
+
+__all__ = [
+    "ArmModel", "DEFAULT_MODEL", "HEAVY_MODEL",
+    "forward", "inverse", "jacobian",
+    "character_reference", "ellipse_reference", "transfer_reference", "supported_characters",
+    "Controller", "PDController", "MimoFelController", "RegressorFelController", "OracleFeedforward",
+    "Prefilter", "make_controller", "CONTROLLER_KINDS", "DEFAULT_KP", "DEFAULT_KD", "spr_margins",
+    "two_link_regressor",
+    "SensorOptions", "run_trials", "trial_metrics", "save_params", "read_params", "load_into",
+    "RunConfig", "RunResult", "ProgressBar", "write_character", "draw_ellipse", "run_task",
+    "compare_controllers", "format_table",
+    "Reference", "RunInfo", "RunListener", "RunSummary", "TrialData", "TrialMetrics",
+]

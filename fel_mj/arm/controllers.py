@@ -340,9 +340,11 @@ class MimoFelController(_FelBase):
         Adaptation gain of 001 eq. (7) [1/(N m s) in the scaled eta].
     prefilter : Prefilter
     u_filter : bool
-        Include the filtered feedforward (001 eq. (4) middle block). Off by
-        default: for the arm P^{-1} W is a polynomial in s times W, so that block
-        is not needed to represent it, and it adds a feedback path inside Q.
+        Include the filtered feedforward u0-hat (001 eq. (4) middle block, with
+        u0-hat as footnote 3 says; default True). For an LTI double integrator
+        P^{-1} W needs no poles of its own, but on the arm the block lets the
+        linear Q fit the configuration-dependent inverse better: on the default
+        8 it halved the error of the last of 10 trials (measured, see the README).
     bias : bool
         Include a constant 1 in eta (default True).
     time_scale : float [s]
@@ -358,8 +360,8 @@ class MimoFelController(_FelBase):
 
     kind = "mimo-fel"
 
-    def __init__(self, kp=DEFAULT_KP, kd=DEFAULT_KD, *, alpha: float = 50.0,
-                 prefilter: Prefilter | None = None, u_filter: bool = False, bias: bool = True,
+    def __init__(self, kp=DEFAULT_KP, kd=DEFAULT_KD, *, alpha: float = 150.0,
+                 prefilter: Prefilter | None = None, u_filter: bool = True, bias: bool = True,
                  time_scale: float = 0.1) -> None:
         self.prefilter = prefilter if prefilter is not None else Prefilter()
         if not isinstance(self.prefilter, Prefilter):
@@ -465,12 +467,10 @@ class MimoFelController(_FelBase):
         self._xu = new
 
     def prepare(self, reference, *, learn=True):
+        # the u-filter state carries over from the previous segment: the filter of
+        # 002 eq. (16) runs continuously, as in a real controller (reset() clears it)
         super().prepare(reference, learn=learn)
         self.param_trace[:] = self.param_norm()
-        self._xu = [0.0] * len(self._xu)
-        if self.u_filter and self._n_u:
-            # start the u-filter at rest for the first feedforward value (no start transient)
-            pass
 
     def params(self):
         return {"Theta": self.Theta.copy()}
@@ -575,11 +575,16 @@ class RegressorFelController(_FelBase):
 
     kind = "regressor-fel"
 
-    def __init__(self, kp=DEFAULT_KP, kd=DEFAULT_KD, *, alpha: float = 500.0, accel_scale: float = 20.0,
-                 vel_scale: float = 2.0, coulomb: bool = False, friction_v0: float = 0.05) -> None:
+    def __init__(self, kp=DEFAULT_KP, kd=DEFAULT_KD, *, alpha: float = 5.0, accel_scale: float = 20.0,
+                 vel_scale: float = 2.0, coulomb: bool = False, friction_v0: float = 0.05,
+                 preconditioner: str = "excitation", regularization: float = 1e-3) -> None:
         self.accel_scale = _check_positive("accel_scale", accel_scale)
         self.vel_scale = _check_positive("vel_scale", vel_scale)
         self.coulomb = bool(coulomb)
+        if preconditioner not in ("excitation", "scales"):
+            raise ConfigError(f"preconditioner must be 'excitation' or 'scales', got {preconditioner!r}")
+        self.preconditioner = preconditioner
+        self.regularization = _check_positive("regularization", regularization)
         self.friction_v0 = _check_positive("friction_v0", friction_v0)
         p = 8 if self.coulomb else 6
         self.theta = np.zeros(p)
@@ -591,6 +596,7 @@ class RegressorFelController(_FelBase):
         s = super().structure()
         s.update(alpha=self.alpha, accel_scale=self.accel_scale, vel_scale=self.vel_scale,
                  coulomb=self.coulomb, friction_v0=self.friction_v0,
+                 preconditioner=self.preconditioner, regularization=self.regularization,
                  param_names=list(REGRESSOR_PARAM_NAMES[: self.theta.size]))
         return s
 
@@ -598,7 +604,20 @@ class RegressorFelController(_FelBase):
         Y = two_link_regressor(self.target_q, self.target_qd, reference.qdd,
                                coulomb=self.coulomb, v0=self.friction_v0)
         self._Y = Y
-        self._YG = Y * (self.alpha * self.dt * self.gamma)[None, None, :]
+        if not self.learning:
+            self._YG = None
+        elif self.preconditioner == "excitation":
+            # Gamma = alpha (R + eps I)^-1, R = mean_k Y_k^T Y_k over the segment (reference only):
+            # every excited direction of theta adapts at the same rate alpha [1/s].
+            R = np.einsum("kij,kil->jl", Y, Y) / Y.shape[0]
+            eps = self.regularization * np.trace(R) / R.shape[0]
+            if eps > 0:
+                G = self.alpha * np.linalg.inv(R + eps * np.eye(R.shape[0]))
+            else:  # a reference that excites nothing (at rest): nothing to learn
+                G = np.zeros_like(R)
+            self._YG = np.einsum("kij,lj->kil", Y, G) * self.dt  # rows Y_k (Gamma dt)^T
+        else:
+            self._YG = Y * (self.alpha * self.dt * self.gamma)[None, None, :]
         self._ff = np.zeros(2)
         self._fbv = np.zeros(2)
         self._g = np.zeros_like(self.theta)

@@ -117,6 +117,7 @@ def save_params(path: str | os.PathLike[str], controller, *, model_path: str | o
             f.write(buf.getvalue())
             f.flush()
             os.fsync(f.fileno())
+        os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
         try:
@@ -206,3 +207,10 @@ def load_into(controller, path: str | os.PathLike[str], *,
 
 def _structure(meta: Mapping[str, Any]) -> Mapping[str, Any]:
     return meta.get("structure") or {}
+
+
+def _umask() -> int:
+    """The process umask (mkstemp makes 0600 files; give the result the usual mode)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask

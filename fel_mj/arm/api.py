@@ -1,0 +1,621 @@
+"""Everything the run scripts do, callable from Python.
+
+>>> from fel_mj.arm import RunConfig, write_character
+>>> result = write_character("8", config=RunConfig(trials=3, out_dir="/tmp/logs"))  # doctest: +SKIP
+>>> result.table()                                                                  # doctest: +SKIP
+
+A run: validate everything (configuration, model, references and their reach,
+parameter files, output paths), and only then create the run folder
+``<out_dir>/<YYYYmmdd-HHMMSS>-<task>/``; run one PD trial and one oracle trial
+for scale (unless ``baselines=False``); run the trials of the chosen
+controller with the listeners (MCAP, Rerun) attached; write the learned
+parameters (``params.npz``) and ``summary.json`` atomically. If the run stops
+early (an error, Ctrl-C, SIGTERM) the listeners still finish their files and
+``summary.json`` records the trials completed and the error.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import pathlib
+import sys
+import time
+from dataclasses import asdict, dataclass, field
+from typing import Any, Callable, Mapping, Sequence, TextIO
+
+import numpy as np
+
+from fel_mj.arm.controllers import (CONTROLLER_KINDS, DEFAULT_KD, DEFAULT_KP, Controller, check_gains,
+                                    make_controller)
+from fel_mj.arm.loop import SensorOptions, run_trials
+from fel_mj.arm.params import load_into, save_params
+from fel_mj.arm.types import Reference, RunInfo, RunListener, RunSummary, TrialData, TrialMetrics
+from fel_mj.errors import ConfigError, ParameterError
+
+__all__ = ["RunConfig", "RunResult", "ProgressBar", "write_character", "draw_ellipse", "run_task",
+           "compare_controllers", "format_table", "cli_parser", "cli_main", "config_from_args", "pair"]
+
+
+def _nonneg(name: str, v) -> float:
+    try:
+        x = float(v)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} must be a number >= 0, got {v!r}") from None
+    if not (math.isfinite(x) and x >= 0):
+        raise ConfigError(f"{name} must be a finite number >= 0, got {v!r}")
+    return x
+
+
+@dataclass(frozen=True)
+class RunConfig:
+    """How to run a task (everything but the task itself). Validated on creation.
+
+    Attributes
+    ----------
+    controller : {"pd", "mimo-fel", "regressor-fel", "oracle"}
+    trials : int
+        Scored trials (default 10).
+    kp, kd : (2,) tuple [N m/rad], [N m s/rad]
+        PD gains of the feedback K_fb (shoulder, elbow).
+    alpha : float or None
+        Adaptation gain of the learning controller (None: its default).
+    delay_ms : float [ms]
+        Sensor delay in the feedback path.
+    noise_std : float [rad]
+        Sensor noise on the angles (velocities get ten times that per second).
+    seed : int or None
+        Seed of the sensor noise.
+    model : str
+        MJCF file (models/twolink.xml by default).
+    freeze : bool
+        Replay loaded parameters without learning.
+    load_params, save_params : str or None
+        Parameter file to start from / to write besides ``run_dir/params.npz``.
+    return_duration : float [s]
+        Time of the unscored return path between trials.
+    baselines : bool
+        Also run one PD-only and one oracle trial for scale.
+    out_dir : str
+        Parent folder of the run folders.
+    summary : str or None
+        Also write the summary JSON to this path.
+    controller_options : mapping
+        Extra keyword arguments of the controller (e.g. ``{"u_filter": True}``).
+    """
+
+    controller: str = "mimo-fel"
+    trials: int = 10
+    kp: tuple[float, float] = DEFAULT_KP
+    kd: tuple[float, float] = DEFAULT_KD
+    alpha: float | None = None
+    delay_ms: float = 0.0
+    noise_std: float = 0.0
+    seed: int | None = None
+    model: str | None = None
+    freeze: bool = False
+    load_params: str | None = None
+    save_params: str | None = None
+    return_duration: float = 1.0
+    baselines: bool = True
+    out_dir: str = "logs"
+    summary: str | None = None
+    controller_options: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.controller not in CONTROLLER_KINDS:
+            raise ConfigError(f"controller must be one of {', '.join(CONTROLLER_KINDS)}, got {self.controller!r}")
+        if isinstance(self.trials, bool) or not isinstance(self.trials, (int, np.integer)) or self.trials < 1:
+            raise ConfigError(f"trials must be a positive integer, got {self.trials!r}")
+        kp, kd = check_gains(self.kp, self.kd)
+        object.__setattr__(self, "kp", tuple(kp.tolist()))
+        object.__setattr__(self, "kd", tuple(kd.tolist()))
+        if self.alpha is not None:
+            a = _nonneg("alpha", self.alpha)
+            if a == 0:
+                raise ConfigError(f"alpha must be positive, got {self.alpha!r} (use freeze to stop learning)")
+        _nonneg("delay_ms", self.delay_ms)
+        _nonneg("noise_std", self.noise_std)
+        rd = _nonneg("return_duration", self.return_duration)
+        if rd < 0.05:
+            raise ConfigError(f"return_duration must be at least 0.05 s, got {self.return_duration!r}")
+        if self.seed is not None and (isinstance(self.seed, bool) or not isinstance(self.seed, (int, np.integer))
+                                      or self.seed < 0):
+            raise ConfigError(f"seed must be a non-negative integer or None, got {self.seed!r}")
+        if self.freeze and self.controller in ("pd", "oracle"):
+            raise ConfigError(f"freeze needs a learning controller (mimo-fel, regressor-fel), got {self.controller!r}")
+        if self.freeze and not self.load_params:
+            raise ConfigError("freeze replays loaded parameters: give load_params too")
+        if (self.load_params or self.save_params) and self.controller in ("pd", "oracle"):
+            raise ConfigError(f"{self.controller} has no parameters to load or save")
+        object.__setattr__(self, "controller_options", dict(self.controller_options))
+
+    def resolved(self) -> dict[str, Any]:
+        """JSON-serializable copy (written into every log)."""
+        from fel_mj.arm.model import DEFAULT_MODEL
+
+        d = asdict(self)
+        d["kp"], d["kd"] = list(self.kp), list(self.kd)
+        d["model"] = str(self.model or DEFAULT_MODEL)
+        d["controller_options"] = {k: (v if isinstance(v, (int, float, str, bool, type(None))) else repr(v))
+                                   for k, v in self.controller_options.items()}
+        return d
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """What a run left: its folder, its summary, and the baselines."""
+
+    run_dir: pathlib.Path
+    task: str
+    controller: str
+    summary: RunSummary | None
+    baselines: Mapping[str, TrialMetrics]
+    summary_path: pathlib.Path
+    params_path: pathlib.Path | None
+    config: Mapping[str, Any]
+    error: str | None = None
+
+    @property
+    def trials(self) -> tuple[TrialMetrics, ...]:
+        return self.summary.trials if self.summary else ()
+
+    def table(self) -> str:
+        return format_table(self.trials, self.baselines, controller=self.controller,
+                            title=f"{self.task}: {self.controller}")
+
+
+class ProgressBar:
+    """A RunListener that draws a plain progress bar on a stream (stderr by default)."""
+
+    def __init__(self, total: int, label: str = "", stream: TextIO | None = None, width: int = 30) -> None:
+        self.total, self.label, self.width = int(total), label, int(width)
+        self.stream = stream if stream is not None else sys.stderr
+        self.done = 0
+        self._last = ""
+
+    def on_run_start(self, info: RunInfo) -> None:
+        self._draw()
+
+    def on_segment(self, segment: TrialData) -> None:
+        if segment.phase == "write":
+            self.done += 1
+            m = segment.metrics
+            self._last = f" rms {m.pen_error_rms_mm:.3f} mm" if m else ""
+            self._draw()
+
+    def on_event(self, t: float, level: str, message: str) -> None:
+        if level in ("warning", "error"):
+            self.stream.write(f"\r\n{level}: {message}\n")
+
+    def on_run_end(self, summary, error) -> None:
+        try:
+            self.stream.write("\n")
+            self.stream.flush()
+        except Exception:
+            pass
+
+    def _draw(self) -> None:
+        n = int(self.width * self.done / max(self.total, 1))
+        self.stream.write(f"\r{self.label} [{'#' * n}{'.' * (self.width - n)}] {self.done}/{self.total}{self._last}   ")
+        self.stream.flush()
+
+
+class _Collector:
+    """Keeps the metrics of finished trials (for a summary of an interrupted run)."""
+
+    def __init__(self) -> None:
+        self.trials: list[TrialMetrics] = []
+        self.params: dict[str, np.ndarray] = {}
+        self.t_end = 0.0
+
+    def on_run_start(self, info) -> None: ...
+
+    def on_segment(self, seg: TrialData) -> None:
+        if seg.metrics is not None:
+            self.trials.append(seg.metrics)
+        self.params = dict(seg.params)
+        self.t_end = float(seg.t[-1])
+
+    def on_event(self, t, level, message) -> None: ...
+
+    def on_run_end(self, summary, error) -> None: ...
+
+
+def format_table(trials: Sequence[TrialMetrics], baselines: Mapping[str, TrialMetrics] | None = None, *,
+                 controller: str = "", title: str = "") -> str:
+    """A per-trial table (plain text) with PD and oracle rows for scale."""
+    baselines = baselines or {}
+    pd = baselines.get("pd")
+    head = f"{'trial':>12} {'rms [mm]':>10} {'max [mm]':>10} {'% of PD':>8} {'fb share':>9} {'|theta|':>9} {'peak [Nm]':>9}"
+    lines = [title, head, "-" * len(head)] if title else [head, "-" * len(head)]
+
+    def row(label, m):
+        pct = f"{100 * m.pen_error_rms_mm / pd.pen_error_rms_mm:8.2f}" if pd and pd.pen_error_rms_mm > 0 else f"{'':>8}"
+        return (f"{label:>12} {m.pen_error_rms_mm:10.4f} {m.pen_error_max_mm:10.4f} {pct} "
+                f"{m.feedback_share:9.4f} {m.param_norm:9.4g} {m.torque_peak:9.3f}")
+
+    for name in ("pd", "oracle"):
+        if name in baselines:
+            lines.append(row(f"{name} (1)", baselines[name]))
+    for i, m in enumerate(trials):
+        lines.append(row(f"{controller} {i}" if controller else str(i), m))
+    return "\n".join(lines)
+
+
+def _build_controller(config: RunConfig, arm) -> Controller:
+    opts = dict(config.controller_options)
+    try:
+        return make_controller(config.controller, arm=arm, kp=config.kp, kd=config.kd, alpha=config.alpha, **opts)
+    except TypeError as exc:
+        raise ConfigError(f"bad controller option for {config.controller}: {exc}") from None
+
+
+def _check_out_file(path: str | None, what: str) -> None:
+    if path is None:
+        return
+    p = pathlib.Path(path).expanduser()
+    if p.is_dir():
+        raise ConfigError(f"{what} {p} is a folder, expected a file path")
+    if not p.parent.is_dir():
+        raise ConfigError(f"{what}: folder {p.parent} does not exist")
+    if not os.access(p.parent, os.W_OK):
+        raise ConfigError(f"{what}: folder {p.parent} is not writable")
+
+
+def _one_trial(arm, kind: str, reference: Reference, config: RunConfig) -> TrialMetrics:
+    ctrl = make_controller(kind, arm=arm, kp=config.kp, kd=config.kd)
+    sens = SensorOptions(delay_ms=config.delay_ms, noise_std=config.noise_std)
+    return run_trials(arm, ctrl, reference, trials=1, sensors=sens, rng=config.seed).trials[0]
+
+
+def run_task(reference: Reference, *, task: str, config: RunConfig = RunConfig(),
+             listeners: Callable[[pathlib.Path], Sequence[RunListener]] | None = None,
+             progress: bool | TextIO = False) -> RunResult:
+    """Run any task (a prepared Reference) under a RunConfig; the common core of the API.
+
+    Parameters
+    ----------
+    reference : Reference
+        The task, already validated (reach) by its builder.
+    task : str
+        Short name of the run folder, e.g. ``"digit-8"``.
+    config : RunConfig
+    listeners : callable, optional
+        ``listeners(run_dir) -> list of RunListener`` (e.g. the recorders of
+        :func:`fel_mj.record.cli.make_listeners`), called after the run folder exists.
+    progress : bool or stream
+        Draw a progress bar (on stderr, or the given stream).
+
+    Returns
+    -------
+    RunResult
+    """
+    from fel_mj import __version__
+    from fel_mj.arm.model import ArmModel, DEFAULT_MODEL
+    from fel_mj.arm.references import transfer_reference
+    from fel_mj.runs import check_writable_dir, git_commit, make_run_dir, write_json_atomic
+
+    # ---- validate everything before anything is written
+    arm = ArmModel(config.model or DEFAULT_MODEL)
+    if abs(reference.dt - arm.timestep) > 1e-12:
+        raise ConfigError(f"reference dt {reference.dt} s must equal the model timestep {arm.timestep} s")
+    ctrl = _build_controller(config, arm)
+    notes: list[str] = []
+    loaded_meta: dict[str, Any] = {}
+    if config.load_params:
+        loaded_meta, notes = load_into(ctrl, config.load_params, model_path=arm.xml_path)
+    _check_out_file(config.save_params, "save-params")
+    _check_out_file(config.summary, "summary")
+    check_writable_dir(config.out_dir)
+    return_path = transfer_reference(reference.q[-1], reference.q[0], duration=config.return_duration,
+                                     dt=reference.dt)
+    sensors = SensorOptions(delay_ms=config.delay_ms, noise_std=config.noise_std)
+
+    baselines_: dict[str, TrialMetrics] = {}
+    if config.baselines:  # one PD and one oracle trial for scale, in memory, before any file exists
+        for kind in ("pd", "oracle"):
+            baselines_[kind] = _one_trial(arm, kind, reference, config)
+
+    run_dir = make_run_dir(task, config.out_dir)
+    resolved = config.resolved()
+    resolved["model"] = str(arm.xml_path)
+    resolved_full = {
+        "task": task,
+        "reference": {"name": reference.name, "duration_s": reference.duration, "n_steps": reference.n_steps,
+                      **dict(reference.meta)},
+        "run": resolved,
+        "controller_structure": ctrl.structure(),
+        "arm": arm.physical_summary(),
+        "loaded_params": {"path": config.load_params, "meta": loaded_meta, "notes": notes} if config.load_params else None,
+    }
+    info = RunInfo(run_dir=str(run_dir), task=task, controller=ctrl.kind, config=resolved_full,
+                   model_xml_path=str(arm.xml_path), joint_names=tuple(arm.joint_names),
+                   link_lengths=tuple(arm.link_lengths), dt=reference.dt, seed=config.seed,
+                   version=__version__, git_commit=git_commit())
+
+    baselines = baselines_
+    collector = _Collector()
+    error: BaseException | None = None
+    summary: RunSummary | None = None
+    params_path = None
+    wall0 = time.perf_counter()
+    lst: list = [collector]
+    if progress:
+        lst.append(ProgressBar(config.trials, label=f"{task} {ctrl.kind}",
+                               stream=None if progress is True else progress))
+    if listeners is not None:
+        try:
+            lst.extend(listeners(run_dir))
+        except BaseException:
+            # a bad recording option: leave no trace of the run (nothing was written into it)
+            _remove_empty_run_dir(run_dir)
+            raise
+    try:
+        summary = run_trials(arm, ctrl, reference, trials=config.trials, return_path=return_path,
+                             listeners=lst, info=info, sensors=sensors, rng=config.seed,
+                             learn=not config.freeze, return_duration=config.return_duration)
+    except BaseException as exc:
+        error = exc
+        raise
+    finally:
+        trials_learned = int(loaded_meta.get("trials_learned", 0)) + (0 if config.freeze else len(collector.trials))
+        if ctrl.params() and (error is None or collector.trials):
+            params_path = save_params(run_dir / "params.npz", ctrl, model_path=arm.xml_path,
+                                      trials_learned=trials_learned, task=task)
+            if config.save_params and error is None:
+                save_params(config.save_params, ctrl, model_path=arm.xml_path,
+                            trials_learned=trials_learned, task=task)
+        wall = time.perf_counter() - wall0
+        trials = summary.trials if summary else tuple(collector.trials)
+        sim_time = summary.sim_time_s if summary else collector.t_end
+        doc = {
+            "format": "fel_mj.summary", "format_version": 1,
+            "status": "complete" if error is None else f"stopped: {type(error).__name__}: {error}",
+            "task": task, "controller": ctrl.kind, "run_dir": str(run_dir),
+            "fel_mj_version": __version__, "git_commit": info.git_commit, "seed": config.seed,
+            "trials": [m.as_dict() for m in trials],
+            "baselines": {k: v.as_dict() for k, v in baselines.items()},
+            "pen_error_rms_pct_of_pd": ([100 * m.pen_error_rms_mm / baselines["pd"].pen_error_rms_mm for m in trials]
+                                        if "pd" in baselines else None),
+            "params_file": str(params_path) if params_path else None,
+            "wall_time_s": wall, "sim_time_s": sim_time,
+            "config": resolved_full,
+        }
+        summary_path = write_json_atomic(run_dir / "summary.json", doc)
+        if config.summary:
+            write_json_atomic(pathlib.Path(config.summary).expanduser(), doc)
+    return RunResult(run_dir=run_dir, task=task, controller=ctrl.kind, summary=summary, baselines=baselines,
+                     summary_path=summary_path, params_path=params_path, config=resolved_full)
+
+
+def _remove_empty_run_dir(run_dir: pathlib.Path) -> None:
+    try:
+        for p in run_dir.iterdir():
+            if p.is_file() and p.stat().st_size == 0:
+                p.unlink()
+        run_dir.rmdir()
+    except OSError:
+        pass
+
+
+def _link_lengths(config: RunConfig):
+    from fel_mj.arm.model import ArmModel, DEFAULT_MODEL
+
+    return ArmModel(config.model or DEFAULT_MODEL).link_lengths
+
+
+def _ref_kwargs(**kw) -> dict[str, Any]:
+    return {k: v for k, v in kw.items() if v is not None}
+
+
+def character_task(char: str, *, height=None, center=None, duration=None, elbow=None,
+                   config: RunConfig = RunConfig()) -> Reference:
+    """The reference of one character on the configured arm (validated, reach checked)."""
+    from fel_mj.arm.references import character_reference
+
+    return character_reference(char, link_lengths=_link_lengths(config),
+                               **_ref_kwargs(height=height, center=center, duration=duration, elbow=elbow))
+
+
+def ellipse_task(*, center=None, semi_axes=None, rotation=None, period=None, loops=None, elbow=None,
+                 config: RunConfig = RunConfig()) -> Reference:
+    """The reference of an ellipse on the configured arm (validated, reach checked)."""
+    from fel_mj.arm.references import ellipse_reference
+
+    return ellipse_reference(link_lengths=_link_lengths(config),
+                             **_ref_kwargs(center=center, semi_axes=semi_axes, rotation=rotation, period=period,
+                                           loops=loops, elbow=elbow))
+
+
+def write_character(chars: str | Sequence[str] = "8", *, height=None, center=None, duration=None, elbow=None,
+                    config: RunConfig = RunConfig(),
+                    listeners: Callable[[pathlib.Path], Sequence[RunListener]] | None = None,
+                    progress: bool | TextIO = False) -> list[RunResult]:
+    """Write one or more characters, each in its own run of ``config.trials`` trials.
+
+    Every character's reference is built (and its reach checked) before the
+    first run folder is created. Each character starts from the same initial
+    parameters (zero, or ``config.load_params``).
+
+    Parameters
+    ----------
+    chars : str or sequence of str
+        E.g. ``"8"`` or ``["0", "8"]``.
+    height : float [m], center : (2,) [m], duration : float [s], elbow : {"down", "up"}
+        Reference options (None: the defaults of :func:`fel_mj.arm.references.character_reference`).
+    config : RunConfig
+    listeners, progress
+        See :func:`run_task`.
+
+    Returns
+    -------
+    list of RunResult
+    """
+    chars = [chars] if isinstance(chars, str) else list(chars)
+    if not chars:
+        raise ConfigError("give at least one character")
+    refs = [character_task(c, height=height, center=center, duration=duration, elbow=elbow, config=config)
+            for c in chars]
+    return [run_task(r, task=f"digit-{c}" if c.isdigit() else f"char-{c}", config=config,
+                     listeners=listeners, progress=progress) for c, r in zip(chars, refs)]
+
+
+def draw_ellipse(*, center=None, semi_axes=None, rotation=None, period=None, loops=None, elbow=None,
+                 config: RunConfig = RunConfig(),
+                 listeners: Callable[[pathlib.Path], Sequence[RunListener]] | None = None,
+                 progress: bool | TextIO = False) -> RunResult:
+    """Draw an ellipse ``config.trials`` times (001 Section V-D, Fig. 8). See :func:`write_character`."""
+    ref = ellipse_task(center=center, semi_axes=semi_axes, rotation=rotation, period=period, loops=loops,
+                       elbow=elbow, config=config)
+    return run_task(ref, task="ellipse", config=config, listeners=listeners, progress=progress)
+
+
+def compare_controllers(reference: Reference, *, trials: int = 10, config: RunConfig = RunConfig(),
+                        kinds: Sequence[str] = ("pd", "oracle", "regressor-fel", "mimo-fel")) -> dict[str, Any]:
+    """Every controller on one task, in memory (no files): the target table.
+
+    Returns
+    -------
+    dict
+        ``{kind: [TrialMetrics, ...]}`` (one trial for pd and oracle), plus
+        ``"x_real_time"``: {kind: simulated time / wall time}.
+    """
+    from fel_mj.arm.model import ArmModel, DEFAULT_MODEL
+
+    arm = ArmModel(config.model or DEFAULT_MODEL)
+    sens = SensorOptions(delay_ms=config.delay_ms, noise_std=config.noise_std)
+    out: dict[str, Any] = {"x_real_time": {}}
+    for kind in kinds:
+        ctrl = make_controller(kind, arm=arm, kp=config.kp, kd=config.kd,
+                               alpha=config.alpha if kind == config.controller else None)
+        n = 1 if kind in ("pd", "oracle") else trials
+        s = run_trials(arm, ctrl, reference, trials=n, sensors=sens, rng=config.seed,
+                       return_duration=config.return_duration)
+        out[kind] = list(s.trials)
+        out["x_real_time"][kind] = s.sim_time_s / s.wall_time_s
+    return out
+
+
+# ----------------------------------------------------------------- command line
+def pair(text: str) -> tuple[float, float]:
+    """argparse type: ``"x,y"`` (or one number for both) -> (float, float)."""
+    parts = [p for p in text.replace(" ", ",").split(",") if p]
+    try:
+        vals = [float(p) for p in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected two numbers 'a,b' (or one), got {text!r}") from None
+    if len(vals) == 1:
+        vals = vals * 2
+    if len(vals) != 2:
+        raise argparse.ArgumentTypeError(f"expected two numbers 'a,b' (or one), got {text!r}")
+    return vals[0], vals[1]
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with the house rule for errors: one line, exit 2."""
+
+    def error(self, message: str):  # one line, exit 2
+        self.exit(2, f"{self.prog}: error: {message}\n")
+
+
+def cli_parser(description: str) -> argparse.ArgumentParser:
+    """The options every arm task script shares."""
+    p = _Parser(description=description, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    g = p.add_argument_group("controller and run")
+    g.add_argument("--controller", choices=CONTROLLER_KINDS, default="mimo-fel")
+    g.add_argument("--trials", type=int, default=10, help="scored trials")
+    g.add_argument("--kp", type=pair, default=DEFAULT_KP, metavar="KP1,KP2", help="PD gains [N m/rad]")
+    g.add_argument("--kd", type=pair, default=DEFAULT_KD, metavar="KD1,KD2", help="PD gains [N m s/rad]")
+    g.add_argument("--alpha", type=float, default=None, help="adaptation gain (default: the controller's)")
+    g.add_argument("--delay-ms", type=float, default=0.0, help="sensor delay in the feedback path [ms]")
+    g.add_argument("--noise-std", type=float, default=0.0, help="sensor noise on the angles [rad]")
+    g.add_argument("--seed", type=int, default=None, help="seed of the sensor noise")
+    g.add_argument("--model", default=None, help="MJCF file (default models/twolink.xml)")
+    g.add_argument("--load-params", default=None, metavar="NPZ", help="start from these learned parameters")
+    g.add_argument("--save-params", default=None, metavar="NPZ",
+                   help="also write the learned parameters here (always written to the run folder)")
+    g.add_argument("--freeze", action="store_true", help="replay --load-params without learning")
+    g.add_argument("--return-duration", type=float, default=1.0, help="unscored return path [s]")
+    g.add_argument("--no-baselines", action="store_true", help="skip the PD and oracle rows")
+    g.add_argument("--out-dir", default="logs", help="parent folder of the run folders")
+    g.add_argument("--summary", default=None, metavar="JSON", help="also write summary.json here")
+    g.add_argument("--compare", action="store_true",
+                   help="run every controller on the task in memory and print the target table (no files)")
+    g.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p
+
+
+def config_from_args(args: argparse.Namespace) -> RunConfig:
+    """The RunConfig of parsed :func:`cli_parser` options."""
+    return RunConfig(controller=args.controller, trials=args.trials, kp=args.kp, kd=args.kd, alpha=args.alpha,
+                     delay_ms=args.delay_ms, noise_std=args.noise_std, seed=args.seed, model=args.model,
+                     freeze=args.freeze, load_params=args.load_params, save_params=args.save_params,
+                     return_duration=args.return_duration, baselines=not args.no_baselines,
+                     out_dir=args.out_dir, summary=args.summary)
+
+
+def _compare_table(reference, config, trials: int) -> str:
+    res = compare_controllers(reference, trials=trials, config=config)
+    pd = res["pd"][0].pen_error_rms_mm
+    lines = [f"{reference.name}: every controller, {trials} trials of the learners",
+             f"{'controller':>14} {'first [mm]':>11} {'last [mm]':>10} {'last % PD':>10} {'best % PD':>10} "
+             f"{'fb share':>9} {'x real time':>12}"]
+    for kind in ("pd", "oracle", "regressor-fel", "mimo-fel"):
+        ms = res[kind]
+        best = min(m.pen_error_rms_mm for m in ms)
+        lines.append(f"{kind:>14} {ms[0].pen_error_rms_mm:11.4f} {ms[-1].pen_error_rms_mm:10.4f} "
+                     f"{100 * ms[-1].pen_error_rms_mm / pd:10.2f} {100 * best / pd:10.2f} "
+                     f"{ms[-1].feedback_share:9.4f} {res['x_real_time'][kind]:12.1f}")
+    return "\n".join(lines)
+
+
+def cli_main(parser: argparse.ArgumentParser, build: Callable, recording, argv=None) -> int:
+    """The body of a run script: parse, validate, run, print; returns the exit status.
+
+    Parameters
+    ----------
+    parser : argparse.ArgumentParser
+        From :func:`cli_parser`, with the script's task options added.
+    build : callable
+        ``build(args, config) -> (references, runner)``; it builds and checks
+        every reference (reach) before anything is written, and
+        ``runner(config, listeners, progress)`` runs them, returning a list of RunResult.
+    recording : module or None
+        :mod:`fel_mj.record.cli` (``add_arguments``, ``make_listeners``), passed in
+        by the script so that this room never imports the recorders.
+
+    Bad input prints one line and returns 2; SIGTERM returns 143 and Ctrl-C
+    130, after the listeners have finished their files.
+    """
+    from fel_mj.errors import FelError
+    from fel_mj.runs import Terminated, sigterm_as_exception
+
+    if recording is not None:
+        recording.add_arguments(parser)
+    args = parser.parse_args(argv)
+    sigterm_as_exception()
+    try:
+        config = config_from_args(args)
+        refs, runner = build(args, config)
+        if args.compare:
+            for ref in refs:
+                print(_compare_table(ref, config, args.trials))
+            return 0
+        factory = (lambda run_dir: recording.make_listeners(args, run_dir)) if recording is not None else None
+        results = runner(config, factory, not args.quiet)
+        for r in results:
+            print(r.table())
+            print(f"run folder: {r.run_dir}")
+            print(f"summary: {r.summary_path}" + (f"   params: {r.params_path}" if r.params_path else ""))
+        return 0
+    except FelError as exc:
+        print(f"{parser.prog}: error: {exc}", file=sys.stderr)
+        return 2
+    except Terminated as exc:
+        print(f"\n{parser.prog}: stopped: {exc}; the logs written so far are complete", file=sys.stderr)
+        return 143
+    except KeyboardInterrupt:
+        print(f"\n{parser.prog}: interrupted; the logs written so far are complete", file=sys.stderr)
+        return 130

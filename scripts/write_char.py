@@ -1,0 +1,49 @@
+#!/usr/bin/env python
+"""Write one-stroke characters with the two-link arm, learning over trials (001 Fig. 3).
+
+    python scripts/write_char.py 8                      # 10 trials of MIMO-FEL, table, logs/<run>/
+    python scripts/write_char.py 0 8 --controller regressor-fel --trials 5
+    python scripts/write_char.py 8 --compare            # every controller, the target table
+    python scripts/write_char.py 8 --save-params p.npz; python scripts/write_char.py 8 --load-params p.npz --freeze
+
+Everything here is callable from Python: :func:`fel_mj.arm.write_character`.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from fel_mj.arm.api import character_task, cli_main, cli_parser, pair, run_task
+
+
+def main(argv=None) -> int:
+    parser = cli_parser(__doc__.splitlines()[0])
+    t = parser.add_argument_group("the characters")
+    t.add_argument("chars", nargs="+", metavar="CHAR", help="one or more characters, e.g. 0 8")
+    t.add_argument("--height", type=float, default=None, help="cap height [m] (default 0.08)")
+    t.add_argument("--duration", type=float, default=None, help="writing time of one character [s] (default 3)")
+    t.add_argument("--center", type=pair, default=None, metavar="X,Y",
+                   help="centre of the character relative to the shoulder [m] (default 0,0.30)")
+    t.add_argument("--elbow", choices=("down", "up"), default=None, help="elbow configuration (default down)")
+    try:
+        import fel_mj.record.cli as recording
+    except ImportError as exc:
+        print(f"write_char.py: error: the recorders cannot be imported ({exc})", file=sys.stderr)
+        return 2
+
+    def build(args, config):
+        chars = [c for arg in args.chars for c in (arg if len(arg) > 1 and arg.isdigit() else [arg])]
+        refs = [character_task(c, height=args.height, center=args.center, duration=args.duration,
+                               elbow=args.elbow, config=config) for c in chars]
+
+        def runner(config, listeners, progress):
+            return [run_task(r, task=f"digit-{c}" if c.isdigit() else f"char-{c}", config=config,
+                             listeners=listeners, progress=progress) for c, r in zip(chars, refs)]
+
+        return refs, runner
+
+    return cli_main(parser, build, recording, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
