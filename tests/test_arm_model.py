@@ -148,3 +148,30 @@ def test_missing_file_is_a_config_error(tmp_path):
 def test_bad_reset_state(arm, q, match):
     with pytest.raises(ConfigError, match=match):
         arm.reset(q)
+
+
+def _track(arm, ref, tau_ff, kp=5.0, kd=0.5):
+    """Run the reference with feedforward tau_ff plus a weak PD; return the max pen error [m]."""
+    arm.reset(ref.q[0], ref.qd[0])
+    pen, worst = np.empty(2), 0.0
+    for i in range(ref.n_steps):
+        arm.apply(tau_ff[i] + kp * (ref.q[i] - arm.q) + kd * (ref.qd[i] - arm.qd))
+        worst = max(worst, float(np.hypot(*(arm.pen_xy(pen) - ref.pen[i]))))
+        arm.step()
+    return worst
+
+
+def test_inverse_dynamics_feedforward_writes_the_8_and_the_heavy_arm_differs():
+    # The whole chain: reference (IK, derivatives) -> mj_inverse -> mj_step. The exact
+    # feedforward follows the digit within 0.5 mm (measured 0.07 mm, light and heavy); the
+    # light arm's feedforward on the heavy arm is off by millimetres: a different plant to learn.
+    from fel_mj.arm.references import character_reference
+
+    ref = character_reference("8")
+    light, heavy = ArmModel(), ArmModel(HEAVY_MODEL)
+    ff_light = light.inverse_dynamics(ref.q, ref.qd, ref.qdd)
+    ff_heavy = heavy.inverse_dynamics(ref.q, ref.qd, ref.qdd)
+    assert _track(light, ref, ff_light) < 5e-4
+    assert _track(heavy, ref, ff_heavy) < 5e-4
+    assert _track(heavy, ref, ff_light) > 2e-3
+    assert _track(light, ref, np.zeros_like(ff_light)) > 5e-3      # PD alone lags far behind
