@@ -84,7 +84,10 @@
 
     <body name="upper_arm" pos="0 0 0.04">
       <!-- armature: reflected rotor inertia of a geared motor (about 1e-6 kg m^2
-           rotor x gear 100^2); damping: viscous loss of gear and bearings. -->
+           rotor x gear 100^2); damping: viscous loss of gear and bearings [N m s/rad].
+           frictionloss (Coulomb friction [N m]) is 0: it lies outside the linear
+           model class FEL learns; set 0.01-0.05 to test robustness to it
+           (Menagerie's identified dynamixel_2r servo arm has 0.1). -->
       <joint name="shoulder" armature="0.01" damping="0.08" frictionloss="0"/>
       <geom name="upper_arm_tube" type="capsule" fromto="0 0 0 0.25 0 0" size="0.012"
             mass="0.5" material="link"/>
@@ -93,6 +96,8 @@
             mass="0.35" material="motor"/>
 
       <body name="forearm" pos="0.25 0 0">
+        <!-- Elbow stops at +-170 deg (a real arm has them); references keep
+             |sin q2| >= 0.25 (|q2| <= 165.5 deg), so the stops never act on them. -->
         <joint name="elbow" armature="0.005" damping="0.06" frictionloss="0"
                range="-2.97 2.97"/>
         <geom name="forearm_tube" type="capsule" fromto="0 0 0 0.22 0 0" size="0.01"
