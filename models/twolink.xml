@@ -52,24 +52,28 @@
 
   <visual>
     <global offwidth="1280" offheight="720"/>
+    <headlight ambient="0.35 0.35 0.35" diffuse="0.35 0.35 0.35" specular="0.05 0.05 0.05"/>
   </visual>
 
   <asset>
     <texture name="grid" type="2d" builtin="checker" rgb1="0.93 0.93 0.90" rgb2="0.88 0.88 0.85"
              width="256" height="256"/>
-    <material name="paper" texture="grid" texrepeat="8 8" reflectance="0"/>
+    <material name="paper" texture="grid" texrepeat="8 8" reflectance="0" specular="0" shininess="0"/>
     <material name="link" rgba="0.55 0.60 0.68 1"/>
     <material name="motor" rgba="0.20 0.22 0.25 1"/>
     <material name="pen" rgba="0.85 0.25 0.15 1"/>
   </asset>
 
   <worldbody>
-    <light pos="0 0.2 1.2" dir="0 0 -1" diffuse="0.8 0.8 0.8"/>
-    <camera name="top" pos="0 0.2 1.1" xyaxes="1 0 0 0 1 0"/>
+    <light pos="0.3 -0.2 1.2" dir="-0.25 0.35 -1" diffuse="0.5 0.5 0.5"/>
+    <!-- "top": the writer's view from above (x right, y up in the image). -->
+    <camera name="top" pos="0 0.2 1.1" xyaxes="1 0 0 0 1 0" fovy="35"/>
+    <!-- "perspective": from behind the writer, looking at the paper. -->
+    <camera name="perspective" pos="0 -0.45 0.55" xyaxes="1 0 0 0 0.646 0.763" fovy="45"/>
 
     <!-- The writing plane, drawn for the viewer only (no collision): 0.5 m x
-         0.4 m of paper 5 mm below the pen tip, centred in front of the arm. -->
-    <geom name="paper" type="box" pos="0 0.22 -0.037" size="0.25 0.2 0.001" material="paper"/>
+         0.4 m of paper (top at z = 3 mm) 5 mm below the pen tip (z = 8 mm), in front of the arm. -->
+    <geom name="paper" type="box" pos="0 0.24 0.002" size="0.25 0.2 0.001" material="paper"/>
 
     <!-- Shoulder motor housing, fixed to the table (its mass loads nothing). -->
     <geom name="base" type="cylinder" pos="0 0 -0.005" size="0.035 0.03" material="motor"/>
