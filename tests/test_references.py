@@ -248,3 +248,15 @@ def test_bad_inputs_are_rejected_with_one_line(call, match):
     with pytest.raises(ReferenceError_, match=match) as info:
         call()
     assert "\n" not in str(info.value)
+
+
+def test_every_supported_character_builds_at_rest_within_reach():
+    # Letters too (the same font; lower case at its own size): joined strokes, drawn
+    # connectors and retraced cusps (b, d, p, q) must all give rest-to-rest C2 paths.
+    for c in supported_characters():
+        ref = character_reference(c)
+        for k in (0, -1):
+            assert np.all(ref.qd[k] == 0.0) and np.all(ref.qdd[k] == 0.0)
+        assert np.all(np.isfinite(ref.qdd))
+        # measured: at most 22 rad/s^2 (letter m); an unsmoothed corner would give thousands
+        assert np.abs(ref.qdd).max() < 60.0, (c, np.abs(ref.qdd).max())
