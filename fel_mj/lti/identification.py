@@ -53,6 +53,7 @@ __all__ = [
     "whole_period_window",
     "plant_from_closed_loop",
     "detect_convergence",
+    "detect_q_convergence",
     "FelRun",
     "FelIdentification",
     "ConventionalRun",
@@ -453,6 +454,55 @@ def detect_convergence(t, e, r, w: float, *, tol: float, t_end: float | None = N
     return False, float(hi)
 
 
+def detect_q_convergence(t, theta, ff, w: float, gamma=None, *, tol: float,
+                         t_end: float | None = None) -> tuple[bool, float]:
+    """First period boundary where the learned Q_Theta(j w) gamma has stopped changing.
+
+    At the period boundaries t_k = t_0 + k 2 pi / w the learned response
+    xi_k = Q_{Theta(t_k)}(j w) gamma is compared with the previous one; converged when
+    :math:`|\\xi_k - \\xi_{k-1}| \\le tol\\,|\\xi_k|`. A still Q(j w) means the learning
+    integral of one period, :math:`\\int u_{fb}\\eta^T dt`, has vanished, hence the error has
+    no component at w; the converse does not hold when Theta keeps drifting along directions
+    that a small error still drives, which is why identification stops on this test, not
+    on the error alone. Sampling at the same phase skips the 2w ripple of Theta.
+
+    Parameters
+    ----------
+    t : (N,) ndarray [s]
+    theta : (N, m, l) ndarray
+    ff : Feedforward
+    w : float [rad/s]
+    gamma : (m,) array_like, optional (default the first unit vector)
+    tol : float
+        Relative change per period.
+
+    Returns
+    -------
+    converged : bool
+    t_c : float [s]
+    """
+    tt = np.asarray(t, dtype=float)
+    th = np.asarray(theta, dtype=float)
+    if not (np.isscalar(tol) and tol > 0):
+        raise FelValueError(f"tol must be a positive relative change, got {tol!r}")
+    m = th.shape[1]
+    g = np.eye(m)[:, 0] if gamma is None else np.asarray(gamma, dtype=float).reshape(m)
+    period = 2 * np.pi / w
+    hi = tt[-1] if t_end is None else float(t_end)
+    nb = int(np.floor((hi - tt[0]) / period + 1e-9))
+    if nb < 2:
+        return False, float(hi)
+    idx = np.minimum(np.searchsorted(tt, tt[0] + period * np.arange(1, nb + 1) - 1e-9), tt.size - 1)
+    prev = None
+    for i in idx:
+        q = np.asarray(ff.freqresp(th[i], np.array([w])))
+        xi = (q.reshape(m, m) if q.size == m * m else q[0]) @ g
+        if prev is not None and np.linalg.norm(xi - prev) <= tol * np.linalg.norm(xi):
+            return True, float(tt[i])
+        prev = xi
+    return False, float(hi)
+
+
 # --------------------------------------------------------------------------- experiments
 
 def _directions(m: int, directions) -> np.ndarray:
@@ -524,13 +574,15 @@ class FelIdentification:
 def identify_by_fel(plant, ff, *, k_fb, frequencies, mu: int, alpha, budget, dt: float, tol: float = 1e-3,
                     directions=None, n0=None, theta0=None, warm_start: bool = False,
                     theta_window: str = "instant", output_noise_std: float = 0.0, rng=None,
-                    periods: int = 1) -> FelIdentification:
+                    periods: int = 1, criterion: str = "q_change") -> FelIdentification:
     """Closed-loop identification by FEL frequency response, the 6-step algorithm of 001 Section IV.
 
     For every frequency omega_i and direction gamma^k: run FEL with
     r = gamma^k sin(omega_i t) (001 eq. (35)) under the learning law (7) for at most
-    ``budget`` seconds; stop at the first period boundary where the error at omega_i has
-    vanished (:func:`detect_convergence` with ``tol``); take Theta there; compute
+    ``budget`` seconds; stop at the first period boundary where the learned Q(j omega_i)
+    has stopped changing (``criterion="q_change"``, :func:`detect_q_convergence`) or where
+    the error at omega_i has vanished (``criterion="error"``, :func:`detect_convergence`),
+    both with ``tol``; take Theta there (at the budget's end if never); compute
     xi_i^k = Q_Theta(j omega_i) gamma^k. Then solve eq. (37) (:func:`fit_left_factorization`).
     K_fb is used only to run the loop, never in the estimate.
 
@@ -552,7 +604,12 @@ def identify_by_fel(plant, ff, *, k_fb, frequencies, mu: int, alpha, budget, dt:
     dt : float [s]
         Simulation step.
     tol : float
-        Relative error amplitude at omega_i that counts as "the error has vanished".
+        Relative change of Q(j omega_i) per period (``"q_change"``) or relative error
+        amplitude at omega_i (``"error"``) that counts as converged.
+    criterion : {"q_change", "error"}
+        The stopping test. The error test alone stops too early for identification: at
+        001's omega_1 = 1 rad/s the error amplitude is 1e-3 of the reference while
+        Q(j omega) is still off by 1e-2, Theta drifting.
     directions : (m, m) array_like, optional
         Columns gamma^k (default the unit vectors).
     n0 : optional
@@ -573,6 +630,8 @@ def identify_by_fel(plant, ff, *, k_fb, frequencies, mu: int, alpha, budget, dt:
     """
     from fel_mj.lti.simulate import simulate_fel
 
+    if criterion not in ("q_change", "error"):
+        raise FelValueError(f"criterion must be 'q_change' or 'error', got {criterion!r}")
     if theta_window not in ("instant", "period"):
         raise FelValueError(f"theta_window must be 'instant' or 'period', got {theta_window!r}")
     w_all, b_all = _budgets(frequencies, budget)
@@ -590,7 +649,11 @@ def identify_by_fel(plant, ff, *, k_fb, frequencies, mu: int, alpha, budget, dt:
                                theta0=theta_start, output_noise_std=output_noise_std,
                                rng=gen if output_noise_std > 0 else None)
             t = np.asarray(res.t)
-            ok, tc = detect_convergence(t, res.e, res.r, wi, tol=tol, periods=periods)
+            e_meas = _measured_error(res, k_fb, m)  # what the experimenter sees: r - y_measured
+            if criterion == "error":
+                ok, tc = detect_convergence(t, e_meas, res.r, wi, tol=tol, periods=periods)
+            else:
+                ok, tc = detect_q_convergence(t, res.theta, ff, wi, gamma, tol=tol)
             ic = int(np.searchsorted(t, tc - 1e-12))
             ic = min(ic, t.size - 1)
             th = np.asarray(res.theta)
@@ -611,6 +674,22 @@ def identify_by_fel(plant, ff, *, k_fb, frequencies, mu: int, alpha, budget, dt:
         points.append(FrequencyPoint(float(wi), np.column_stack(xis), G))
     est = fit_left_factorization(points, mu, n0=n0)  # step 6
     return FelIdentification(estimate=est, runs=tuple(runs), points=tuple(points))
+
+
+def _measured_error(res, k_fb, m: int) -> np.ndarray:
+    """The error the sensor shows, target - (y + noise), (N, m).
+
+    ``FelResult.e`` is the true error; with a static gain u_fb = K e_meas, so the
+    measured error is K^-1 u_fb. A dynamic K_fb has no such inverse: its true error is
+    returned (exact without sensor noise).
+    """
+    if hasattr(k_fb, "freqresp"):
+        return np.asarray(res.e)
+    K = np.asarray(k_fb, dtype=float)
+    u_fb = np.asarray(res.u_fb)
+    if K.ndim == 0:
+        return u_fb / float(K)
+    return np.linalg.solve(K, u_fb.T).T
 
 
 class _SineReference:
@@ -696,7 +775,7 @@ def identify_by_closed_loop_response(plant, ff, *, k_fb, frequencies, mu: int, b
                                rng=gen if output_noise_std > 0 else None)
             t = np.asarray(res.t)
             mask = whole_period_window(t, wi, t_start=t[0] + s_time)
-            y_meas = np.asarray(res.target) - np.asarray(res.e)  # the sensor's y (noise included)
+            y_meas = np.asarray(res.target) - _measured_error(res, k_fb, m)  # the sensor's y, noise included
             Y[:, k] = np.atleast_1d(phasor(y_meas, t, wi, mask))
             R[:, k] = np.atleast_1d(phasor(res.r, t, wi, mask))
         T = Y @ np.linalg.inv(R)

@@ -1,0 +1,248 @@
+"""The anti-fluctuator (AF) of 002 (eqs. (67)-(68), Figs. 3-4) around a discrete-time FEL loop.
+
+A disturbance d enters at the plant input. The AF estimates it from the plant
+output through a plant inverse and subtracts it, 002 eqs. (67)-(68):
+
+.. math::
+
+    Y = P\\,(U + D + A), \\qquad A = U - P^{-1} Y
+    \\quad\\Longrightarrow\\quad Y = P\\,\\bigl(U + \\tfrac12 D\\bigr),
+
+so the disturbance reaches the output with half its weight (without AF, Y = P(U + D)).
+(The extracted 002 text prints eq. (68) as ``A = -P^{-1} Y + U A``; the derivation right
+below it substitutes ``A = -P^{-1} Y + U``, which is what is implemented.) The paper's
+closing remark, "AF can be modified by increasing the gain of the signal passing through
+the inverse of the plant", is the ``af_gain`` beta here, read as
+
+.. math:: A = \\beta\\,(U - \\hat P^{-1} Y) \\;\\Rightarrow\\; Y = P\\,(U + D / (1 + \\beta)),
+
+beta = 1 being eqs. (67)-(68). The factor holds in closed loop as well: with U = u_ff +
+K(r - y) the disturbance-to-output transfer becomes P / ((1 + beta)(1 + P K)).
+
+As in 002 Fig. 4, the AF's plant inverse is the DTFEL feedforward itself:
+:math:`\\hat P^{-1} = Q_{\\Theta(k)}`, a second copy of the regressor filters driven by y
+with the *same*, still learning, Theta. Both relations hold at the same sample, as the
+paper writes them; with a biproper plant y(k) depends on the plant input at k, so each
+step solves the small linear system of u, y, a (the feedback loop u = u_ff + K(r - y)
+has the same algebraic loop). The loop is exact discrete time; the tuning law is H1's
+:func:`fel_mj.lti.laws` step (no second copy of it here).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fel_mj.errors import ConfigError, FelValueError, PhysicsError, PlantError
+
+__all__ = ["AfResult", "simulate_fel_af", "disturbance_gain"]
+
+
+@dataclass(frozen=True)
+class AfResult:
+    """Trajectories of a DTFEL run with (or without) the anti-fluctuator.
+
+    Attributes
+    ----------
+    t : (N,) ndarray [s]
+        Sample times k dt.
+    r, y, e, u_ff, u_fb, u, a, d : (N, m) ndarray
+        Reference, plant output, error r - y, feedforward, feedback, controller command
+        u = u_ff + u_fb, AF signal a (zero where the AF is off), disturbance d; the plant input
+        is u + d + a.
+    theta : (N, m, l) ndarray
+        Theta(k) used at sample k (layout of :class:`fel_mj.lti.parameterization.Feedforward`).
+    af_on : (N,) bool ndarray
+        Where the AF acted.
+    """
+
+    t: np.ndarray
+    r: np.ndarray
+    y: np.ndarray
+    e: np.ndarray
+    u_ff: np.ndarray
+    u_fb: np.ndarray
+    u: np.ndarray
+    a: np.ndarray
+    d: np.ndarray
+    theta: np.ndarray
+    af_on: np.ndarray
+
+    def __post_init__(self):
+        n = self.t.shape[0]
+        for name in ("r", "y", "e", "u_ff", "u_fb", "u", "a", "d"):
+            if getattr(self, name).shape[0] != n:
+                raise FelValueError(f"AfResult.{name} must have {n} rows, got {getattr(self, name).shape}")
+
+
+def _sampled(x, n: int, m: int, dt: float, name: str) -> np.ndarray:
+    """A signal given as None, a callable t -> (m,), or samples (N,) / (N, m): to (N, m)."""
+    if x is None:
+        return np.zeros((n, m))
+    if callable(x):
+        t = np.arange(n) * dt
+        out = np.array([np.broadcast_to(np.asarray(x(tk), dtype=float), (m,)) for tk in t])
+    else:
+        out = np.asarray(x, dtype=float)
+        if out.ndim == 1 and m == 1:
+            out = out[:, None]
+        if out.shape != (n, m):
+            raise ConfigError(f"{name} samples must have shape ({n},) or ({n}, {m}) for {n} samples, got {out.shape}")
+    if not np.all(np.isfinite(out)):
+        raise ConfigError(f"{name} must be finite")
+    return out
+
+
+def simulate_fel_af(plant, ff, *, k_fb, reference, t_final: float, alpha, theta0=None, disturbance=None,
+                    af: bool = True, af_start: float = 0.0, af_gain: float = 1.0,
+                    learn: bool = True) -> AfResult:
+    """Discrete-time FEL with a plant-input disturbance, with or without the anti-fluctuator.
+
+    .. math::
+
+        u = u_{ff} + K(r - y),\\quad y = P(u + d + a),\\quad
+        a = \\beta\\,(u - Q_{\\Theta} y) \\;(\\text{AF on}), \\quad
+        \\Theta(k+1) = \\Theta(k) + \\alpha\\, u_{fb}(k)\\, \\eta^T(k)
+
+    (002 eqs. (67)-(68) for the AF; the law is 001 eq. (7) in discrete time, 002 eq. (23)
+    with u_fb = K1 e).
+
+    Parameters
+    ----------
+    plant : Plant
+        Discrete-time (dt), square m x m.
+    ff : Feedforward
+        Discrete-time with the plant's dt.
+    k_fb : float or (m, m) array_like
+        Static feedback gain K.
+    reference : callable t -> float or (m,), or (N,) / (N, m) samples
+    t_final : float [s]
+        N = round(t_final / dt) samples.
+    alpha : float or (l, l) array_like
+        Adaptation gain.
+    theta0 : (m, l) array_like, optional
+    disturbance : callable or samples, optional
+        d, added to the plant input.
+    af : bool
+        Use the AF.
+    af_start : float [s]
+        The AF acts from this time on (e.g. once the feedforward has learned).
+    af_gain : float
+        beta >= 0 (1 = 002 eqs. (67)-(68)).
+    learn : bool
+        False freezes Theta.
+
+    Returns
+    -------
+    AfResult
+    """
+    from fel_mj.lti._check import check_gain
+    from fel_mj.lti.laws import fel_step
+    from fel_mj.lti.plant import as_plant
+
+    P = as_plant(plant)
+    if not P.is_discrete:
+        raise PlantError("the anti-fluctuator loop is discrete time (002): give a plant with a sample time dt")
+    P.require_square("the anti-fluctuator loop")
+    m = P.n_inputs
+    if not getattr(ff, "is_discrete", False) or ff.dt != P.dt or ff.m != m:
+        raise ConfigError(f"ff must be a discrete Feedforward with the plant's dt={P.dt} and m={m}, got {ff!r}")
+    dt = P.dt
+    if not (np.isscalar(t_final) and np.isfinite(t_final) and t_final > dt):
+        raise ConfigError(f"t_final must be a time [s] longer than dt={dt}, got {t_final!r}")
+    if not (np.isscalar(af_gain) and np.isfinite(af_gain) and af_gain >= 0):
+        raise ConfigError(f"af_gain must be a non-negative number, got {af_gain!r}")
+    K = np.asarray(k_fb, dtype=float)
+    K = np.eye(m) * float(K) if K.ndim == 0 else K
+    if K.shape != (m, m) or not np.all(np.isfinite(K)):
+        raise ConfigError(f"k_fb must be a scalar or an ({m}, {m}) static gain for the AF loop, got shape {K.shape}")
+    n = int(round(t_final / dt))
+    l = ff.n_params
+    gain = check_gain(alpha, l)
+    r = _sampled(reference, n, m, dt, "reference")
+    d = _sampled(disturbance, n, m, dt, "disturbance")
+    theta = np.zeros((m, l)) if theta0 is None else ff.check_theta(theta0).copy()
+    t = np.arange(n) * dt
+    af_on = np.zeros(n, dtype=bool)
+    if af:
+        af_on[t >= af_start - 1e-12] = True
+
+    A, B, C, Dp = P.A, P.B, P.C, P.D
+    Af, Bf = ff.A_f, ff.B_f
+    k = Af.shape[0]
+    x = np.zeros(A.shape[0])
+    xi1 = np.zeros(k)   # filter of r
+    xi2 = np.zeros(k)   # filter of u_ff (001 footnote 3)
+    z1 = np.zeros(k)    # AF inverse: filter of y
+    z2 = np.zeros(k)    # AF inverse: filter of its own output
+    eta = np.zeros(l)
+    eye = np.eye(m)
+    zero = np.zeros((m, m))
+    out = {name: np.zeros((n, m)) for name in ("y", "e", "u_ff", "u_fb", "u", "a")}
+    theta_hist = np.zeros((n, m, l))
+    # the 3m x 3m system of (u, y, a) at one sample; only the AF rows change with Theta
+    Mat = np.zeros((3 * m, 3 * m))
+    rhs = np.zeros(3 * m)
+    for i in range(n):
+        eta[:k], eta[k:2 * k], eta[2 * k:] = xi1, xi2, r[i]
+        u_ff = theta @ eta                               # 001 eq. (6)
+        Fm, Gm, Hm = theta[:, :k], theta[:, k:2 * k], theta[:, 2 * k:]
+        s_v = Fm @ z1 + Gm @ z2                          # state part of Q_Theta y
+        beta = af_gain if af_on[i] else 0.0
+        # rows: u + K y = u_ff + K r ;  y - Dp u - Dp a = C x + Dp d ;  a - beta u + beta H y = -beta s_v
+        Mat[:m, :m], Mat[:m, m:2 * m], Mat[:m, 2 * m:] = eye, K, zero
+        Mat[m:2 * m, :m], Mat[m:2 * m, m:2 * m], Mat[m:2 * m, 2 * m:] = -Dp, eye, -Dp
+        Mat[2 * m:, :m], Mat[2 * m:, m:2 * m], Mat[2 * m:, 2 * m:] = -beta * eye, beta * Hm, eye
+        rhs[:m] = u_ff + K @ r[i]
+        rhs[m:2 * m] = C @ x + Dp @ d[i]                 # 002 eq. (67)
+        rhs[2 * m:] = -beta * s_v                        # 002 eq. (68), A = beta (U - Q y)
+        sol = np.linalg.solve(Mat, rhs)
+        u, y, a = sol[:m], sol[m:2 * m], sol[2 * m:]
+        u_fb = u - u_ff
+        v = s_v + Hm @ y                                 # Q_Theta y, the AF's plant inverse (002 Fig. 4)
+        out["y"][i], out["e"][i], out["u_ff"][i] = y, r[i] - y, u_ff
+        out["u_fb"][i], out["u"][i], out["a"][i] = u_fb, u, a
+        theta_hist[i] = theta
+        # advance one sample
+        x = A @ x + B @ (u + d[i] + a)
+        xi1 = Af @ xi1 + Bf @ r[i]
+        xi2 = Af @ xi2 + Bf @ u_ff
+        z1 = Af @ z1 + Bf @ y
+        z2 = Af @ z2 + Bf @ v
+        if learn:
+            fel_step(theta, u_fb, eta, gain)  # 001 eq. (7) / 002 eq. (23), in place
+        if not np.all(np.isfinite(theta)) or not np.all(np.isfinite(x)):
+            raise PhysicsError(f"the AF loop diverged at t = {t[i]:.4g} s (non-finite state or Theta): "
+                               "lower alpha or check the feedback gain")
+    return AfResult(t=t, r=r, d=d, theta=theta_hist, af_on=af_on, **out)
+
+
+def disturbance_gain(y_disturbed, y_clean, d, mask=None) -> float:
+    """RMS of the output deviation a disturbance causes, per RMS of the disturbance.
+
+    Parameters
+    ----------
+    y_disturbed, y_clean : (N,) or (N, m) array_like
+        Outputs of two runs that differ only by the disturbance.
+    d : (N,) or (N, m) array_like
+        The disturbance.
+    mask : (N,) bool array_like, optional
+        Samples to use.
+
+    Returns
+    -------
+    float
+        rms(y_disturbed - y_clean) / rms(d).
+    """
+    yd = np.asarray(y_disturbed, dtype=float)
+    y0 = np.asarray(y_clean, dtype=float)
+    dd = np.asarray(d, dtype=float)
+    if yd.shape != y0.shape or yd.shape[0] != dd.shape[0]:
+        raise FelValueError(f"y_disturbed, y_clean and d must have matching lengths, got {yd.shape}, "
+                            f"{y0.shape}, {dd.shape}")
+    sel = slice(None) if mask is None else np.asarray(mask, dtype=bool)
+    rd = float(np.sqrt(np.mean(dd[sel] ** 2)))
+    if rd == 0:
+        raise FelValueError("the disturbance is zero on the chosen samples: no gain to measure")
+    return float(np.sqrt(np.mean((yd[sel] - y0[sel]) ** 2))) / rd

@@ -1,0 +1,258 @@
+"""Reproduction of 001 Section V: insufficient excitation and plant estimation by frequency response.
+
+K. Sugimoto, B. Alali, K. Hirata, "MIMO-FEL: insufficient excitation and plant parameter
+estimation by frequency response", Section V (Figs. 4-7).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fel_mj.lti.experiments._result import ClaimRow, ExperimentResult
+from fel_mj.lti.excitation import DEFAULT_RANK_RTOL, Excitation, excitation
+from fel_mj.lti.identification import (
+    ConventionalIdentification,
+    FelIdentification,
+    fit_left_factorization,
+    identify_by_closed_loop_response,
+    identify_by_fel,
+    phasor,
+    plant_from_closed_loop,
+    points_from_response,
+    siso_coefficient_errors,
+    whole_period_window,
+)
+
+__all__ = ["SugimotoResult", "sugimoto_section5", "PAPER_P_FEL", "PAPER_P_CON", "PAPER_Q1", "PAPER_Q2", "PAPER_M"]
+
+# 001 Section V, as printed: (num, den), highest power first
+PLANT_NUM, PLANT_DEN = (1.0, 3.0, 2.0), (1.0, 7.0, 12.0)
+PAPER_P_FEL = ((1.0, 2.8387, 1.8611), (1.0, 6.8567, 11.1334))
+PAPER_P_CON = ((1.0, 3.405, 2.5697), (1.0, 7.15, 14.51))
+PAPER_Q1 = ((3.421, 16.77, 18.28), (1.0, 5.428, 1.232))
+PAPER_Q2 = ((1.66, 7.978, 10.6), (1.0, 2.666, 0.3708))
+FILTER_POLY = (1.0, 5.0, 5.0)   # A_f = [0 1; -5 -5]: d(s) = s^2 + 5 s + 5
+K_FB = 5.0
+FREQUENCIES = (1.0, 2.0)        # [rad/s]
+BUDGETS = (20.0, 40.0)          # t_1, t_2 [s]
+M_WINDOW = 100.0                # [s]: 001's printed M has M_55 = int_0^100 sin^2 = 50.2183
+ALPHA = 3.5                     # not printed in 001; reproduces the printed Q_Theta1, Q_Theta2
+PAPER_M = np.array([[1.2161, 0.012, 3.8782, 3.0599, 4.9343],
+                    [0.012, 1.2022, -2.9742, 3.8524, 6.0719],
+                    [3.8782, -2.9742, 20.1335, 0.1532, 0.6543],
+                    [3.0599, 3.8524, 0.1532, 20.1224, 31.5214],
+                    [4.9343, 6.0719, 0.6543, 31.5214, 50.2183]])  # 001 Section V-A
+
+
+def _max_abs_error(num_den) -> float:
+    num, den = num_den
+    errs = [abs(a - b) for a, b in zip(num[1:], PLANT_NUM[1:])] + [abs(a - b) for a, b in zip(den[1:], PLANT_DEN[1:])]
+    return float(max(errs))
+
+
+def _tf_str(num, den, var: str = "s") -> str:
+    def poly(c):
+        c = list(c)
+        terms = []
+        for k, a in enumerate(c):
+            p = len(c) - 1 - k
+            mon = "" if p == 0 else (var if p == 1 else f"{var}^{p}")
+            if mon and a == 1:
+                terms.append(mon)
+            else:
+                terms.append(f"{a:.4g}{mon}" if mon else f"{a:.4g}")
+        return " + ".join(terms).replace("+ -", "- ")
+    return f"({poly(num)})/({poly(den)})"
+
+
+@dataclass(frozen=True, eq=False)
+class SugimotoResult(ExperimentResult):
+    """Outcome of :func:`sugimoto_section5` (``name``, ``title``, ``rows``, ``plot(path)``).
+
+    Attributes
+    ----------
+    fel, conventional : FelIdentification, ConventionalIdentification
+        Noise-free runs.
+    fel_noisy, conventional_noisy : tuple of the same
+        With seeded sensor noise, one per seed.
+    excitation : Excitation
+        Of eta over [0, M_WINDOW] s at omega_1.
+    settings : dict
+        The resolved choices (alpha, dt, tol, noise, seeds, the Feedforward) and the
+        coefficient errors.
+    """
+
+    fel: FelIdentification | None = field(default=None, repr=False)
+    conventional: ConventionalIdentification | None = field(default=None, repr=False)
+    fel_noisy: tuple = field(default=(), repr=False)
+    conventional_noisy: tuple = field(default=(), repr=False)
+    excitation: Excitation | None = field(default=None, repr=False)
+    settings: dict = field(default_factory=dict, repr=False)
+
+    def _draw(self):
+        """Figs. 4-7 of 001 in one figure: errors, learned inverses, estimates, estimation errors."""
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(2, 2, figsize=(11, 8))
+        for run, ls in zip(self.fel.runs, ("-", "--")):
+            res = run.result
+            ax[0, 0].plot(res.t, np.asarray(res.e)[:, 0], ls, lw=0.8, label=f"e, w = {run.w:g} rad/s")
+        ax[0, 0].set(xlabel="t [s]", ylabel="e [-]", title="Fig. 4: tracking errors, noise-free")
+        ax[0, 0].legend()
+        w = np.logspace(-1, 2, 400)
+        s = 1j * w
+        Ptrue = np.polyval(PLANT_NUM, s) / np.polyval(PLANT_DEN, s)
+        ff = self.settings["ff"]
+        for run, ls in zip(self.fel.runs, ("--", ":")):
+            q = ff.freqresp(run.theta, w)
+            ax[0, 1].semilogx(w, 20 * np.log10(np.abs(1 / q)), ls, label=f"1/Q_Theta, learned at w = {run.w:g}")
+            ax[0, 1].plot(run.w, 20 * np.log10(abs(1 / run.xi[0])), "ko", ms=4)
+        ax[0, 1].semilogx(w, 20 * np.log10(np.abs(Ptrue)), "k-", lw=1, label="P")
+        ax[0, 1].set(xlabel="w [rad/s]", ylabel="|.| [dB]", title="Fig. 5: P and the learned inverses")
+        ax[0, 1].legend(fontsize=8)
+        Pf = self.fel.estimate.freqresp(w)[:, 0, 0]
+        Pc = self.conventional.estimate.freqresp(w)[:, 0, 0]
+        pp = np.polyval(PAPER_P_FEL[0], s) / np.polyval(PAPER_P_FEL[1], s)
+        pc = np.polyval(PAPER_P_CON[0], s) / np.polyval(PAPER_P_CON[1], s)
+        ax[1, 0].semilogx(w, 20 * np.log10(np.abs(Ptrue)), "k-", label="P")
+        ax[1, 0].semilogx(w, 20 * np.log10(np.abs(Pf)), "b--", label="P_FEL (here)")
+        ax[1, 0].semilogx(w, 20 * np.log10(np.abs(Pc)), "r-.", label="P_con (here, lock-in)")
+        ax[1, 0].semilogx(w, 20 * np.log10(np.abs(pp)), "b:", lw=0.8, label="P_FEL (paper)")
+        ax[1, 0].semilogx(w, 20 * np.log10(np.abs(pc)), "r:", lw=0.8, label="P_con (paper)")
+        ax[1, 0].set(xlabel="w [rad/s]", ylabel="|P| [dB]", title="Fig. 6: true and estimated plants")
+        ax[1, 0].legend(fontsize=8)
+        curves = [(Pf, "b-", "FEL"), (Pc, "r-", "conventional"), (pp, "b:", "FEL (paper)"),
+                  (pc, "r:", "conventional (paper)")]
+        if self.fel_noisy:
+            curves += [(self.fel_noisy[0].estimate.freqresp(w)[:, 0, 0], "b--", "FEL, noise (seed 0)"),
+                       (self.conventional_noisy[0].estimate.freqresp(w)[:, 0, 0], "r--",
+                        "conventional, noise (seed 0)")]
+        for val, st, lab in curves:
+            ax[1, 1].loglog(w, np.maximum(np.abs(Ptrue - val), 1e-16), st, lw=0.9, label=lab)
+        ax[1, 1].set(xlabel="w [rad/s]", ylabel="|P - P_est|", title="Fig. 7: estimation error")
+        ax[1, 1].legend(fontsize=8)
+        fig.suptitle(self.title)
+        fig.tight_layout()
+        return fig
+
+
+def sugimoto_section5(*, alpha: float = ALPHA, dt: float = 1e-3, tol: float = 1e-3, noise_std: float = 0.01,
+                      seeds: int = 4, k_fb_model_error: float = 0.1) -> SugimotoResult:
+    """001 Section V (Figs. 4-7): FEL with one sinusoid at a time, then plant estimation.
+
+    Plant, controller and filter as printed: :math:`P(s) = (s^2+3s+2)/(s^2+7s+12)`,
+    :math:`K_{fb} = 5`, :math:`A_f = [0\\;1; -5\\;-5]`, :math:`B_f = [0; 1]`,
+    :math:`r_i = \\sin(\\omega_i t)`, :math:`\\omega = 1, 2` rad/s, learning law 001 eq. (7),
+    Theta(0) = 0. The paper does not print alpha: alpha = 3.5 reproduces the printed
+    Q_Theta1 (at t_1 = 20 s) and Q_Theta2 (at t_2 = 40 s) to about 0.01 in every coefficient,
+    so we take it as the paper's.
+
+    * Fig. 4: the errors vanish; rows give |E(j w)| / |R| over the last period of each budget.
+    * Eq. (22): M over [0, 100] s at omega_1 (the window the printed M implies:
+      M_55 = int_0^100 sin^2 t dt = 50.2183), its eigenvalues and rank at
+      :data:`~fel_mj.lti.excitation.DEFAULT_RANK_RTOL`.
+    * Section IV / Fig. 5-7: the FEL estimate (eqs. (35)-(39), N_0 = 1 known as in eq. (38)),
+      each run stopped when Q(j omega_i) changes by less than ``tol`` per period, at the
+      latest at t_1, t_2; the conventional estimate (Section V-B) from the same budgets:
+      no feedforward, T = Y/R by lock-in over the whole periods of each run's second half,
+      P = T / (K (1 - T)), the same fit. Both noise-free and with seeded sensor noise
+      (std ``noise_std`` on y, ``seeds`` seeds 0, 1, ...), and the conventional one again
+      with a K_fb model off by ``k_fb_model_error`` (FEL's estimate uses no K_fb).
+    """
+    from fel_mj.lti.parameterization import Feedforward
+    from fel_mj.lti.plant import Plant
+    from fel_mj.lti.simulate import simulate_fel
+
+    plant = Plant.tf(PLANT_NUM, PLANT_DEN)
+    ff = Feedforward(FILTER_POLY)
+    kw = dict(k_fb=K_FB, frequencies=FREQUENCIES, mu=2, budget=BUDGETS, dt=dt, n0=1.0)
+    fel = identify_by_fel(plant, ff, alpha=alpha, tol=tol, **kw)
+    con = identify_by_closed_loop_response(plant, ff, **kw)
+    fel_n, con_n = [], []
+    for seed in range(seeds):
+        rng = np.random.default_rng(seed)
+        fel_n.append(identify_by_fel(plant, ff, alpha=alpha, tol=tol, output_noise_std=noise_std, rng=rng, **kw))
+        con_n.append(identify_by_closed_loop_response(plant, ff, output_noise_std=noise_std, rng=rng, **kw))
+    # the conventional estimate with a wrong model of K_fb, from the same measured T
+    k_wrong = K_FB * (1 + k_fb_model_error)
+    pts_wrong = []
+    for run in con.runs:
+        pts_wrong += points_from_response([run.w], plant_from_closed_loop(run.T, k_wrong)[None])
+    con_wrong = fit_left_factorization(pts_wrong, 2, n0=1.0)
+    long = simulate_fel(plant, ff, k_fb=K_FB, reference=lambda t: np.sin(FREQUENCIES[0] * t),
+                        t_final=M_WINDOW, dt=dt, alpha=alpha, record_eta=True)
+    ex = excitation(long.eta, long.t, rtol=DEFAULT_RANK_RTOL)
+
+    def err(est):
+        return siso_coefficient_errors(est, PLANT_NUM, PLANT_DEN)["max_abs"]
+
+    theta0 = ff.ideal_theta(plant)
+    rows = []
+    for run, tb, tag in zip(fel.runs, BUDGETS, ("1", "2")):
+        res = run.result
+        t = np.asarray(res.t)
+        last = whole_period_window(t, run.w, periods=1)
+        amp = abs(phasor(np.asarray(res.e)[:, 0], t, run.w, last))
+        rows.append(ClaimRow(
+            claim=f"Fig. 4: e_{tag} (w = {run.w:g} rad/s) vanishes by t_{tag}",
+            paper=f"around t_{tag} = {tb:g} s",
+            measured=f"|E(jw)|/|R| over the last period before {tb:g} s: {amp:.1e}",
+            ok=bool(amp < 1e-2)))
+    for run, tag, printed in zip(fel.runs, ("1", "2"), (PAPER_Q1, PAPER_Q2)):
+        gap = np.linalg.norm(run.theta - theta0) / np.linalg.norm(theta0)
+        q_err = abs(run.xi[0] * plant.freqresp([run.w])[0] - 1)
+        num, den = ff.theta_to_tf(run.theta)
+        num, den = num / den[0], den / den[0]
+        diff = float(np.max(np.abs(np.r_[num, den[1:]] - np.r_[printed[0], printed[1][1:]])))
+        rows.append(ClaimRow(
+            claim=f"Q_Theta{tag} is P^-1 at w_{tag} only (eq. (36)), Theta != Theta_0",
+            paper=f"Q{tag} = {_tf_str(*printed)}",
+            measured=f"{_tf_str(num, den)} (max coef diff {diff:.2g}); |PQ-1| = {q_err:.0e}; "
+                     f"|Theta-Theta_0|/|Theta_0| = {gap:.2f}",
+            ok=bool(q_err < 1e-2 and gap > 0.05 and diff < 0.05)))
+    m_diff = float(np.max(np.abs(ex.M - PAPER_M)))
+    rows.append(ClaimRow(
+        claim="eq. (22)-(23): M of eta (w = 1, [0, 100] s) is rank deficient",
+        paper="rank M = 4 (of 5)",
+        measured=f"rank {ex.rank} at lambda > {ex.rtol:g} lambda_1; lambda = "
+                 + ", ".join(f"{v:.2g}" for v in ex.eigenvalues) + f"; max |M - M_paper| = {m_diff:.2g}",
+        ok=bool(ex.rank == 4 and m_diff < 0.5)))
+    paper_fel, paper_con = _max_abs_error(PAPER_P_FEL), _max_abs_error(PAPER_P_CON)
+    e_fel, e_con = err(fel.estimate), err(con.estimate)
+    e_fel_n = np.array([err(f.estimate) for f in fel_n])
+    e_con_n = np.array([err(c.estimate) for c in con_n])
+    ran = f"{[round(r.t_converged, 1) for r in fel.runs]} s"
+    rows.append(ClaimRow(
+        claim="P_FEL (no K_fb knowledge), max |coefficient error|, same budget",
+        paper=f"{_tf_str(*PAPER_P_FEL)}: {paper_fel:.3g}",
+        measured=f"{_tf_str(fel.estimate.num, fel.estimate.den)}: {e_fel:.2g} (runs used {ran}); "
+                 f"noise {noise_std:g}: mean {e_fel_n.mean():.2g} over {seeds} seeds",
+        ok=bool(e_fel < paper_fel)))
+    rows.append(ClaimRow(
+        claim="P_con (1DOF, lock-in, K_fb known), max |coefficient error|, same budget",
+        paper=f"{_tf_str(*PAPER_P_CON)}: {paper_con:.3g}",
+        measured=f"{_tf_str(con.estimate.num, con.estimate.den)}: {e_con:.1g}; noise {noise_std:g}: "
+                 f"mean {e_con_n.mean():.2g}; K_fb model {100 * k_fb_model_error:+.0f}%: {err(con_wrong):.2g}",
+        ok=bool(e_con < paper_con)))
+    rows.append(ClaimRow(
+        claim="V-C: the FEL estimate is better than the conventional one",
+        paper=f"yes ({paper_fel:.3g} vs {paper_con:.3g})",
+        measured=f"not against an exact lock-in: {e_fel:.2g} vs {e_con:.1g} noise-free, "
+                 f"{e_fel_n.mean():.2g} vs {e_con_n.mean():.2g} with noise; only when K_fb is "
+                 f"{100 * k_fb_model_error:.0f}% off ({err(con_wrong):.2g})",
+        ok=bool(e_fel < e_con and e_fel_n.mean() < e_con_n.mean())))
+    settings = dict(alpha=alpha, dt=dt, tol=tol, noise_std=noise_std, seeds=seeds, k_fb=K_FB,
+                    filter_poly=FILTER_POLY, frequencies=FREQUENCIES, budgets=BUDGETS, ff=ff,
+                    coefficient_errors=dict(fel=e_fel, con=e_con, fel_noisy=e_fel_n.tolist(),
+                                            con_noisy=e_con_n.tolist(), con_k_wrong=err(con_wrong),
+                                            paper_fel=paper_fel, paper_con=paper_con))
+    return SugimotoResult(
+        name="sugimoto_section5",
+        title="001 Section V: FEL with insufficient excitation, plant estimation by frequency response",
+        rows=rows, fel=fel, conventional=con, fel_noisy=tuple(fel_n), conventional_noisy=tuple(con_n),
+        excitation=ex, settings=settings)
