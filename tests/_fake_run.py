@@ -8,10 +8,11 @@ falls trial by trial as a learned feedforward takes over.
 Run as a script it plays a run into an McapRunWriter (the SIGKILL / SIGTERM
 tests)::
 
-    python tests/_fake_run.py RUN_DIR --trials 3 --steps 2000 [--hang]
+    python tests/_fake_run.py RUN_DIR --trials 3 --steps 2000 [--hang-after K]
 
-printing ``SEGMENT k`` after each segment is flushed, and with ``--hang``
-waiting after the last one (for the test to kill it). SIGTERM becomes an
+printing ``SEGMENT k`` after each segment is flushed and, with
+``--hang-after K``, ``HANGING`` after K segments, then waiting (as if segment K
+were under way) for the test to kill it. SIGTERM becomes an
 exception, as in the project's run scripts.
 """
 
@@ -164,7 +165,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("run_dir")
     p.add_argument("--trials", type=int, default=3)
     p.add_argument("--steps", type=int, default=2000)
-    p.add_argument("--hang", action="store_true")
+    p.add_argument("--hang-after", type=int, default=None, metavar="K",
+                   help="after K segments, wait (as if the next segment were under way) for a signal")
     a = p.parse_args(argv)
 
     def on_term(signum, frame):
@@ -178,12 +180,12 @@ def main(argv: list[str] | None = None) -> int:
     w.on_run_start(info)
     try:
         for k, seg in enumerate(segs):
+            if a.hang_after is not None and k == a.hang_after:
+                print("HANGING", flush=True)
+                while True:
+                    time.sleep(0.05)
             w.on_segment(seg)
             print(f"SEGMENT {k}", flush=True)
-        if a.hang:
-            print("HANGING", flush=True)
-            while True:
-                time.sleep(0.05)
     except BaseException as exc:
         w.on_run_end(None, exc)
         print("FINISHED WITH ERROR", flush=True)

@@ -1,0 +1,274 @@
+"""The MCAP log: what is written is what the reader returns; the file is finished, indexed, never overwritten."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+
+import numpy as np
+import pytest
+
+from fel_mj.errors import ConfigError, LogFormatError
+from fel_mj.record import schemas
+from fel_mj.record.mcap_reader import read_run
+from fel_mj.record.mcap_writer import McapRunWriter, decimation_indices, view_stride
+from fel_mj.record.urdf import chain_from_mjcf
+
+import _fake_run as fr
+
+N_TRIALS, N_STEPS = 3, 1200
+
+
+@pytest.fixture(scope="module")
+def segments():
+    return fr.make_segments(N_TRIALS, N_STEPS, rng=0)
+
+
+def write_log(folder, segments, name="run.mcap", fail_at=None, **kw):
+    os.makedirs(folder, exist_ok=True)
+    info = fr.make_info(str(folder))
+    w = McapRunWriter(os.path.join(folder, name), **kw)
+    if fail_at is None:
+        fr.play([w], info, segments)
+    else:
+        with pytest.raises(RuntimeError):
+            fr.play([w], info, segments, fail_at=fail_at)
+    return os.path.join(folder, name), info
+
+
+@pytest.fixture(scope="module")
+def logged(tmp_path_factory, segments):
+    folder = tmp_path_factory.mktemp("run")
+    path, info = write_log(str(folder), segments)
+    return path, info, read_run(path)
+
+
+def test_segments_round_trip_exactly(logged, segments):
+    _, _, log = logged
+    assert [(s.index, s.phase) for s in log.segments] == [(s.index, s.phase) for s in segments]
+    for seg, got in zip(segments, log.segments):
+        for name in schemas.SEGMENT_ARRAYS:
+            np.testing.assert_array_equal(got.arrays[name], getattr(seg, name), err_msg=name)
+        if seg.metrics is None:
+            assert got.metrics is None
+        else:
+            assert got.metrics == seg.metrics.as_dict()
+    np.testing.assert_array_equal(log.signal("tau_fb"), np.concatenate([s.tau_fb for s in segments]))
+    np.testing.assert_array_equal(log.signal("pen", phase="write"),
+                                  np.concatenate([s.pen for s in segments if s.phase == "write"]))
+    with pytest.raises(LogFormatError, match="no signal 'torque'"):
+        log.signal("torque")
+
+
+def test_metadata_config_and_attachments(logged, segments):
+    _, info, log = logged
+    m = log.meta
+    assert (m["version"], m["git_commit"], m["seed"], m["task"], m["controller"]) == \
+        ("0.1.0", "abc1234", 7, "digit-8", "mimo-fel")
+    assert m["dt"] == info.dt and m["joint_names"] == ["shoulder", "elbow"]
+    assert m["link_lengths"] == [0.25, 0.22]
+    assert log.config == json.loads(json.dumps(dict(info.config)))
+    with open(info.model_xml_path, "rb") as f:
+        assert log.model_xml == f.read()
+    params = log.params
+    assert set(params) == {"theta", "bias"}
+    for k, v in segments[-1].params.items():
+        np.testing.assert_array_equal(params[k], v)
+    trials = json.loads(log.attachments["trials.json"])
+    assert [t["trial"] for t in trials] == list(range(N_TRIALS))
+    assert log.run_end["status"] == "ok" and log.run_end["n_trials"] == str(N_TRIALS)
+    assert "<robot" in log.robot_description and 'name="elbow"' in log.robot_description
+
+
+def test_events(logged):
+    _, _, log = logged
+    assert log.events[0].message.startswith("run started: task digit-8, controller mimo-fel, seed 7")
+    done = [e for e in log.events if e.message.startswith("trial ")and " done:" in e.message]
+    assert len(done) == N_TRIALS and all(e.level == "info" for e in done)
+    assert "pen error rms" in done[0].message and "feedback share" in done[0].message
+    # the fake run's first trial is all feedback: play() raised a warning event for it
+    warn = [e for e in log.events if e.level == "warning"]
+    assert len(warn) == 1 and "feedback still dominates" in warn[0].message
+    assert [e.t for e in log.events] == sorted(e.t for e in log.events)
+
+
+def test_per_step_topics_are_the_decimated_signals(logged, segments):
+    _, info, log = logged
+    stride = view_stride(info.dt, 200.0)
+    assert stride == 5 and log.meta["view_stride"] == 5
+    idx = [decimation_indices(s.n_steps, stride) for s in segments]
+    cat = lambda name: np.concatenate([getattr(s, name)[i] for s, i in zip(segments, idx)])
+    js = log.joint_states
+    np.testing.assert_allclose(js.t, cat("t"), rtol=0, atol=1e-9)  # ns resolution
+    np.testing.assert_array_equal(js.position, cat("q"))
+    np.testing.assert_array_equal(js.velocity, cat("qd"))
+    np.testing.assert_array_equal(js.effort, cat("tau"))
+    it = log.internals
+    np.testing.assert_array_equal(it["e"], cat("e"))
+    np.testing.assert_array_equal(it["u_ff"], cat("tau_ff"))
+    np.testing.assert_array_equal(it["u_fb"], cat("tau_fb"))
+    np.testing.assert_array_equal(it["param_norm"], cat("param_norm"))
+    np.testing.assert_array_equal(it["trial"], np.concatenate([np.full(i.size, s.index) for s, i in zip(segments, idx)]))
+    np.testing.assert_array_equal(it["phase"], np.concatenate(
+        [np.full(i.size, schemas.PHASE_CODES[s.phase]) for s, i in zip(segments, idx)]))
+    # /tf: the pen frame in the world equals forward kinematics of the logged angles
+    chain = chain_from_mjcf(info.model_xml_path)
+    assert set(log.tf) == {"upper_arm", "forearm", "pen"}
+    t, xyz, quat = log.tf["forearm"]
+    np.testing.assert_allclose(xyz, np.broadcast_to([0.25, 0, 0], xyz.shape), atol=1e-15)
+    q = cat("q")
+    # elbow rotation about +z: quaternion (cos(q2/2), 0, 0, sin(q2/2))
+    np.testing.assert_allclose(quat[:, 0], np.cos(q[:, 1] / 2), atol=1e-15)
+    np.testing.assert_allclose(quat[:, 3], np.sin(q[:, 1] / 2), atol=1e-15)
+    pen = chain.world_positions(q, ["shoulder", "elbow"])["pen"]
+    np.testing.assert_allclose(pen[:, :2], cat("pen"), atol=1e-12)  # the fake pen is exact 2-link FK
+    # pen paths of each trial (float32 points)
+    assert [k for k, _ in log.pen_traces] == list(range(N_TRIALS))
+    writes = [(s, i) for s, i in zip(segments, idx) if s.phase == "write"]
+    for (k, pts), (s, i) in zip(log.pen_traces, writes):
+        np.testing.assert_allclose(pts[:, :2], s.pen[i], atol=1e-6)
+
+
+def test_every_step_at_view_rate_zero(tmp_path, segments):
+    path, _ = write_log(str(tmp_path), segments[:2], view_rate_hz=0.0)
+    log = read_run(path)
+    np.testing.assert_array_equal(log.joint_states.position, np.concatenate([s.q for s in segments[:2]]))
+
+
+def test_fixed_layouts_match_the_reference_encoders():
+    from mcap_ros2._dynamic import generate_dynamic
+
+    rng = np.random.default_rng(3)
+    lay = schemas.joint_state_layout(["shoulder", "elbow"])
+    v = {"sec": rng.integers(0, 1000, 4), "nanosec": rng.integers(0, 10 ** 9, 4)}
+    for k in ("position", "velocity", "effort"):
+        for i in range(2):
+            v[f"{k}_{i}"] = rng.standard_normal(4)
+    rows = lay.encode(4, v)
+    enc = schemas._ros2_encoder("sensor_msgs/msg/JointState", schemas.JOINT_STATE_MSGDEF)
+    dec = generate_dynamic("sensor_msgs/msg/JointState", schemas.JOINT_STATE_MSGDEF)["sensor_msgs/msg/JointState"]
+    for r in range(4):
+        msg = {"header": {"stamp": {"sec": int(v["sec"][r]), "nanosec": int(v["nanosec"][r])}, "frame_id": ""},
+               "name": ["shoulder", "elbow"], **{k: [float(v[f"{k}_{i}"][r]) for i in range(2)]
+                                                 for k in ("position", "velocity", "effort")}}
+        assert rows[r].tobytes() == enc(msg)
+        assert list(dec(rows[r].tobytes()).position) == msg["position"]
+    cs = schemas.controller_state_layout(2)
+    vals = {"t": 1.25, "trial": 4, "phase": 2, "param_norm": 0.5, "e_0": 1e-3, "e_1": -2e-3,
+            "u_ff_0": 0.1, "u_ff_1": 0.2, "u_fb_0": -0.3, "u_fb_1": 0.4}
+    m = schemas.fel_message_classes()["ControllerState"]()
+    m.ParseFromString(cs.encode(1, vals)[0].tobytes())
+    assert (m.t, m.trial, m.phase, m.param_norm) == (1.25, 4, 2, 0.5)
+    assert list(m.e) == [1e-3, -2e-3] and list(m.u_ff) == [0.1, 0.2] and list(m.u_fb) == [-0.3, 0.4]
+
+
+def test_batched_messages_equal_per_message_writing(tmp_path, segments, monkeypatch):
+    """add_rows (numpy) and the library's add_message give the same messages and indexes."""
+    from mcap.reader import make_reader
+
+    a, _ = write_log(str(tmp_path / "a"), segments[:2])
+    from fel_mj.record import mcap_writer
+
+    cls = mcap_writer._batch_writer_class()
+    monkeypatch.setattr(mcap_writer, "_batch_writer_class", lambda: type("Slow", (cls,), {"_private": lambda s: None}))
+    b, _ = write_log(str(tmp_path / "b"), segments[:2])
+
+    def dump(path):
+        with open(path, "rb") as f:
+            r = make_reader(f)
+            per_topic = {}
+            for topic in ("/joint_states", "/tf", "/fel/internals"):  # through the message indexes
+                per_topic[topic] = [(m.log_time, m.sequence, bytes(m.data)) for _, _, m in r.iter_messages(topics=[topic])]
+            stats = r.get_summary().statistics
+            return per_topic, stats.message_count, dict(stats.channel_message_counts)
+
+    assert dump(a) == dump(b)
+
+
+def test_file_is_chunked_compressed_indexed_and_flushed_per_segment(logged):
+    from mcap.reader import make_reader
+
+    path, _, log = logged
+    with open(path, "rb") as f:
+        s = make_reader(f).get_summary()
+    assert s.statistics.message_count == sum(log.message_counts.values())
+    assert {ci.compression for ci in s.chunk_indexes} == {"zstd"}
+    assert all(ci.uncompressed_size <= 2 * 128 * 1024 for ci in s.chunk_indexes)
+    # a chunk ends with every segment: after a /fel/segment message its chunk holds no per-step message
+    from mcap.records import Chunk, Message
+    from mcap.stream_reader import StreamReader, breakup_chunk
+
+    ids = {c.topic: c.id for c in s.channels.values()}
+    n_seg = 0
+    with open(path, "rb") as f:
+        for rec in StreamReader(f, emit_chunks=True).records:
+            if isinstance(rec, Chunk):
+                seen = False
+                for r in breakup_chunk(rec):
+                    if isinstance(r, Message):
+                        if r.channel_id == ids["/fel/segment"]:
+                            assert not seen
+                            seen, n_seg = True, n_seg + 1
+                        elif seen:
+                            assert r.channel_id not in (ids["/joint_states"], ids["/tf"], ids["/fel/internals"])
+    assert n_seg == len(log.segments)
+    assert s.statistics.metadata_count == 3 and s.statistics.attachment_count == 3
+
+
+def test_never_overwrites(tmp_path, segments):
+    path = tmp_path / "run.mcap"
+    path.write_bytes(b"precious")
+    w = McapRunWriter(path)
+    with pytest.raises(ConfigError, match="already exists; a run never overwrites a log"):
+        w.on_run_start(fr.make_info(str(tmp_path)))
+    assert path.read_bytes() == b"precious"
+
+
+def test_exception_finishes_the_file_with_an_error_event(tmp_path, segments):
+    path, _ = write_log(str(tmp_path), segments, fail_at=3)
+    log = read_run(path)  # seekable reader: footer and summary present
+    assert len(log.segments) == 3
+    assert log.run_end["status"] == "error" and "simulated failure" in log.run_end["error"]
+    assert log.events[-1].level == "error"
+    assert log.events[-1].message == "run failed: RuntimeError: simulated failure"
+    assert set(log.params) == {"theta", "bias"}  # the last segment's parameters
+
+
+def test_same_input_same_bytes(tmp_path, segments):
+    a, _ = write_log(str(tmp_path / "a"), segments)
+    b, _ = write_log(str(tmp_path / "b"), segments)
+    # the MJCF attachment name and model path are identical; no wall clock goes into the file
+    assert open(a, "rb").read() == open(b, "rb").read()
+
+
+def test_bad_view_rate():
+    with pytest.raises(ConfigError, match="view_rate_hz must be >= 0"):
+        McapRunWriter("x.mcap", view_rate_hz=-1)
+
+
+def test_reader_rejects_bad_files(tmp_path, logged):
+    from mcap.writer import Writer
+
+    with pytest.raises(LogFormatError, match="no such file"):
+        read_run(tmp_path / "missing.mcap")
+    (tmp_path / "notes.txt").write_text("hello")
+    with pytest.raises(LogFormatError, match="is not an MCAP file"):
+        read_run(tmp_path / "notes.txt")
+    foreign = tmp_path / "foreign.mcap"
+    with open(foreign, "wb") as f:
+        w = Writer(f)
+        w.start()
+        sid = w.register_schema("x", "jsonschema", b"{}")
+        cid = w.register_channel("/x", "json", sid)
+        w.add_message(cid, 0, b"{}", 0)
+        w.finish()
+    with pytest.raises(LogFormatError, match="not a fel_mj run log"):
+        read_run(foreign)
+    path = logged[0]
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(open(path, "rb").read()[: os.path.getsize(path) // 2])
+    with pytest.raises(LogFormatError, match=r"truncated .* scripts/recover_mcap.py"):
+        read_run(cut)
+    with pytest.raises(LogFormatError, match="is not a file"):
+        read_run(tmp_path)

@@ -1,0 +1,127 @@
+"""Nothing lost: SIGKILL leaves recoverable chunks, SIGTERM a finished file; bad input is one line, exit 2."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from fel_mj.errors import LogFormatError
+from fel_mj.record import schemas
+from fel_mj.record.mcap_reader import read_run
+from fel_mj.record.recover import recover
+
+import _fake_run as fr
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+REPO = os.path.dirname(HERE)
+N_STEPS = 1500
+
+
+def start_fake_run(run_dir, hang_after, trials=3):
+    proc = subprocess.Popen([sys.executable, os.path.join(HERE, "_fake_run.py"), str(run_dir), "--trials", str(trials),
+                             "--steps", str(N_STEPS), "--hang-after", str(hang_after)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
+    lines = []
+    for line in proc.stdout:  # wait until the writer has flushed hang_after segments
+        lines.append(line.strip())
+        if line.strip() == "HANGING":
+            break
+    assert lines[-1] == "HANGING", (lines, proc.stderr.read())
+    assert lines[:-1] == [f"SEGMENT {k}" for k in range(hang_after)]
+    return proc
+
+
+def test_sigkill_every_flushed_segment_is_recovered(tmp_path):
+    proc = start_fake_run(tmp_path, hang_after=3)
+    proc.kill()  # SIGKILL: no handler runs, the footer is never written
+    proc.wait(timeout=10)
+    path = tmp_path / "run.mcap"
+    with pytest.raises(LogFormatError, match="recover_mcap.py"):
+        read_run(path)
+    out = subprocess.run([sys.executable, os.path.join(REPO, "scripts", "recover_mcap.py"), str(path)],
+                         capture_output=True, text=True, cwd=REPO)
+    assert out.returncode == 0, out.stderr
+    rec_path = tmp_path / "run.recovered.mcap"
+    assert out.stdout.startswith("recovered ") and str(rec_path) in out.stdout
+    log = read_run(rec_path)  # a valid, indexed file with a summary
+    expected = fr.make_segments(3, N_STEPS, rng=0)[:3]  # the child's segments 0, 1, 2
+    assert [(s.index, s.phase) for s in log.segments] == [(s.index, s.phase) for s in expected]
+    for seg, got in zip(expected, log.segments):
+        for name in schemas.SEGMENT_ARRAYS:
+            np.testing.assert_array_equal(got.arrays[name], getattr(seg, name))
+    stride = log.meta["view_stride"]
+    n_rows = sum(len(np.unique(np.r_[np.arange(0, s.n_steps, stride), s.n_steps - 1])) for s in expected)
+    assert log.message_counts["/joint_states"] == log.message_counts["/tf"] == n_rows
+    assert log.run_end is None  # the run never ended
+    assert log.model_xml is not None and log.meta["seed"] == 7
+    assert len([e for e in log.events if " done:" in e.message]) == 2  # trials 0 and 1 were complete
+    # never overwrite: a second recovery gets a new name
+    again = subprocess.run([sys.executable, os.path.join(REPO, "scripts", "recover_mcap.py"), str(path)],
+                           capture_output=True, text=True, cwd=REPO)
+    assert again.returncode == 0 and (tmp_path / "run.recovered-2.mcap").exists()
+
+
+def test_sigterm_leaves_a_finished_file_with_an_error_event(tmp_path):
+    proc = start_fake_run(tmp_path, hang_after=2)
+    proc.send_signal(signal.SIGTERM)
+    out, err = proc.communicate(timeout=20)
+    assert proc.returncode == 1 and "FINISHED WITH ERROR" in out, err
+    log = read_run(tmp_path / "run.mcap")  # the seekable reader: footer and summary are there
+    assert len(log.segments) == 2
+    assert log.run_end["status"] == "error" and "terminated by signal 15" in log.run_end["error"]
+    assert log.events[-1].level == "error" and "terminated by signal 15" in log.events[-1].message
+
+
+def test_cut_anywhere_recovers_only_whole_chunks(tmp_path):
+    from mcap.reader import make_reader
+
+    os.makedirs(tmp_path / "full")
+    segs = fr.make_segments(2, 1000, rng=1)
+    from fel_mj.record.mcap_writer import McapRunWriter
+
+    full = tmp_path / "full" / "run.mcap"
+    fr.play([McapRunWriter(full)], fr.make_info(str(tmp_path / "full")), segs)
+    data = full.read_bytes()
+    with open(full, "rb") as f:
+        original = {(c.topic, m.log_time, bytes(m.data)) for _, c, m in make_reader(f).iter_messages()}
+    for frac in (0.3, 0.55, 0.8, 0.97):
+        cut = tmp_path / f"cut{frac}.mcap"
+        cut.write_bytes(data[: int(frac * len(data))])
+        rep = recover(cut)
+        assert rep.truncated and rep.chunks >= 1
+        with open(rep.output, "rb") as f:
+            got = [(c.topic, m.log_time, bytes(m.data)) for _, c, m in make_reader(f).iter_messages()]
+        assert len(got) == rep.messages and set(got) <= original
+    # a complete file recovers completely
+    rep = recover(full)
+    assert not rep.truncated and rep.messages == len(original)
+
+
+@pytest.mark.parametrize("script", ["recover_mcap.py", "replay.py"])
+def test_scripts_reject_bad_input_in_one_line(tmp_path, script):
+    txt = tmp_path / "notes.txt"
+    txt.write_text("not a log")
+    for arg, msg in ((tmp_path / "missing.mcap", "no such file"), (txt, "is not an MCAP file")):
+        out = subprocess.run([sys.executable, os.path.join(REPO, "scripts", script), str(arg)] +
+                             (["--save", str(tmp_path / "x.rrd")] if script == "replay.py" else []),
+                             capture_output=True, text=True, cwd=REPO)
+        assert out.returncode == 2
+        assert out.stderr.count("\n") == 1 and msg in out.stderr and "Traceback" not in out.stderr
+    assert not (tmp_path / "x.rrd").exists()
+
+
+def test_recover_refuses_an_existing_output(tmp_path):
+    os.makedirs(tmp_path / "r")
+    from fel_mj.record.mcap_writer import McapRunWriter
+
+    p = tmp_path / "r" / "run.mcap"
+    fr.play([McapRunWriter(p)], fr.make_info(str(tmp_path / "r")), fr.make_segments(1, 300, rng=0))
+    (tmp_path / "taken.mcap").write_bytes(b"keep")
+    with pytest.raises(LogFormatError, match="already exists"):
+        recover(p, tmp_path / "taken.mcap")
+    assert (tmp_path / "taken.mcap").read_bytes() == b"keep"

@@ -1,0 +1,139 @@
+"""Rerun: the MCAP opens with no project code; replay and live recordings hold the expected views. Headless."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import subprocess
+import sys
+
+import pytest
+
+from fel_mj.errors import ConfigError
+from fel_mj.record import cli
+from fel_mj.record.mcap_writer import McapRunWriter
+from fel_mj.record.rerun_live import RerunLive
+
+import _fake_run as fr
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+RERUN = os.path.join(os.path.dirname(sys.executable), "rerun")
+
+
+@pytest.fixture(scope="module")
+def run_log(tmp_path_factory):
+    d = tmp_path_factory.mktemp("run")
+    fr.play([McapRunWriter(d / "run.mcap")], fr.make_info(str(d)), fr.make_segments(2, 800, rng=0))
+    return d / "run.mcap"
+
+
+def archetypes_by_entity(rrd):
+    from rerun.chunk import RrdReader
+
+    out: dict[str, set[str]] = {}
+    for col in RrdReader(str(rrd)).store().schema().component_columns():
+        out.setdefault(str(col.entity_path), set()).add(str(col.archetype).split(".")[-1])
+    return out
+
+
+def rows_of(rrd, entity, component):
+    from rerun.chunk import RrdReader
+
+    n = 0
+    for ch in RrdReader(str(rrd)).store().stream():
+        if str(ch.entity_path) == entity:
+            names = ch.to_record_batch().schema.names
+            if any(component in x for x in names):
+                n += ch.num_rows
+    return n
+
+
+def test_rerun_imports_the_mcap_natively(run_log, tmp_path):
+    """`rerun run.mcap` with no project code: URDF arm, TF, per-joint plots, pen paths, text log."""
+    out = tmp_path / "native.rrd"
+    r = subprocess.run([RERUN, "mcap", "convert", str(run_log), "-o", str(out), "--timeline-type", "duration"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0 and out.exists(), r.stderr
+    arch = archetypes_by_entity(out)
+    assert "Transform3D" in arch["/tf"]
+    assert "Scalars" in arch["/joint_states/position"] and "Scalars" in arch["/joint_states/effort"]
+    assert "TextLog" in arch["/events"]
+    assert "Points3D" in arch["/pen/trace"] and "Points3D" in arch["/pen/reference"]
+    # the URDF on robot_description becomes the robot's geometry, one entity per visual
+    visuals = [e for e in arch if "/visual_geometries/forearm/" in e]
+    assert visuals and any({"Cylinders3D", "Ellipsoids3D"} & arch[e] for e in visuals)
+    # every TF message became a transform row of each of its three frames
+    from mcap.reader import make_reader
+
+    with open(run_log, "rb") as f:
+        s = make_reader(f).get_summary()
+    n_tf = next(s.statistics.channel_message_counts[i] for i, c in s.channels.items() if c.topic == "/tf")
+    assert rows_of(out, "/tf", "Transform3D:translation") >= n_tf
+
+
+def test_replay_save_is_a_valid_recording_with_the_views(run_log, tmp_path):
+    out = tmp_path / "replay.rrd"
+    r = subprocess.run([sys.executable, os.path.join(REPO, "scripts", "replay.py"), str(run_log), "--save", str(out)],
+                       capture_output=True, text=True, env={**os.environ, "DISPLAY": ""})
+    assert r.returncode == 0, r.stderr
+    assert f"saved {out}" in r.stdout and not os.path.exists(f"{out}.part")
+    v = subprocess.run([RERUN, "rrd", "verify", str(out)], capture_output=True, text=True)
+    assert v.returncode == 0, v.stderr
+    arch = archetypes_by_entity(out)
+    expected = {
+        "/arm/links": "LineStrips3D", "/arm/joints": "Points3D", "/arm/pen": "Points3D",
+        "/arm/reference": "LineStrips3D", "/arm/trials/000/trace": "LineStrips3D",
+        "/arm/trials/001/trace": "LineStrips3D", "/plots/pen_error_mm": "Scalars",
+        "/plots/u_ff/shoulder": "Scalars", "/plots/u_ff/elbow": "Scalars", "/plots/u_fb/shoulder": "Scalars",
+        "/plots/u_fb/elbow": "Scalars", "/plots/param_norm": "Scalars", "/trials/feedback_share": "Scalars",
+        "/params/theta": "BarChart", "/events": "TextLog",
+    }
+    for entity, archetype in expected.items():
+        assert archetype in arch.get(entity, set()), entity
+    # one feedback-share point per trial; the plots are at the log's view rate
+    assert rows_of(out, "/trials/feedback_share", "Scalars:scalars") == 2
+    # the replay refuses to overwrite
+    again = subprocess.run([sys.executable, os.path.join(REPO, "scripts", "replay.py"), str(run_log), "--save",
+                            str(out)], capture_output=True, text=True)
+    assert again.returncode == 2 and "already exists" in again.stderr
+
+
+def test_replay_without_display_never_spawns(run_log):
+    r = subprocess.run([sys.executable, os.path.join(REPO, "scripts", "replay.py"), str(run_log)],
+                       capture_output=True, text=True, env={k: v for k, v in os.environ.items()
+                                                             if k not in ("DISPLAY", "WAYLAND_DISPLAY")}, timeout=60)
+    assert r.returncode == 2 and "--save" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_live_stream_to_a_file(tmp_path):
+    out = tmp_path / "live.rrd"
+    segs = fr.make_segments(2, 600, rng=0)
+    live = RerunLive(save=str(out), view_rate_hz=100)
+    fr.play([live], fr.make_info(str(tmp_path)), segs)
+    arch = archetypes_by_entity(out)
+    for entity in ("/arm/links", "/arm/trials/001/trace", "/plots/u_fb/elbow", "/trials/feedback_share", "/events"):
+        assert entity in arch, entity
+    # the plots went out at 100 Hz (every 10th step, plus the last one): 2 write segments of 600 steps
+    # give 60 + 1 rows each, 2 return segments of 200 steps 20 + 1 rows each
+    assert rows_of(out, "/plots/pen_error_mm", "Scalars:scalars") == 2 * 61 + 2 * 21
+
+
+def parse(*argv):
+    p = argparse.ArgumentParser()
+    cli.add_arguments(p)
+    return p.parse_args(list(argv))
+
+
+def test_cli_listeners(tmp_path, monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    ls = cli.make_listeners(parse(), tmp_path)
+    assert [type(x).__name__ for x in ls] == ["McapRunWriter"] and ls[0].path == str(tmp_path / "run.mcap")
+    assert cli.make_listeners(parse("--no-mcap"), tmp_path) == []
+    assert cli.make_listeners(parse("--headless"), tmp_path)[-1].__class__.__name__ == "McapRunWriter"
+    ls = cli.make_listeners(parse("--save", str(tmp_path / "live.rrd"), "--view-rate", "50"), tmp_path)
+    assert [type(x).__name__ for x in ls] == ["McapRunWriter", "RerunLive"] and ls[1].view_rate_hz == 50
+    with pytest.raises(ConfigError, match="--spawn needs a display"):
+        cli.make_listeners(parse("--spawn"), tmp_path)
+    with pytest.raises(ConfigError, match="--view-rate must be a rate >= 0"):
+        cli.make_listeners(parse("--view-rate", "-2"), tmp_path)
