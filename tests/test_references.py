@@ -258,5 +258,6 @@ def test_every_supported_character_builds_at_rest_within_reach():
         for k in (0, -1):
             assert np.all(ref.qd[k] == 0.0) and np.all(ref.qdd[k] == 0.0)
         assert np.all(np.isfinite(ref.qdd))
-        # measured: at most 22 rad/s^2 (letter m); an unsmoothed corner would give thousands
+        # measured: at most 22 rad/s^2 (letter m); with corner slowing off and smoothing 0.01
+        # (a third of the default) the m needs 177 rad/s^2, and it grows like 1/smoothing
         assert np.abs(ref.qdd).max() < 60.0, (c, np.abs(ref.qdd).max())
