@@ -261,3 +261,16 @@ def test_every_supported_character_builds_at_rest_within_reach():
         # measured: at most 22 rad/s^2 (letter m); with corner slowing off and smoothing 0.01
         # (a third of the default) the m needs 177 rad/s^2, and it grows like 1/smoothing
         assert np.abs(ref.qdd).max() < 60.0, (c, np.abs(ref.qdd).max())
+
+
+def test_many_stroke_glyphs_are_joined_greedily_keeping_every_vertex():
+    # futuram (a double-line font) draws the 3 in 8 strokes: more than the exhaustive
+    # search takes (5), so the greedy join runs; every font vertex must be on the path.
+    from fel_mj.arm.glyphs import _raw_strokes
+
+    g = glyph_path("3", "futuram")
+    assert g.n_strokes > 5 and len(g.connector_lengths) >= 1
+    raw = np.vstack(_raw_strokes("3", "futuram"))
+    assert len(g.points) == len(raw) - (g.n_strokes - 1 - len(g.connector_lengths))
+    ref = character_reference("3", font="futuram")
+    assert ref.meta["font"] == "futuram" and ref.meta["connectors"] == len(g.connector_lengths)
