@@ -1,0 +1,81 @@
+"""The shape every paper reproduction returns: claim rows and a figure.
+
+``result.name``, ``result.title``, ``result.rows`` (a list of :class:`ClaimRow`),
+``result.plot(path)`` (a PNG, written atomically), ``result.ok`` (every row passed).
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from dataclasses import dataclass, field
+
+from fel_mj.errors import ConfigError
+
+__all__ = ["ClaimRow", "ExperimentResult", "save_figure"]
+
+
+@dataclass(frozen=True)
+class ClaimRow:
+    """One claim of a paper, the paper's value, ours, and whether they agree."""
+
+    claim: str
+    paper: str
+    measured: str
+    ok: bool
+
+    def __post_init__(self):
+        for name in ("claim", "paper", "measured"):
+            if not isinstance(getattr(self, name), str):
+                raise ConfigError(f"ClaimRow.{name} must be a string")
+        object.__setattr__(self, "ok", bool(self.ok))
+
+
+@dataclass(frozen=True, eq=False)
+class ExperimentResult:
+    """Base of the reproduction results: subclasses implement :meth:`_draw` (a matplotlib Figure)."""
+
+    name: str
+    title: str
+    rows: list = field(default_factory=list)
+
+    @property
+    def ok(self) -> bool:
+        return all(r.ok for r in self.rows)
+
+    def table(self) -> str:
+        """The rows as a plain-text table."""
+        w = [max(len(h), *(len(getattr(r, a)) for r in self.rows)) if self.rows else len(h)
+             for h, a in (("claim", "claim"), ("paper", "paper"), ("measured", "measured"))]
+        line = f"{'claim':<{w[0]}} | {'paper':<{w[1]}} | {'measured':<{w[2]}} | ok"
+        out = [self.title, line, "-" * len(line)]
+        for r in self.rows:
+            out.append(f"{r.claim:<{w[0]}} | {r.paper:<{w[1]}} | {r.measured:<{w[2]}} | {'yes' if r.ok else 'NO'}")
+        return "\n".join(out)
+
+    def _draw(self):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def plot(self, path) -> None:
+        """Save the figure as a PNG at ``path`` (atomically: temp file, then os.replace)."""
+        fig = self._draw()
+        save_figure(fig, path)
+
+
+def save_figure(fig, path) -> None:
+    """Write a matplotlib figure to ``path`` as PNG via a temp file and os.replace; closes it."""
+    import matplotlib.pyplot as plt
+    path = os.fspath(path)
+    d = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(d):
+        plt.close(fig)
+        raise ConfigError(f"cannot write {path}: folder {d} does not exist")
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".png", dir=d)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, format="png", dpi=110)
+        os.replace(tmp, path)
+    finally:
+        plt.close(fig)
+        if os.path.exists(tmp):
+            os.remove(tmp)

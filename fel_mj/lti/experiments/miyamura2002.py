@@ -1,0 +1,243 @@
+r"""Reproductions of Miyamura & Kimura (2002), 000 Section 5: Figs. 3 and 4.
+
+Choices the paper leaves open, stated here once (the factories take them as keywords):
+
+- d(s) = s^2 + 5 s + 5 (F of 000 eq. (9)): the polynomial of 000 eq. (44)'s denominator, the
+  only one consistent with the printed constraint (47) (see :func:`miyamura2002_fig4`); it is
+  also 001's A_f = [0 1; -5 -5].
+- K_1 = 5 (static), checked SPR by :func:`~fel_mj.lti.spr.fel_spr_check` (000 Theorem 1 / 2).
+- xi_2 filters the plant input u (000 eq. (12)); tuning law 000 eq. (17) (eq. (36) with W).
+- Reference r(t) = sin(0.5 t) + sin(1.5 t) + sin(4.5 t): three frequencies, persistently exciting
+  for the 5 parameters of Fig. 3 (and the 4 of Fig. 4), periodic with period 4 pi s, so errors
+  are compared over whole periods (the first and the last).
+- alpha = 10 over t in [0, 100] s, RK4 at dt = 2 ms. The paper's "before adaptation from step
+  0 to 50, after from 50 to 100" is drawn as the loop with theta = 0 on [0, 50] and with the
+  learned theta frozen on [50, 100].
+- Parameter convergence (Theorem 1, "Q tends to P^{-1}") is slow with a scalar alpha: the
+  regressor correlation M = mean(eta eta^T) of this reference has eigenvalues from about 1e-4 to 3,
+  so the weakest direction moves at alpha * 1e-4 per second. 000 Section 3.3's matrix-gain form
+  dtheta/dt = Gamma xi u_fb with Gamma = 2 M^{-1}, M measured on the last reference period of
+  the first run's regressor, whitens it; that run (over 2 t_final) is what the
+  parameter-convergence rows report. Its parameters make a large excursion along the weakly
+  excited direction first (|theta - theta_0| up to ~65 |theta_0| near t = 20 s in Fig. 3, with
+  |e| staying below 0.25) before converging.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fel_mj.lti.experiments._result import ClaimRow, ExperimentResult
+from fel_mj.lti.parameterization import Feedforward
+from fel_mj.lti.plant import Plant
+from fel_mj.lti.prefilter import prefilter_constraint
+from fel_mj.lti.simulate import FelResult, simulate_fel
+from fel_mj.lti.spr import fel_spr_check
+
+__all__ = ["Miyamura2002Result", "miyamura2002_fig3", "miyamura2002_fig4", "reference_000"]
+
+POLY = (1.0, 5.0, 5.0)
+K1 = 5.0
+ALPHA = 10.0
+T_FINAL = 100.0
+DT = 2e-3
+GAMMA_SCALE = 2.0
+
+
+def reference_000(t):
+    """The persistently exciting reference used for Figs. 3 and 4 [same units as y]."""
+    return np.sin(0.5 * t) + np.sin(1.5 * t) + np.sin(4.5 * t)
+
+
+PERIOD = 4 * np.pi  # [s] the period of reference_000
+
+
+@dataclass(frozen=True, eq=False)
+class Miyamura2002Result(ExperimentResult):
+    """A Fig. 3 or Fig. 4 reproduction: the runs, the claim rows, the figure.
+
+    Attributes
+    ----------
+    learning : FelResult   the scalar-alpha learning run (000 eq. (17) / (36))
+    whitened : FelResult   the Gamma-law run used for parameter convergence
+    before, after : FelResult  frozen loops with theta = 0 and with the learned theta
+    theta_ideal : (1, l) the ideal theta (000 eq. (15); with W, eq. (30) under the constraint)
+    """
+
+    learning: FelResult | None = field(default=None, repr=False)
+    whitened: FelResult | None = field(default=None, repr=False)
+    before: FelResult | None = field(default=None, repr=False)
+    after: FelResult | None = field(default=None, repr=False)
+    theta_ideal: np.ndarray | None = field(default=None, repr=False)
+
+    def _draw(self):
+        import matplotlib
+        matplotlib.use("Agg", force=False)
+        import matplotlib.pyplot as plt
+        fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6))
+        L = self.learning
+        a1.plot(L.t, L.e[:, 0], lw=0.8, label="e(t), scalar alpha (000 eq. (17))")
+        if self.whitened is not None:
+            a1.plot(self.whitened.t, self.whitened.e[:, 0], lw=0.8, alpha=0.7, label="e(t), Gamma law")
+        a1.set_ylabel("e = target - y")
+        a1.legend(loc="upper right", fontsize=8)
+        a1.grid(alpha=0.3)
+        half = L.t <= 0.5 * L.t[-1]
+        b, a = self.before, self.after
+        a2.plot(L.t, L.r[:, 0], "k", lw=0.8, label="r")
+        if not np.allclose(L.target, L.r):
+            a2.plot(L.t, L.target[:, 0], "k:", lw=0.8, label="W r")
+        a2.plot(b.t[half], b.y[half, 0], "C3", lw=1.0, label="y before adaptation (theta = 0)")
+        a2.plot(a.t[~half], a.y[~half, 0], "C2", lw=1.0, label="y after adaptation (theta learned by the Gamma law)")
+        a2.axvline(0.5 * L.t[-1], color="0.5", lw=0.8)
+        a2.set_xlim(0, L.t[-1])
+        a1.set_xlabel("t [s]")
+        a2.set_xlabel("t [s]")
+        a2.set_ylabel("r, y")
+        a2.legend(loc="upper right", fontsize=8)
+        a2.grid(alpha=0.3)
+        fig.suptitle(self.title, fontsize=10)
+        fig.tight_layout()
+        return fig
+
+
+def _gamma_from(res: FelResult, scale: float, con=None) -> np.ndarray:
+    """Gamma = scale * M^{-1}, M = mean eta_hat eta_hat^T over the last reference period of a run
+    (measured signals only: once u_fb is small the regressor is close to its converged statistics)."""
+    w = res.window(res.t[-1] - PERIOD, res.t[-1])
+    eta = res.eta[w] if con is None else res.eta[w] @ con.T.T
+    M = eta.T @ eta / eta.shape[0]
+    G = scale * np.linalg.inv(M)
+    return 0.5 * (G + G.T)
+
+
+def _rms(x) -> float:
+    return float(np.sqrt(np.mean(np.asarray(x) ** 2)))
+
+
+def _run_set(P, ff, W, alpha, t_final, dt, gamma_scale):
+    kw = dict(k_fb=K1, reference=reference_000, t_final=t_final, dt=dt, xi2_input="u", prefilter=W)
+    learning = simulate_fel(P, ff, alpha=alpha, record_eta=True, **kw)
+    con = learning.constraint
+    G = _gamma_from(learning, gamma_scale, con)
+    whitened = simulate_fel(P, ff, alpha=G, **{**kw, "t_final": 2 * t_final})
+    th0 = None if con is None else con.expand(np.zeros((1, con.n_learned)))
+    before = simulate_fel(P, ff, alpha=1.0, learn=False, theta0=th0, **kw)
+    after = simulate_fel(P, ff, alpha=1.0, learn=False, theta0=whitened.theta_final, **kw)
+    return learning, whitened, before, after
+
+
+def _common_rows(name, learning, whitened, before, after, theta_ideal, t_final):
+    rows = []
+    T = min(PERIOD, t_final)
+    early = learning.error_rms(0, T)
+    late = learning.error_rms(t_final - T, t_final)
+    early_g = whitened.error_rms(0, T)
+    tg = whitened.t[-1]
+    late_g = whitened.error_rms(tg - T, tg)
+    rows.append(ClaimRow(
+        f"{name}: the error e(t) converges (first vs last reference period)",
+        "e -> 0 (upper plot)",
+        f"RMS e, Gamma law: {early_g:.3g} -> {late_g:.2g}; scalar alpha = {ALPHA:g}: {early:.3g} -> {late:.3g}",
+        late_g < 1e-2 * early_g and late < early))
+    err = float(np.linalg.norm(whitened.theta_final - theta_ideal) / np.linalg.norm(theta_ideal))
+    err_scalar = float(np.linalg.norm(learning.theta_final - theta_ideal) / np.linalg.norm(theta_ideal))
+    rows.append(ClaimRow(
+        f"{name}: with a PE reference Q(theta) -> the ideal Q (Theorem 1/2)",
+        "theta -> theta_0",
+        f"|theta - theta_0|/|theta_0| = {err:.2g} (Gamma law, {whitened.t[-1]:g} s); "
+        f"scalar alpha, {t_final:g} s: {err_scalar:.2g}",
+        err < 1e-3))
+    return rows
+
+
+def miyamura2002_fig3(*, alpha: float = ALPHA, t_final: float = T_FINAL, dt: float = DT,
+                      gamma_scale: float = GAMMA_SCALE) -> Miyamura2002Result:
+    r"""000 Fig. 3: invertible plant :math:`P(s) = (s^2+2s+1)/(s^2+7s+12)` (000 eq. (42)).
+
+    Claims: L0 of 000 eq. (25) is SPR for K_1 = 5; e(t) converges; tracking is almost perfect
+    after adaptation; with a PE reference Q converges to P^{-1} (theta -> theta_0 of 000 eq. (15)).
+    """
+    P = Plant.tf([1, 2, 1], [1, 7, 12])
+    ff = Feedforward(POLY)
+    theta0 = ff.ideal_theta(P)  # 000 eq. (15): [c0, d0, k0] = [7, 2, 4, 3, 1]
+    spr = fel_spr_check(P, K1, ff, xi2_input="u")
+    learning, whitened, before, after = _run_set(P, ff, None, alpha, t_final, dt, gamma_scale)
+    rows = [ClaimRow("Fig. 3: L0 = K1 (G + K1)^-1 (000 eq. (25)) is SPR for K1 = 5",
+                     "SPR for K1 large enough (Theorem 1)",
+                     f"SPR = {spr.spr.spr}, min Re L0(jw) = {spr.spr.min_re:.3g}", spr.ok)]
+    rows += _common_rows("Fig. 3", learning, whitened, before, after, theta0, t_final)
+    h = before.window(0.5 * t_final, t_final)
+    rel_before = _rms((before.r - before.y)[h]) / _rms(before.r[h])
+    rel_after = _rms((after.r - after.y)[h]) / _rms(after.r[h])
+    rows.append(ClaimRow("Fig. 3: tracking is almost perfect after adaptation",
+                         "almost perfect (lower plot)",
+                         f"RMS(r - y)/RMS(r) = {rel_before:.3g} before -> {rel_after:.2g} after",
+                         rel_after < 1e-2 and rel_after < 0.1 * rel_before))
+    num, den = ff.theta_to_tf(whitened.theta_final)
+    rows.append(ClaimRow("Fig. 3: learned Q(s) coefficients vs P^-1 = (s^2+7s+12)/(s^2+2s+1)",
+                         "num [1, 7, 12], den [1, 2, 1]",
+                         f"num {np.round(num, 4).tolist()}, den {np.round(den, 4).tolist()}",
+                         bool(np.allclose(num, [1, 7, 12], atol=2e-3) and np.allclose(den, [1, 2, 1], atol=2e-3))))
+    return Miyamura2002Result(
+        name="miyamura2002_fig3",
+        title="000 Fig. 3: FEL on P = (s^2+2s+1)/(s^2+7s+12), K1 = 5, d(s) = s^2+5s+5",
+        rows=rows, learning=learning, whitened=whitened, before=before, after=after, theta_ideal=theta0)
+
+
+def miyamura2002_fig4(*, alpha: float = ALPHA, t_final: float = T_FINAL, dt: float = DT,
+                      gamma_scale: float = GAMMA_SCALE) -> Miyamura2002Result:
+    r"""000 Fig. 4: non-invertible :math:`P(s) = (s+1)/(s^2+7s+12)` (000 eq. (43)), W = 10/(s+10).
+
+    The target is :math:`P^{-1}W = (10s^2+70s+120)/(s^2+11s+10)` (000 eq. (46) with
+    a0 = 1, a1 = 7, a2 = 12, b1 = b2 = 1). The constraint derived in general by
+    :func:`~fel_mj.lti.prefilter.prefilter_constraint` (000 eqs. (31)-(35)) for d(s) = s^2+5s+5 is
+    d1 = 55 + 10 d2, **which agrees with the printed 000 eq. (47)**. 000 eq. (44) prints the
+    numerator of Q as "k s^2 + (5k + c2) s + (2k + c1)": with the denominator
+    "s^2 + (5 - d2) s + (5 - d1)" of the same equation, 000 eq. (10) requires 5k + c1, not 2k + c1
+    (with f1 = 2 the constraint would read d1 = 52 + 10 d2, contradicting (47)): "2k" is the typo.
+
+    Claims: L1 of 000 eq. (41) is SPR for K_1 = 5; the constraint (47); e = W r - y converges;
+    tracking of r is poorer than in Fig. 3 (y follows W r, not r).
+    """
+    P = Plant.tf([1, 1], [1, 7, 12])
+    W = Plant.tf([10], [1, 10])
+    ff = Feedforward(POLY)
+    con = prefilter_constraint(W, ff)
+    theta_w = ff.ideal_theta(P, prefilter=W, constraint=con)  # 000 eq. (30) under (35)
+    spr = fel_spr_check(P, K1, ff, prefilter=W, xi2_input="u")
+    learning, whitened, before, after = _run_set(P, ff, W, alpha, t_final, dt, gamma_scale)
+    m0, M0 = float(con.mvec[0]), float(con.M[0, 0])
+    n = ff.nu
+    d_traj = learning.theta[:, 0, n:2 * n]
+    viol = float(np.abs(d_traj[:, 0] - (m0 + M0 * d_traj[:, 1])).max())
+    rows = [
+        ClaimRow("Fig. 4: L1 = K1 W (k_w + c_w^T (sI-F)^-1 g + K1 W)^-1 (000 eq. (41)) is SPR for K1 = 5",
+                 "SPR (Theorem 2)", f"SPR = {spr.spr.spr}, min Re L1(jw) = {spr.spr.min_re:.3g}", spr.ok),
+        ClaimRow("Fig. 4: the affine constraint on d (000 eq. (47))", "d1 = 55 + 10 d2",
+                 f"derived d1 = {m0:.6g} + {M0:.6g} d2; max violation along the run {viol:.1e}",
+                 abs(m0 - 55) < 1e-9 and abs(M0 - 10) < 1e-9 and viol < 1e-9),
+    ]
+    num_w, den_w = ff.theta_to_tf(theta_w)
+    rows.append(ClaimRow("Fig. 4: target P^-1 W (000 eq. (46))", "(10s^2+70s+120)/(s^2+11s+10)",
+                         f"Q(theta_w) = {np.round(num_w, 6).tolist()}/{np.round(den_w, 6).tolist()}",
+                         bool(np.allclose(num_w, [10, 70, 120]) and np.allclose(den_w, [1, 11, 10]))))
+    rows += _common_rows("Fig. 4", learning, whitened, before, after, theta_w, t_final)
+    # poorer tracking than Fig. 3: same reference, gains and learning; compare r - y after adaptation
+    P3 = Plant.tf([1, 2, 1], [1, 7, 12])
+    fig3_learning = simulate_fel(P3, ff, k_fb=K1, reference=reference_000, t_final=t_final, dt=dt,
+                                 alpha=alpha, xi2_input="u")
+    w = learning.window(0.9 * t_final, t_final)
+    tr4 = _rms((learning.r - learning.y)[w])
+    tr3 = _rms((fig3_learning.r - fig3_learning.y)[w])
+    e4 = learning.error_rms(0.9 * t_final, t_final)
+    rows.append(ClaimRow("Fig. 4: tracking poorer than Fig. 3 (same r, K1, alpha; last 10% of the run)",
+                         "relatively poor tracking",
+                         f"RMS(r - y): Fig. 4 {tr4:.3g} vs Fig. 3 {tr3:.3g}; Fig. 4 RMS(Wr - y) {e4:.3g}",
+                         tr4 > 3 * tr3))
+    return Miyamura2002Result(
+        name="miyamura2002_fig4",
+        title="000 Fig. 4: FEL on P = (s+1)/(s^2+7s+12) with W = 10/(s+10), K1 = 5",
+        rows=rows, learning=learning, whitened=whitened, before=before, after=after, theta_ideal=theta_w)
