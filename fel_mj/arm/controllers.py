@@ -313,64 +313,88 @@ class MimoFelController(_FelBase):
     .. math::
 
         u_{ff} = \\hat u_0 = \\Theta \\eta, \\qquad
-        \\Theta_{k+1} = \\Theta_k + \\alpha\\,\\Delta t\\, u_{fb}(k)\\, \\eta(k)^T
+        \\Theta_{k+1} = \\Theta_k + \\Delta t\\, u_{fb}(k)\\, (\\Gamma \\eta(k))^T
 
-    the Euler discretisation of 001 eq. (7), a matrix form of 002 eq. (23).
-    The arm is strictly proper (relative degree 2 per joint), so Q learns
-    P^{-1} W with the prefilter W of :class:`Prefilter` (000 Section 4), and the
-    feedback tracks W r: e = W r - q.
+    the Euler discretisation of 001 eq. (7) (a matrix form of 002 eq. (23))
+    with an adaptation gain matrix Gamma (001 uses Gamma = alpha I). The arm
+    is strictly proper (relative degree 2 per joint), so Q learns P^{-1} W with
+    the prefilter W of :class:`Prefilter` (000 Section 4), and the feedback
+    tracks W r: e = W r - q.
 
     The regressor vector, per joint j (m = 2 channels)::
 
-        eta = [ (tau_c s)^i W r_j,  i = 0..k ;        # 001 eq. (4) r-part and r, in the basis T[xi; r]
+        eta = [ (tau_c s)^i W r_j,  i = i0..k ;      # 001 eq. (4) r-part and r, in the basis T[xi; r]
                 (tau_c s)^i W u_ff_j, i = 0..k-1 ;   # 001 eq. (4) u0-hat part (footnote 3), optional
                 1 ]                                   # a bias, optional
 
     with ``tau_c`` a fixed time scale that brings the derivatives to comparable
-    size (a constant diagonal adaptation gain). The r-part depends only on the
-    reference and is precomputed per segment; the u-part is the filter of 001
-    eq. (3) run on the applied feedforward, one step per control step
-    (002 eq. (16)).
+    size. The r-part depends only on the reference and is precomputed per
+    segment; the u-part is the filter of 001 eq. (3) run on the applied
+    feedforward, one step per control step (002 eq. (16)).
+
+    What eta holds by default, and why (measured on the default 8 and ellipse,
+    10 trials; numbers in the README):
+
+    - ``i0 = 1``: the horizontal arm has no position-dependent torque (no
+      gravity, no springs), so P^{-1} W = (M s^2 + D s) W needs only s W r and
+      s^2 W r (000 Section 4.2: "since W is known, the number of unknown
+      parameters can be reduced"). Keeping W r itself (``position_term``) or a
+      bias makes the law an integral action on u_fb (dTheta_bias/dt = alpha
+      u_fb): trial 0 looks good, but the parameters then chase the
+      configuration within each trial, drift across trials and burst.
+    - no u0-hat block (``u_filter``): it closes a loop inside Q; without the
+      position term the learning then diverged within the first trial (alpha
+      5 preconditioned, 150 plain); with the position term and bias it ran at
+      about 2% of PD but with the drift and bursts above.
+    - ``preconditioner="excitation"``: Gamma = alpha (R + eps I)^{-1},
+      R = mean(eta eta^T) over the segment (reference only), so every excited
+      direction adapts at the same rate alpha [1/s]; on an ellipse R is
+      rank-deficient (001 Theorem 1) and eps keeps Gamma finite.
 
     Parameters
     ----------
     kp, kd : float or (2,) array_like
         PD gains of the fixed feedback K_fb.
     alpha : float
-        Adaptation gain of 001 eq. (7) [1/(N m s) in the scaled eta].
+        Adaptation rate [1/s] (preconditioned), or 001's alpha [1/(N m s)] in
+        the scaled eta with ``preconditioner="none"``.
     prefilter : Prefilter
-    u_filter : bool
-        Include the filtered feedforward u0-hat (001 eq. (4) middle block, with
-        u0-hat as footnote 3 says; default True). For an LTI double integrator
-        P^{-1} W needs no poles of its own, but on the arm the block lets the
-        linear Q fit the configuration-dependent inverse better: on the default
-        8 it halved the error of the last of 10 trials (measured, see the README).
-    bias : bool
-        Include a constant 1 in eta (default True).
+    u_filter, bias, position_term : bool
+        Optional entries of eta (all off by default, see above).
+    preconditioner : {"excitation", "none"}
+    regularization : float
+        eps of the preconditioner, relative to the mean eigenvalue of R.
     time_scale : float [s]
         tau_c above (default 0.1 s).
 
     Notes
     -----
-    A linear Q represents M qdd + D qd with constant M and D (and the bias);
-    the arm's inertia varies with the elbow angle and its Coriolis terms are
-    bilinear, so a linear Q learns the best linear fit around the task and no
-    better; see :class:`RegressorFelController` for the nonlinear structure.
+    A linear Q represents M qdd + D qd with constant M and D; the arm's
+    inertia varies with the elbow angle and its Coriolis terms are bilinear,
+    so a linear Q learns the best linear fit around the task and no better;
+    see :class:`RegressorFelController` for the nonlinear structure.
     """
 
     kind = "mimo-fel"
 
-    def __init__(self, kp=DEFAULT_KP, kd=DEFAULT_KD, *, alpha: float = 150.0,
-                 prefilter: Prefilter | None = None, u_filter: bool = True, bias: bool = True,
+    def __init__(self, kp=DEFAULT_KP, kd=DEFAULT_KD, *, alpha: float = 20.0,
+                 prefilter: Prefilter | None = None, u_filter: bool = False, bias: bool = False,
+                 position_term: bool = False, preconditioner: str = "excitation", regularization: float = 1e-3,
                  time_scale: float = 0.1) -> None:
         self.prefilter = prefilter if prefilter is not None else Prefilter()
         if not isinstance(self.prefilter, Prefilter):
             raise ConfigError(f"prefilter must be a Prefilter, got {type(prefilter).__name__}")
         self.u_filter = bool(u_filter)
         self.bias = bool(bias)
+        self.position_term = bool(position_term)
+        if preconditioner not in ("excitation", "none"):
+            raise ConfigError(f"preconditioner must be 'excitation' or 'none', got {preconditioner!r}")
+        self.preconditioner = preconditioner
+        self.regularization = _check_positive("regularization", regularization)
         self.time_scale = _check_positive("time_scale", time_scale)
         k = int(self.prefilter.order)
-        self._n_r = 2 * (k + 1)
+        self._i0 = 0 if self.position_term else 1  # first derivative order kept in eta
+        self._n_r = 2 * (k + 1 - self._i0)
         self._n_u = 2 * k if self.u_filter else 0
         self.n_eta = self._n_r + self._n_u + (1 if self.bias else 0)
         self.Theta = np.zeros((2, self.n_eta))
@@ -382,7 +406,9 @@ class MimoFelController(_FelBase):
         s.update(alpha=self.alpha, prefilter={"omega": self.prefilter.omega, "order": int(self.prefilter.order),
                                               "preview": self.prefilter.preview,
                                               "poly": self.prefilter.poly.tolist()},
-                 u_filter=self.u_filter, bias=self.bias, time_scale=self.time_scale, n_eta=self.n_eta)
+                 u_filter=self.u_filter, bias=self.bias, position_term=self.position_term,
+                 preconditioner=self.preconditioner, regularization=self.regularization,
+                 time_scale=self.time_scale, n_eta=self.n_eta)
         return s
 
     def reset(self, dt):
@@ -406,7 +432,7 @@ class MimoFelController(_FelBase):
         self.target_q = D[:, 0].copy()
         self.target_qd = D[:, 1].copy()
         scale = self.time_scale ** np.arange(k + 1)
-        r_part = (D * scale[None, :, None]).transpose(0, 2, 1).reshape(D.shape[0], -1)  # joint-major
+        r_part = (D * scale[None, :, None])[:, self._i0:].transpose(0, 2, 1).reshape(D.shape[0], -1)  # joint-major
         n = D.shape[0]
         eta = np.zeros((n, self.n_eta))
         eta[:, : self._n_r] = r_part
@@ -420,6 +446,23 @@ class MimoFelController(_FelBase):
         self._fb = np.zeros(2)
         self._dTheta = np.zeros_like(self.Theta)
         self._adt = self.alpha * self.dt
+        self._etap = eta
+        self._etap_buf = self._eta_buf
+        self._u_gain = 1.0
+        if self.preconditioner == "excitation" and self.learning:
+            # Gamma = (R + eps I)^-1 on the reference-only entries of eta (r-part, bias),
+            # R = mean_k eta_k eta_k^T over the segment: every excited direction adapts
+            # at the rate alpha [1/s]; the u-part (not known in advance) gets 1/mean(diag R).
+            idx = np.r_[0:self._n_r, (self.n_eta - 1) if self.bias else []].astype(int)
+            E = eta[:, idx]
+            R = E.T @ E / n
+            tr = np.trace(R) / R.shape[0]
+            P = np.linalg.inv(R + self.regularization * tr * np.eye(R.shape[0])) if tr > 0 else np.zeros_like(R)
+            etap = np.zeros_like(eta)
+            etap[:, idx] = E @ P
+            self._etap = etap
+            self._etap_buf = np.zeros(self.n_eta)
+            self._u_gain = 1.0 / tr if tr > 0 else 0.0
 
     def step(self, k, q0, q1, qd0, qd1):
         w0, w1 = self._w[k]
@@ -441,7 +484,16 @@ class MimoFelController(_FelBase):
             fb = self._fb
             fb[0] = self._adt * fb0
             fb[1] = self._adt * fb1
-            np.outer(fb, eta, out=self._dTheta)
+            if self._etap is self._eta:
+                etap = eta
+            elif self.u_filter:
+                etap = self._etap_buf
+                etap[:] = self._etap[k]
+                g = self._u_gain
+                etap[self._n_r: self._n_r + self._n_u] = [g * x for x in self._xu]
+            else:
+                etap = self._etap[k]
+            np.outer(fb, etap, out=self._dTheta)
             self.Theta += self._dTheta  # 001 eq. (7), Euler step; 002 eq. (23)
             self.param_trace[k] = math.sqrt(float(np.vdot(self.Theta, self.Theta)))
         if self.u_filter:
