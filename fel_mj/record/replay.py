@@ -15,7 +15,7 @@ import numpy as np
 
 from fel_mj.errors import ConfigError
 from fel_mj.record.mcap_reader import RunLog, read_run
-from fel_mj.record.rerun_views import ArmRerunLogger, arm_blueprint
+from fel_mj.record.rerun_views import ArmRerunLogger, arm_blueprint, task_frame
 from fel_mj.record.urdf import chain_from_mjcf
 
 __all__ = ["replay", "log_run", "has_display"]
@@ -33,13 +33,11 @@ def _chain_of(log: RunLog):
     return chain_from_mjcf(xml.decode())
 
 
-def _center(log: RunLog) -> tuple[float, float] | None:
+def _frame(log: RunLog):
     trials = log.trials
     if not trials:
-        return None
-    ref = trials[0].arrays["pen_ref"]
-    lo, hi = ref.min(axis=0), ref.max(axis=0)
-    return (float(0.5 * (lo[0] + hi[0])), float(0.5 * (lo[1] + hi[1])))
+        return None, None
+    return task_frame(trials[0].arrays["pen_ref"])
 
 
 def log_run(rec: Any, log: RunLog, view_rate_hz: float | None = None) -> ArmRerunLogger:
@@ -105,7 +103,8 @@ def replay(path: str | os.PathLike[str], *, save: str | None = None, connect: st
 
     app = f"fel_mj-{log.meta.get('task', 'run')}"
     rec = rr.RecordingStream(app)
-    bp = arm_blueprint(log.meta["joint_names"], log.meta.get("link_lengths", [0.25, 0.22]), _center(log))
+    center, extent = _frame(log)
+    bp = arm_blueprint(log.meta["joint_names"], log.meta.get("link_lengths", [0.25, 0.22]), center, extent)
     sinks = []
     tmp = None
     if save is not None:

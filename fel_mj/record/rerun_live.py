@@ -14,9 +14,11 @@ import os
 import sys
 import time
 
+import numpy as np
+
 from fel_mj.arm.types import RunInfo, RunSummary, TrialData
 from fel_mj.errors import ConfigError
-from fel_mj.record.rerun_views import ArmRerunLogger, arm_blueprint
+from fel_mj.record.rerun_views import ArmRerunLogger, arm_blueprint, task_frame
 from fel_mj.record.urdf import chain_from_mjcf
 
 __all__ = ["RerunLive"]
@@ -93,6 +95,8 @@ class RerunLive:
         elif self.stdout:
             rec.stdout(default_blueprint=bp)
         self.rec = rec
+        self._info = info
+        self._framed = False
         chain = chain_from_mjcf(info.model_xml_path)
         zero = [[0.0] * len(info.joint_names)]
         pen_z = float(chain.world_positions(zero, info.joint_names).get("pen", [[0, 0, 0]])[0][2])
@@ -108,10 +112,11 @@ class RerunLive:
                                                    "param_norm")}
         metrics = segment.metrics.as_dict() if segment.metrics is not None else None
         self.logger.log_segment(segment.index, segment.phase, arrays, metrics)
-        if metrics is not None:
-            self.logger.log_events([float(segment.t[-1])], ["info"],
-                                   [f"trial {segment.index} done: pen error rms {metrics['pen_error_rms_mm']:.3f} mm, "
-                                    f"feedback share {metrics['feedback_share']:.3f}"])
+        if segment.phase == "write" and not self._framed:
+            # the task is known now: point the cameras at it (once, before anyone rearranged the views)
+            center, extent = task_frame(np.asarray(segment.pen_ref))
+            self.rec.send_blueprint(arm_blueprint(self._info.joint_names, self._info.link_lengths, center, extent))
+            self._framed = True
         if segment.params:
             self.logger.log_params(segment.params)
         self._last_t = float(segment.t[-1])

@@ -28,7 +28,7 @@ import numpy as np
 
 from fel_mj.record.urdf import KinematicChain
 
-__all__ = ["ArmRerunLogger", "arm_blueprint", "TIMELINE", "ARM_VIEW_RATE_HZ"]
+__all__ = ["ArmRerunLogger", "arm_blueprint", "task_frame", "TIMELINE", "ARM_VIEW_RATE_HZ"]
 
 TIMELINE = "sim_time"
 #: Rate [Hz] of the 3-D arm pose in the views (a smooth animation; the plots use the view rate).
@@ -52,27 +52,43 @@ def _idx(n: int, stride: int) -> np.ndarray:
 
 
 def arm_blueprint(joint_names: Sequence[str], link_lengths: Sequence[float],
-                  center_xy: Sequence[float] | None = None):
-    """The Rerun blueprint of a run (top view, time series, per-trial plots, parameters, events).
+                  center_xy: Sequence[float] | None = None, extent: float | None = None):
+    """The Rerun blueprint of a run (top views, time series, per-trial plots, parameters, events).
 
     Parameters
     ----------
     joint_names : sequence of str
     link_lengths : (2,) sequence of float [m]
-        Sets the camera height so the whole reach is in view.
+        Sets the camera height of the arm view so the whole arm is in view.
     center_xy : (2,) sequence of float [m], optional
-        Point the top view looks at (default: the middle of the reach along +y).
+        Centre of the task (the reference path); default: 0.6 of the reach along +y.
+    extent : float [m], optional
+        Size of the task (largest side of the reference's bounding box); sets the
+        close-up camera. Default: a third of the reach.
+
+    Notes
+    -----
+    Both 3-D views look straight down -z with ``eye_up = +y``, so x runs to the
+    right and y up, as on paper (a ``Spatial2DView`` is y-down and would mirror the arm).
     """
     import rerun.blueprint as rrb
 
     reach = float(sum(link_lengths)) or 0.5
-    cx, cy = (0.0, 0.45 * reach) if center_xy is None else (float(center_xy[0]), float(center_xy[1]))
-    eye = rrb.EyeControls3D(position=(cx, cy, 1.7 * reach), look_target=(cx, cy, 0.0), eye_up=(0.0, 1.0, 0.0))
-    top = rrb.Spatial3DView(name="Arm, top view (x right, y up)", origin="/arm", eye_controls=eye,
+    cx, cy = (0.0, 0.6 * reach) if center_xy is None else (float(center_xy[0]), float(center_xy[1]))
+    size = reach / 3 if extent is None else max(float(extent), 0.01)
+    # whole arm: look at the middle between the shoulder and the task, high enough for the reach
+    ax, ay = 0.5 * cx, 0.5 * cy
+    arm_eye = rrb.EyeControls3D(position=(ax, ay, 1.5 * reach), look_target=(ax, ay, 0.0), eye_up=(0.0, 1.0, 0.0))
+    pen_eye = rrb.EyeControls3D(position=(cx, cy, 2.6 * size), look_target=(cx, cy, 0.0), eye_up=(0.0, 1.0, 0.0))
+    arm = rrb.Spatial3DView(name="Arm, top view (x right, y up)", origin="/arm", eye_controls=arm_eye,
+                            background=(250, 250, 250))
+    pen = rrb.Spatial3DView(name="Pen: reference (grey) and trace per trial", origin="/arm",
+                            contents=["/arm/reference", "/arm/trials/**", "/arm/pen"], eye_controls=pen_eye,
                             background=(250, 250, 250))
     return rrb.Blueprint(
         rrb.Horizontal(
-            rrb.Vertical(top, rrb.TextLogView(name="Events", origin="/events"), row_shares=[4, 1]),
+            rrb.Vertical(rrb.Horizontal(arm, pen), rrb.TextLogView(name="Events", origin="/events"),
+                         row_shares=[3, 1]),
             rrb.Vertical(
                 rrb.TimeSeriesView(name="Pen error [mm]", origin="/plots/pen_error_mm"),
                 rrb.TimeSeriesView(name="Feedforward u_ff [N m]", origin="/plots/u_ff"),
@@ -82,13 +98,18 @@ def arm_blueprint(joint_names: Sequence[str], link_lengths: Sequence[float],
                     rrb.TimeSeriesView(name="Parameter norm", origin="/plots/param_norm"),
                     rrb.BarChartView(name="Final parameters", origin="/params"),
                 ),
-                row_shares=[1, 1, 1, 1],
             ),
-            column_shares=[5, 6],
+            column_shares=[3, 2],
         ),
         rrb.TimePanel(state="collapsed", timeline=TIMELINE, play_state="following"),
         collapse_panels=True,
     )
+
+
+def task_frame(pen_ref: np.ndarray) -> tuple[tuple[float, float], float]:
+    """Centre (x, y) [m] and size [m] of a reference pen path (N, 2), for the blueprint's cameras."""
+    lo, hi = pen_ref.min(axis=0), pen_ref.max(axis=0)
+    return (float(0.5 * (lo[0] + hi[0])), float(0.5 * (lo[1] + hi[1]))), float(max(hi - lo))
 
 
 class ArmRerunLogger:
@@ -143,7 +164,7 @@ class ArmRerunLogger:
         rec.log("/arm", rr.ViewCoordinates.RIGHT_HAND_Z_UP, static=True)
         rec.log("/arm/links", rr.LineStrips3D.from_fields(colors=[(120, 135, 160)], radii=[0.008]), static=True)
         rec.log("/arm/joints", rr.Points3D.from_fields(colors=[(40, 44, 52)], radii=[0.013]), static=True)
-        rec.log("/arm/pen", rr.Points3D.from_fields(colors=[(220, 60, 30)], radii=[0.007]), static=True)
+        rec.log("/arm/pen", rr.Points3D.from_fields(colors=[(220, 60, 30)], radii=[0.004]), static=True)
         rec.log("/plots/pen_error_mm", rr.SeriesLines(colors=[(200, 30, 30)], names=["|pen - reference| [mm]"],
                                                       widths=[1.5]), static=True)
         for k, name in enumerate(self.joint_names):
@@ -203,12 +224,12 @@ class ArmRerunLogger:
             ref = self._xyz(np.asarray(arrays["pen_ref"])[ip])
             if self._last_ref is None or self._last_ref.shape != ref.shape or not np.allclose(self._last_ref, ref):
                 self._send("/arm/reference", t[:1],
-                           rr.LineStrips3D.columns(strips=[ref], colors=[(120, 120, 120)], radii=[0.0012]))
+                           rr.LineStrips3D.columns(strips=[ref], colors=[(150, 150, 150)], radii=[0.0012]))
                 self._last_ref = ref
             color = _TRIAL_COLORS[index % len(_TRIAL_COLORS)]
             self._send(f"/arm/trials/{index:03d}/trace", t[-1:],
                        rr.LineStrips3D.columns(strips=[self._xyz(np.asarray(arrays["pen"])[ip])],
-                                               colors=[color], radii=[0.0015], labels=[f"trial {index}"]))
+                                               colors=[color], radii=[0.0006]))
         if metrics:
             idx = [rr.TimeColumn(TIMELINE, duration=t[-1:]), rr.TimeColumn("trial", sequence=[int(index)])]
             for key in ("feedback_share", "pen_error_rms_mm"):
