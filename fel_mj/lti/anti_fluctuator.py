@@ -118,7 +118,8 @@ def simulate_fel_af(plant, ff, *, k_fb, reference, t_final: float, alpha, theta0
         Static feedback gain K.
     reference : callable t -> float or (m,), or (N,) / (N, m) samples
     t_final : float [s]
-        N = round(t_final / dt) samples.
+        The last sample time: N = round(t_final / dt) + 1 samples, as in
+        :func:`fel_mj.lti.simulate.simulate_fel`.
     alpha : float or (l, l) array_like
         Adaptation gain.
     theta0 : (m, l) array_like, optional
@@ -157,7 +158,7 @@ def simulate_fel_af(plant, ff, *, k_fb, reference, t_final: float, alpha, theta0
     K = np.eye(m) * float(K) if K.ndim == 0 else K
     if K.shape != (m, m) or not np.all(np.isfinite(K)):
         raise ConfigError(f"k_fb must be a scalar or an ({m}, {m}) static gain for the AF loop, got shape {K.shape}")
-    n = int(round(t_final / dt))
+    n = int(round(t_final / dt)) + 1
     l = ff.n_params
     gain = check_gain(alpha, l)
     r = _sampled(reference, n, m, dt, "reference")

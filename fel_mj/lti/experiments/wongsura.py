@@ -1,0 +1,332 @@
+"""Reproductions of 002 Figs. 5-8: discrete-time FEL, its prefilter, and the anti-fluctuator.
+
+S. Wongsura, W. Kongprawechnon, "Robust Discrete-Time Feedback Error Learning".
+
+002 prints neither the sample time, the reference, the gains nor the disturbance. The
+choices here, common to all four figures (stated in every result's ``settings``):
+
+* sample time T = 0.05 s over the paper's 10 s (201 samples);
+* reference r(t) = sin(2 pi 0.5 t) + 0.5 sin(2 pi 6 t): two sinusoids, persistently exciting
+  for the l = 3 parameters of n = 1 (assumption (A4)); the second at 1.9 rad/sample reaches
+  the band where P(z)'s pole at z = -0.3 matters;
+* filter d(z) = z - 0.5 (F = 0.5, g = 1, 002 eq. (13) with n = 1);
+* feedback K_1 = 0.5: the 1DOF loop of P = 1/(z+0.3) has its pole at -(0.3 + K_1), so
+  K_1 < 0.7 is needed there; the same K_1 everywhere ("each simulation has the same input
+  and the same constant");
+* adaptation gain alpha = 0.2 in Theta(k+1) = Theta(k) + alpha u_fb(k) eta(k)^T, which is
+  002 eq. (23) with u_fb = K_1 e and 002's own gain alpha_002 = alpha K_1^2 = 0.05
+  (:mod:`fel_mj.lti.laws`); inside the step bound of 002 Theorem 2 that
+  :func:`fel_mj.lti.spr.fel_spr_check` computes;
+* the split at 5.7 s between "before" and "after adaptation" is the paper's (Figs. 5-6);
+* Theorems 3-4 (K2 -> P^-1, P^-1 W) are asymptotic: Figs. 5-6 also run 2000 s (40 000
+  samples, a fraction of a second). For P = (z+0.2)/(z+0.3) the inverse has its pole (-0.2)
+  and zero (-0.3) close together; moving both together barely changes Q, so that direction
+  of Theta is weakly excited by any reference and converges over ~10^4 samples although the
+  tracking error is small after ~100;
+* disturbance (Figs. 7-8): seeded white Gaussian noise of std 0.5 at the plant input, from
+  5 s on, after a clean learning phase; the AF acts from the same instant.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from fel_mj.lti.experiments._result import ClaimRow, ExperimentResult
+
+__all__ = ["WongsuraResult", "wongsura_fig5", "wongsura_fig6", "wongsura_fig7", "wongsura_fig8"]
+
+DT = 0.05                   # [s]
+T_FINAL = 10.0              # [s]
+T_SPLIT = 5.7               # [s] "before adaptation ... to about 5.7 seconds" (002 Figs. 5-6)
+K1 = 0.5
+ALPHA = 0.2
+FILTER_POLY = (1.0, -0.5)   # d(z) = z - 0.5
+FREQS_HZ = (0.5, 6.0)
+AMPS = (1.0, 0.5)
+D_STD = 0.5                 # disturbance std (Figs. 7-8)
+T_DIST = 5.0                # [s] disturbance and AF start
+T_LONG = 2000.0             # [s] horizon of the parameter-convergence check (Theorems 3-4 are asymptotic)
+
+
+def reference(t):
+    """r(t) [-] of every 002 reproduction here."""
+    return sum(a * np.sin(2 * np.pi * f * t) for a, f in zip(AMPS, FREQS_HZ))
+
+
+def _rms(x) -> float:
+    x = np.asarray(x, dtype=float)
+    return float(np.sqrt(np.mean(x ** 2))) if x.size else float("nan")
+
+
+@dataclass(frozen=True, eq=False)
+class WongsuraResult(ExperimentResult):
+    """Outcome of one 002 reproduction (``name``, ``title``, ``rows``, ``plot(path)``).
+
+    Attributes
+    ----------
+    runs : dict of str -> FelResult or AfResult
+        The simulations behind the figure, by role ("fel", "clean", "disturbed", ...).
+    settings : dict
+        The resolved choices.
+    """
+
+    runs: dict = field(default_factory=dict, repr=False)
+    settings: dict = field(default_factory=dict, repr=False)
+    figure: str = ""
+
+    def _draw(self):
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
+        if "fel" in self.runs:
+            res = self.runs["fel"]
+            target = np.asarray(res.target)[:, 0]
+            ax[0].plot(res.t, target, "k-", lw=1, label="target W r" if self.figure == "6" else "r")
+            ax[0].plot(res.t, np.asarray(res.y)[:, 0], "r--", lw=1, label="y")
+            ax[1].plot(res.t, np.asarray(res.e)[:, 0], "b-", lw=0.8, label="e")
+            for a in ax:
+                a.axvline(T_SPLIT, color="gray", lw=0.6, ls=":")
+            ax[0].set(ylabel="[-]", title=f"002 Fig. {self.figure}: before / after adaptation (split {T_SPLIT} s)")
+        else:
+            key = "af_disturbed" if self.figure == "8" else "disturbed"
+            res = self.runs[key]
+            ax[0].plot(res.t, res.r[:, 0], "k-", lw=1, label="r")
+            ax[0].plot(res.t, res.y[:, 0], "r--", lw=1, label="y (disturbed)")
+            ax[0].plot(res.t, res.d[:, 0], color="0.7", lw=0.6, label="d (plant input)")
+            ax[1].plot(res.t, res.e[:, 0], "b-", lw=0.8, label="e, " + ("with AF" if self.figure == "8" else "no AF"))
+            if self.figure == "8":
+                other = self.runs["disturbed"]
+                ax[1].plot(other.t, other.e[:, 0], color="0.6", lw=0.6, label="e, no AF (Fig. 7)")
+            for a in ax:
+                a.axvline(T_DIST, color="gray", lw=0.6, ls=":")
+            ax[0].set(ylabel="[-]", title=f"002 Fig. {self.figure}: "
+                      + ("robust DTFEL (anti-fluctuator)" if self.figure == "8" else "DTFEL")
+                      + f" with a disturbance from {T_DIST:g} s")
+        ax[1].set(xlabel="t [s]", ylabel="e [-]")
+        ax[0].legend(fontsize=8, loc="upper right")
+        ax[1].legend(fontsize=8, loc="upper right")
+        fig.suptitle(self.title, fontsize=10)
+        fig.tight_layout()
+        return fig
+
+
+def _setup():
+    from fel_mj.lti.parameterization import Feedforward
+    from fel_mj.lti.plant import Plant
+
+    ff = Feedforward(FILTER_POLY, dt=DT)
+    return Plant, ff
+
+
+def _settings(**extra) -> dict:
+    s = dict(dt=DT, t_final=T_FINAL, k1=K1, alpha=ALPHA, filter_poly=FILTER_POLY, ref_freqs_hz=FREQS_HZ,
+             ref_amps=AMPS, t_split=T_SPLIT)
+    s.update(extra)
+    return s
+
+
+def _tracking_rows(res, long_res, ff, plant, prefilter, target_name: str, spr):
+    t = res.t
+    e = np.asarray(res.e)[:, 0]
+    before, after = _rms(e[t < T_SPLIT]), _rms(e[t >= T_SPLIT])
+    rows = [ClaimRow(
+        claim="tracking after adaptation much better than before",
+        paper=f"adaptation done at about {T_SPLIT} s",
+        measured=f"rms e: {before:.3g} on [0, {T_SPLIT}) s, {after:.3g} on [{T_SPLIT}, {T_FINAL:g}] s "
+                 f"(ratio {after / before:.2f})",
+        ok=bool(after < 0.25 * before))]
+    theta0 = ff.ideal_theta(plant, prefilter=prefilter)
+    w = 2 * np.pi * np.asarray(FREQS_HZ)
+    q0 = ff.freqresp(theta0, w)
+    rel = np.abs(ff.freqresp(res.theta[-1], w) / q0 - 1)
+    rel_long = np.abs(ff.freqresp(long_res.theta[-1], w) / q0 - 1)
+    gap = float(np.linalg.norm(res.theta[-1] - theta0) / np.linalg.norm(theta0))
+    gap_long = float(np.linalg.norm(long_res.theta[-1] - theta0) / np.linalg.norm(theta0))
+    rows.append(ClaimRow(
+        claim=f"K2 -> {target_name} (Theorem " + ("4" if prefilter is not None else "3") + ", PE reference)",
+        paper="K2 converges",
+        measured=f"|Q/({target_name}) - 1| at the reference frequencies: "
+                 + ", ".join(f"{v:.1e}" for v in rel) + f" at {T_FINAL:g} s, "
+                 + ", ".join(f"{v:.1e}" for v in rel_long) + f" at {T_LONG:g} s; |Theta-Theta_0|/|Theta_0| = "
+                 f"{gap:.2f} at {T_FINAL:g} s, {gap_long:.2f} at {T_LONG:g} s",
+        ok=bool(gap_long < 0.1 and gap_long <= gap + 1e-12 and np.all(rel_long < 0.05))))
+    if prefilter is None:
+        rows.append(ClaimRow(
+            claim="SPR condition (002 Theorem 2, step bound of eq. (8))",
+            paper="K1 can be chosen so that it holds",
+            measured=str(spr), ok=bool(spr.ok)))
+    else:
+        # A strictly proper L(z) analytic in |z| >= 1 has mean of Re L(e^{j theta}) over the
+        # circle equal to L(inf) = 0, so it cannot be positive everywhere: no K1 makes it SPR.
+        rows.append(ClaimRow(
+            claim="Theorem 4's premise: L1 = (G + K1)^-1 alpha/K1 is SPR for some K1",
+            paper="such K1 always exists",
+            measured=f"no: G has W^-1, so L1 is strictly proper for every K1 and Re L1(e^jw) averages to "
+                     f"L1(inf) = 0 ({spr.spr.reason}); FEL converges anyway (rows above)",
+            ok=bool(spr.ok)))
+    return rows
+
+
+def wongsura_fig5() -> WongsuraResult:
+    """002 Fig. 5: DTFEL on the stable, stably invertible P(z) = (z + 0.2)/(z + 0.3).
+
+    The loop of 002 Fig. 1 with the parameterization (15)-(17) and the law (23)/(27)
+    (generalised to u_fb, :mod:`fel_mj.lti.laws`); claims: tracking after adaptation
+    (5.7-10 s) far better than before; K2 approaches P^-1 (Theorem 3) where the reference
+    excites it; the SPR/step condition of Theorem 2 holds for the chosen K1, alpha.
+    """
+    from fel_mj.lti.simulate import simulate_fel
+    from fel_mj.lti.spr import fel_spr_check
+
+    Plant, ff = _setup()
+    plant = Plant.tf([1.0, 0.2], [1.0, 0.3], dt=DT)
+    res = simulate_fel(plant, ff, k_fb=K1, reference=reference, t_final=T_FINAL, dt=DT, alpha=ALPHA,
+                       record_eta=True)
+    spr = fel_spr_check(plant, K1, ff, alpha=ALPHA, eta_sq_max=float((res.eta ** 2).sum(axis=1).max()))
+    long_res = simulate_fel(plant, ff, k_fb=K1, reference=reference, t_final=T_LONG, dt=DT, alpha=ALPHA)
+    rows = _tracking_rows(res, long_res, ff, plant, None, "P^-1", spr)
+    return WongsuraResult(name="wongsura_fig5", title="002 Fig. 5: DTFEL, P(z) = (z+0.2)/(z+0.3)", rows=rows,
+                          runs={"fel": res}, settings=_settings(plant="(z+0.2)/(z+0.3)"), figure="5")
+
+
+def wongsura_fig6() -> WongsuraResult:
+    """002 Fig. 6: DTFEL on the strictly proper P(z) = 1/(z + 0.3) with the prefilter W(z) = 1/(z + 0.2).
+
+    Target W r (002 Fig. 2), feedforward K2 -> P^-1 W = (z + 0.3)/(z + 0.2) (eq. (29)),
+    the constrained parameterization of eqs. (34)-(37)/(50)-(51) (here n = k = 1, so the
+    constraint fixes d completely). Claims: tracking after adaptation far better; K2
+    approaches P^-1 W (Theorem 4); and what the SPR check says of Theorem 4's premise.
+    """
+    from fel_mj.lti.simulate import simulate_fel
+    from fel_mj.lti.spr import fel_spr_check
+
+    Plant, ff = _setup()
+    plant = Plant.tf([1.0], [1.0, 0.3], dt=DT)
+    W = Plant.tf([1.0], [1.0, 0.2], dt=DT)
+    res = simulate_fel(plant, ff, k_fb=K1, reference=reference, t_final=T_FINAL, dt=DT, alpha=ALPHA,
+                       prefilter=W, record_eta=True)
+    spr = fel_spr_check(plant, K1, ff, prefilter=W)
+    long_res = simulate_fel(plant, ff, k_fb=K1, reference=reference, t_final=T_LONG, dt=DT, alpha=ALPHA,
+                            prefilter=W)
+    rows = _tracking_rows(res, long_res, ff, plant, W, "P^-1 W", spr)
+    return WongsuraResult(name="wongsura_fig6", title="002 Fig. 6: DTFEL, P(z) = 1/(z+0.3), W(z) = 1/(z+0.2)",
+                          rows=rows, runs={"fel": res},
+                          settings=_settings(plant="1/(z+0.3)", prefilter="1/(z+0.2)"), figure="6")
+
+
+def _disturbance(seed: int) -> np.ndarray:
+    n = int(round(T_FINAL / DT)) + 1
+    t = np.arange(n) * DT
+    d = np.zeros(n)
+    on = t >= T_DIST - 1e-12
+    d[on] = D_STD * np.random.default_rng(seed).standard_normal(int(on.sum()))
+    return d
+
+
+def _predicted_gain(plant, k: float, af_factor: float = 1.0) -> float:
+    """H2 norm of af_factor * P/(1 + P K): rms(y) per rms(d) for white d (long-run)."""
+    from scipy import signal
+
+    num, den = np.asarray(plant.tf_coeffs()[0], dtype=float).ravel(), np.asarray(plant.tf_coeffs()[1], dtype=float).ravel()
+    cl_den = np.polyadd(den, k * num)
+    _, h = signal.dimpulse((num, cl_den, DT), n=2000)
+    return af_factor * float(np.sqrt(np.sum(h[0] ** 2)))
+
+
+def _disturbance_study(seed: int):
+    from fel_mj.lti.anti_fluctuator import disturbance_gain, simulate_fel_af
+
+    Plant, ff = _setup()
+    plant = Plant.tf([1.0, 0.2], [1.0, 0.3], dt=DT)
+    d = _disturbance(seed)
+    kw = dict(k_fb=K1, reference=reference, t_final=T_FINAL, alpha=ALPHA, af_start=T_DIST)
+    runs = {
+        "clean": simulate_fel_af(plant, ff, af=False, **kw),
+        "disturbed": simulate_fel_af(plant, ff, af=False, disturbance=d, **kw),
+        "af_clean": simulate_fel_af(plant, ff, af=True, **kw),
+        "af_disturbed": simulate_fel_af(plant, ff, af=True, disturbance=d, **kw),
+    }
+    mask = runs["clean"].t >= T_DIST - 1e-12
+    gains = {
+        "no_af": disturbance_gain(runs["disturbed"].y, runs["clean"].y, d[:, None], mask),
+        "af": disturbance_gain(runs["af_disturbed"].y, runs["af_clean"].y, d[:, None], mask),
+    }
+    return plant, ff, d, runs, mask, gains
+
+
+def wongsura_fig7(*, seed: int = 0) -> WongsuraResult:
+    """002 Fig. 7: DTFEL on P(z) = (z + 0.2)/(z + 0.3) with a disturbance at the plant input, no AF.
+
+    Y = P (U + D) (002, below eq. (68)); in closed loop the disturbance reaches y through
+    P / (1 + P K_1). Claims: the disturbance spoils the tracking ("DTFEL performs poorly
+    under disturbance"); its measured gain rms(delta y)/rms(d) matches the H2 norm of
+    P/(1 + P K_1).
+    """
+    plant, ff, d, runs, mask, gains = _disturbance_study(seed)
+    e_clean, e_dist = _rms(runs["clean"].e[mask]), _rms(runs["disturbed"].e[mask])
+    pred = _predicted_gain(plant, K1)
+    rows = [
+        ClaimRow(claim="DTFEL performs poorly under the disturbance",
+                 paper="input indistinguishable in the output (Fig. 7)",
+                 measured=f"rms e after {T_DIST:g} s: {e_clean:.3g} clean, {e_dist:.3g} disturbed "
+                          f"(x{e_dist / e_clean:.1f}; d std {D_STD:g})",
+                 ok=bool(e_dist > 2 * e_clean)),
+        ClaimRow(claim="without AF the disturbance enters fully: Y = P(U + D)",
+                 paper="Y/D = P (open loop); P/(1+PK) in the loop",
+                 measured=f"rms(dy)/rms(d) = {gains['no_af']:.3f}; H2 norm of P/(1+PK1) = {pred:.3f}",
+                 ok=bool(abs(gains["no_af"] / pred - 1) < 0.15)),
+    ]
+    return WongsuraResult(name="wongsura_fig7", title="002 Fig. 7: DTFEL with a disturbance, no anti-fluctuator",
+                          rows=rows, runs={"clean": runs["clean"], "disturbed": runs["disturbed"]},
+                          settings=_settings(plant="(z+0.2)/(z+0.3)", d_std=D_STD, t_dist=T_DIST, seed=seed,
+                                             gains=gains), figure="7")
+
+
+def wongsura_fig8(*, seed: int = 0) -> WongsuraResult:
+    """002 Fig. 8: robust DTFEL, the anti-fluctuator of eqs. (67)-(68) with the learned inverse (Fig. 4).
+
+    Same run as :func:`wongsura_fig7` with the AF switched on at the disturbance's onset;
+    its plant inverse is the learning feedforward Q_Theta(k). Claims: the disturbance's
+    gain to the output is halved (Y = P(U + D/2)); the tracking under disturbance
+    improves; with the exact inverse the factor is 1/2 to rounding, and 1/(1 + beta) with
+    the raised AF gain beta of the paper's closing remark.
+    """
+    from fel_mj.lti.anti_fluctuator import disturbance_gain, simulate_fel_af
+
+    plant, ff, d, runs, mask, gains = _disturbance_study(seed)
+    ratio = gains["af"] / gains["no_af"]
+    e_no, e_af = _rms(runs["disturbed"].e[mask]), _rms(runs["af_disturbed"].e[mask])
+    # the exact inverse, Theta frozen at Theta_0: the factor of eqs. (67)-(68) without learning effects
+    theta0 = ff.ideal_theta(plant)
+    exact = {}
+    for beta in (0.0, 1.0, 3.0):
+        kw = dict(k_fb=K1, reference=reference, t_final=T_FINAL, alpha=ALPHA, theta0=theta0, learn=False,
+                  af=beta > 0, af_gain=beta if beta > 0 else 1.0, af_start=T_DIST)
+        clean = simulate_fel_af(plant, ff, **kw)
+        dist = simulate_fel_af(plant, ff, disturbance=d, **kw)
+        exact[beta] = disturbance_gain(dist.y, clean.y, d[:, None], mask)
+    rows = [
+        ClaimRow(claim="the AF halves the disturbance's effect: Y = P(U + D/2)",
+                 paper="factor 1/2 (eqs. (67)-(68))",
+                 measured=f"rms(dy)/rms(d): {gains['af']:.3f} with AF, {gains['no_af']:.3f} without: "
+                          f"factor {ratio:.3f} (learned inverse, learning on)",
+                 ok=bool(abs(ratio - 0.5) < 0.05)),
+        ClaimRow(claim="robust DTFEL tracks better under the disturbance",
+                 paper="significant improvement (Fig. 8 vs Fig. 7)",
+                 measured=f"rms e after {T_DIST:g} s: {e_af:.3g} with AF, {e_no:.3g} without",
+                 ok=bool(e_af < 0.75 * e_no)),
+        ClaimRow(claim="with the exact inverse the factor is exactly 1/(1 + beta)",
+                 paper="1/2 for beta = 1; 'increase the gain' to suppress more",
+                 measured=f"beta = 1: {exact[1.0] / exact[0.0]:.6f}; beta = 3: {exact[3.0] / exact[0.0]:.6f}",
+                 ok=bool(abs(exact[1.0] / exact[0.0] - 0.5) < 1e-9 and abs(exact[3.0] / exact[0.0] - 0.25) < 1e-9)),
+    ]
+    return WongsuraResult(name="wongsura_fig8",
+                          title="002 Fig. 8: robust DTFEL, the anti-fluctuator with the learned inverse",
+                          rows=rows, runs={"disturbed": runs["disturbed"], "af_disturbed": runs["af_disturbed"]},
+                          settings=_settings(plant="(z+0.2)/(z+0.3)", d_std=D_STD, t_dist=T_DIST, seed=seed,
+                                             gains=gains, exact_gains=exact), figure="8")
