@@ -1,0 +1,100 @@
+#!/usr/bin/env python
+"""Reproduce the papers' figures: print each claim next to the measured value, save the PNGs.
+
+    python scripts/reproduce.py all                 # every reproduction
+    python scripts/reproduce.py sugimoto_section5   # one (several names are fine)
+    python scripts/reproduce.py --list              # the names
+    python scripts/reproduce.py all --out /tmp/rep  # run folder under /tmp/rep instead of logs/
+
+Each call writes a fresh run folder ``<out>/<YYYYmmdd-HHMMSS>-reproduce[-n]/`` holding
+``NAME.png`` per reproduction and ``summary.json`` (rows, run times, commit). An existing
+folder is never reused. Exit status: 0 when every claim agrees, 1 when a claim does not
+(or a reproduction raised), 2 for a bad command line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(description="Reproduce the figures of the three FEL papers and check their claims.")
+    p.add_argument("names", nargs="*", metavar="NAME", help="reproduction names, or 'all' (see --list)")
+    p.add_argument("--list", action="store_true", help="list the reproductions and exit")
+    p.add_argument("--out", default="logs", metavar="DIR",
+                   help="folder in which the run folder is created (default: logs)")
+    return p
+
+
+def _table(result) -> str:
+    if hasattr(result, "table"):
+        return result.table()
+    lines = [result.title]
+    for r in result.rows:
+        lines.append(f"{r.claim} | {r.paper} | {r.measured} | {'yes' if r.ok else 'NO'}")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    args = _parser().parse_args(argv)
+    from fel_mj.errors import FelError
+    from fel_mj.lti import experiments
+
+    if args.list:
+        for name in experiments.names():
+            print(f"{name:<20} {experiments.EXPERIMENTS[name][2]}")
+        return 0
+    if not args.names:
+        print("reproduce.py: error: give a reproduction NAME or 'all' (see --list); accepted: "
+              + ", ".join(experiments.names()), file=sys.stderr)
+        return 2
+    wanted = experiments.names() if "all" in args.names else list(dict.fromkeys(args.names))
+    unknown = [n for n in wanted if n not in experiments.EXPERIMENTS]
+    if unknown:
+        print(f"reproduce.py: error: unknown reproduction {unknown[0]!r}; accepted: all, "
+              + ", ".join(experiments.names()), file=sys.stderr)
+        return 2
+
+    from fel_mj.runs import git_commit, make_run_dir, write_json_atomic
+
+    try:
+        run_dir = make_run_dir("reproduce", args.out)
+    except FelError as exc:
+        print(f"reproduce.py: error: {exc}", file=sys.stderr)
+        return 2
+    summary = {"commit": git_commit(), "run_dir": str(run_dir), "reproductions": []}
+    failed = []
+    for name in wanted:
+        t0 = time.perf_counter()
+        try:
+            result = experiments.run(name)
+        except FelError as exc:
+            print(f"== {name}: error: {exc}\n", flush=True)
+            summary["reproductions"].append({"name": name, "error": str(exc)})
+            failed.append(name)
+            continue
+        elapsed = time.perf_counter() - t0
+        png = run_dir / f"{name}.png"
+        result.plot(png)
+        bad = [r.claim for r in result.rows if not r.ok]
+        print(f"== {name} ({elapsed:.2f} s) -> {png}")
+        print(_table(result))
+        print(f"-- {len(result.rows) - len(bad)}/{len(result.rows)} claims agree\n", flush=True)
+        if bad:
+            failed.append(name)
+        summary["reproductions"].append({
+            "name": name, "title": result.title, "seconds": round(elapsed, 3), "figure": png.name,
+            "rows": [{"claim": r.claim, "paper": r.paper, "measured": r.measured, "ok": r.ok} for r in result.rows],
+        })
+    write_json_atomic(run_dir / "summary.json", summary)
+    n_rows = sum(len(r.get("rows", [])) for r in summary["reproductions"])
+    n_bad = sum(not row["ok"] for r in summary["reproductions"] for row in r.get("rows", []))
+    print(f"{len(wanted)} reproduction(s), {n_rows - n_bad}/{n_rows} claims agree; "
+          + (f"disagreements in: {', '.join(failed)}" if failed else "all agree") + f"; figures in {run_dir}")
+    return 1 if failed else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
