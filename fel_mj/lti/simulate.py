@@ -516,7 +516,8 @@ def simulate_fel(plant, ff: Feedforward, *, k_fb, reference, t_final: float, dt:
         DI0 = _signal(disturbance, t, m, "disturbance")
         DIH = _signal(disturbance, t + 0.5 * dt, m, "disturbance") if ct else None
     has_noise = output_noise_std > 0
-    NZ = check_rng(rng).standard_normal((N, m)) * output_noise_std if has_noise else None
+    gen = check_rng(rng)
+    NZ = gen.standard_normal((N, m)) * output_noise_std if has_noise else None
 
     model = _Model(P, K, ff, con, Wp, gain, learn, th_hat0, xi2_input, has_dist, has_noise, record_eta)
     src = model.source(ct)

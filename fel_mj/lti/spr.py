@@ -180,11 +180,22 @@ def _ct_test(L: Plant) -> SprReport:
             ok = cr.size == 0 and mre > 0
         return SprReport(bool(ok), True, float(mre), float(wm),
                          "SPR" if ok else f"He L(jw) is not positive at w = {wm:.4g} rad/s")
+    if eR.min() < -1e-12 * max(1.0, np.abs(R).max()):
+        return SprReport(False, True, float(eR.min() / 2), float("inf"),
+                         "He L(j inf) = He D is not positive semidefinite")
     if np.abs(L.D).max() > 1e-12 * max(1.0, np.abs(L.C).max() * np.abs(L.B).max()):
-        # D + D^T singular but D != 0: not handled exactly
+        # D + D^T >= 0 singular, D != 0 (e.g. diag(1/(s+1), (s+1)/(s+2))): the directions N in the
+        # null space of D + D^T must behave like relative degree one; finite frequencies by the grid.
+        ev, V = np.linalg.eigh(R)
+        N = V[:, ev <= 1e-12 * max(1.0, np.abs(R).max())]
+        CB, CAB = L.C @ L.B, L.C @ L.A @ L.B
         mre, wm = _grid_min(he, scale)
-        return SprReport(False, True, float(mre), float(wm),
-                         "D + D^T is singular but non-zero: not decided (treated as not SPR)")
+        c1 = np.linalg.eigvalsh(N.T @ (0.5 * (CB + CB.T)) @ N).min()
+        c2 = np.linalg.eigvalsh(N.T @ (-0.5 * (CAB + CAB.T)) @ N).min()
+        ok = c1 > 0 and c2 > 0 and mre > 0
+        why = "SPR (D + D^T singular: finite frequencies by a refined grid)" if ok else \
+            "D + D^T singular: null-space directions not of relative degree one, or He L(jw) not positive"
+        return SprReport(bool(ok), True, float(mre), float(wm), why)
     CB = L.C @ L.B
     CAB = L.C @ L.A @ L.B
     if np.linalg.eigvalsh(0.5 * (CB + CB.T)).min() <= 1e-10 * max(1e-300, np.abs(L.C).max() * np.abs(L.B).max()):

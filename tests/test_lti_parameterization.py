@@ -1,0 +1,76 @@
+"""Q(theta): 000 eqs. (6)-(15), 001 eqs. (3)-(6), 002 eqs. (10)-(19)."""
+
+import numpy as np
+import pytest
+
+from fel_mj.lti.parameterization import Feedforward, companion, mimo_filter
+from fel_mj.lti.plant import Plant
+from fel_mj.lti.prefilter import prefilter_constraint
+
+W = np.logspace(-2, 2, 11)
+
+
+def test_companion_unchanged():
+    F, g = companion([1, 5, 5])
+    np.testing.assert_array_equal(F, [[0, 1], [-5, -5]])  # 001 Section V: A_f = [0 1; -5 -5]
+    np.testing.assert_array_equal(g, [0, 1])
+    Af, Bf = mimo_filter([1, 5, 5], 2)
+    assert Af.shape == (4, 4) and Bf.shape == (4, 2)
+
+
+def test_fig3_ideal_theta_by_hand():
+    # 000 eq. (10)/(15) with d(s) = s^2+5s+5 and P^-1 = (s^2+7s+12)/(s^2+2s+1):
+    # k0 = 1, c = [12-5, 7-5] = [7, 2], d = [5-1, 5-2] = [4, 3] (worked by hand)
+    ff = Feedforward([1, 5, 5])
+    th = ff.ideal_theta(Plant.tf([1, 2, 1], [1, 7, 12]))
+    np.testing.assert_allclose(th, [[7, 2, 4, 3, 1]], atol=1e-10)
+
+
+@pytest.mark.parametrize("num,den,poly,dt,W_", [
+    ([1, 2, 1], [1, 7, 12], [1, 5, 5], None, None),           # 000 Fig. 3, eq. (42)
+    ([1, 1], [1, 7, 12], [1, 5, 5], None, ([10], [1, 10])),   # 000 Fig. 4, eq. (43) with W = 10/(s+10)
+    ([1, 3, 2], [1, 7, 12], [1, 5, 5], None, None),           # 001 Section V, A_f = [0 1; -5 -5]
+    ([1, 0.2], [1, 0.3], [1, -0.5], 0.01, None),              # 002 Fig. 5
+    ([1], [1, 0.3], [1, -0.5], 0.01, ([1], [1, 0.2])),        # 002 Fig. 6 with W(z) = 1/(z+0.2)
+    ([1, 0.5, 0.06], [1, -0.2, 0.3], [1, 0.1, 0.02], 0.1, None),  # a 2nd-order discrete plant
+])
+def test_ideal_theta_inverts_paper_plants(num, den, poly, dt, W_):
+    ff = Feedforward(poly, dt=dt)
+    P = Plant.tf(num, den, dt=dt)
+    Wp = None if W_ is None else Plant.tf(*W_, dt=dt)
+    con = None if Wp is None else prefilter_constraint(Wp, ff)
+    th = ff.ideal_theta(P, prefilter=Wp, constraint=con)
+    target = 1.0 if Wp is None else Wp.freqresp(W)
+    np.testing.assert_allclose(ff.freqresp(th, W) * P.freqresp(W), target, rtol=1e-9, atol=1e-12)
+    if con is not None:
+        assert con.residual(th) < 1e-12
+
+
+def test_mimo_ideal_theta_and_realization():
+    P = Plant.ss([[-1, 0.5], [0, -2]], np.eye(2), [[1, 0], [0.3, 1]], [[1, 0.2], [0, 1]])
+    ff = Feedforward([1, 5, 5], m=2)
+    th = ff.ideal_theta(P)
+    assert th.shape == (2, ff.n_params) == (2, 2 * 2 * 2 + 2)  # 001: l = 2 nu m + m
+    Q = ff.freqresp(th, W)
+    np.testing.assert_allclose(Q @ P.freqresp(W), np.broadcast_to(np.eye(2), Q.shape), atol=1e-10)
+    np.testing.assert_allclose(ff.as_plant(th).freqresp(W), Q, atol=1e-10)
+
+
+def test_theta_tf_roundtrip_001_printed_q():
+    # 001 Section V prints Q_Theta1 = (3.421 s^2 + 16.77 s + 18.28)/(s^2 + 5.428 s + 1.232)
+    ff = Feedforward([1, 5, 5])
+    th = ff.tf_to_theta([3.421, 16.77, 18.28], [1, 5.428, 1.232])
+    num, den = ff.theta_to_tf(th)
+    np.testing.assert_allclose(num, [3.421, 16.77, 18.28], rtol=1e-12)
+    np.testing.assert_allclose(den, [1, 5.428, 1.232], rtol=1e-12)
+    # and the realization of Q(theta) has the same frequency response
+    s = 1j * W
+    expect = np.polyval(num, s) / np.polyval(den, s)
+    np.testing.assert_allclose(ff.as_plant(th).freqresp(W), expect, rtol=1e-10)
+
+
+def test_lower_degree_q_is_fitted_exactly():
+    ff = Feedforward([1, 6, 11, 6])  # nu = 3 > deg Q = 1
+    th = ff.tf_to_theta([2, 3], [1, 4])
+    s = 1j * W
+    np.testing.assert_allclose(ff.freqresp(th, W), (2 * s + 3) / (s + 4), rtol=1e-9)
