@@ -63,6 +63,12 @@ class RunConfig:
         Adaptation gain of the learning controller (None: its default).
     delay_ms : float [ms]
         Sensor delay in the feedback path.
+    delay_compensation : bool
+        Tell the controllers the sensor delay (default True): they compare the
+        measurement with the reference of the same instant, and the learners
+        pair u_fb with the regressor of that instant. Without it a learner
+        converges to a biased fixed point (u_fb = K (r(t) - r(t - d)) != 0 at
+        perfect tracking) or diverges. With a delay, lower alpha too (see README).
     noise_std : float [rad]
         Sensor noise on the angles (velocities get ten times that per second).
     seed : int or None
@@ -91,6 +97,7 @@ class RunConfig:
     kd: tuple[float, float] = DEFAULT_KD
     alpha: float | None = None
     delay_ms: float = 0.0
+    delay_compensation: bool = True
     noise_std: float = 0.0
     seed: int | None = None
     model: str | None = None
@@ -244,8 +251,13 @@ def format_table(trials: Sequence[TrialMetrics], baselines: Mapping[str, TrialMe
     return "\n".join(lines)
 
 
+def _sensor_delay(config: RunConfig) -> float:
+    return config.delay_ms * 1e-3 if config.delay_compensation else 0.0
+
+
 def _build_controller(config: RunConfig, arm) -> Controller:
     opts = dict(config.controller_options)
+    opts.setdefault("sensor_delay", _sensor_delay(config))
     try:
         return make_controller(config.controller, arm=arm, kp=config.kp, kd=config.kd, alpha=config.alpha, **opts)
     except TypeError as exc:
@@ -265,7 +277,7 @@ def _check_out_file(path: str | None, what: str) -> None:
 
 
 def _one_trial(arm, kind: str, reference: Reference, config: RunConfig) -> TrialMetrics:
-    ctrl = make_controller(kind, arm=arm, kp=config.kp, kd=config.kd)
+    ctrl = make_controller(kind, arm=arm, kp=config.kp, kd=config.kd, sensor_delay=_sensor_delay(config))
     sens = SensorOptions(delay_ms=config.delay_ms, noise_std=config.noise_std)
     return run_trials(arm, ctrl, reference, trials=1, sensors=sens, rng=config.seed).trials[0]
 
@@ -488,8 +500,9 @@ def compare_controllers(reference: Reference, *, trials: int = 10, config: RunCo
     sens = SensorOptions(delay_ms=config.delay_ms, noise_std=config.noise_std)
     out: dict[str, Any] = {"x_real_time": {}}
     for kind in kinds:
-        ctrl = make_controller(kind, arm=arm, kp=config.kp, kd=config.kd,
-                               alpha=config.alpha if kind == config.controller else None)
+        ctrl = make_controller(kind, arm=arm, kp=config.kp, kd=config.kd, sensor_delay=_sensor_delay(config),
+                               alpha=config.alpha if kind == config.controller and kind not in ("pd", "oracle")
+                               else None)
         n = 1 if kind in ("pd", "oracle") else trials
         s = run_trials(arm, ctrl, reference, trials=n, sensors=sens, rng=config.seed,
                        return_duration=config.return_duration)
@@ -530,6 +543,8 @@ def cli_parser(description: str) -> argparse.ArgumentParser:
     g.add_argument("--kd", type=pair, default=DEFAULT_KD, metavar="KD1,KD2", help="PD gains [N m s/rad]")
     g.add_argument("--alpha", type=float, default=None, help="adaptation gain (default: the controller's)")
     g.add_argument("--delay-ms", type=float, default=0.0, help="sensor delay in the feedback path [ms]")
+    g.add_argument("--no-delay-compensation", action="store_true",
+                   help="do not tell the controllers the sensor delay (shows what it costs)")
     g.add_argument("--noise-std", type=float, default=0.0, help="sensor noise on the angles [rad]")
     g.add_argument("--seed", type=int, default=None, help="seed of the sensor noise")
     g.add_argument("--model", default=None, help="MJCF file (default models/twolink.xml)")
@@ -550,7 +565,8 @@ def cli_parser(description: str) -> argparse.ArgumentParser:
 def config_from_args(args: argparse.Namespace) -> RunConfig:
     """The RunConfig of parsed :func:`cli_parser` options."""
     return RunConfig(controller=args.controller, trials=args.trials, kp=args.kp, kd=args.kd, alpha=args.alpha,
-                     delay_ms=args.delay_ms, noise_std=args.noise_std, seed=args.seed, model=args.model,
+                     delay_ms=args.delay_ms, delay_compensation=not args.no_delay_compensation,
+                     noise_std=args.noise_std, seed=args.seed, model=args.model,
                      freeze=args.freeze, load_params=args.load_params, save_params=args.save_params,
                      return_duration=args.return_duration, baselines=not args.no_baselines,
                      out_dir=args.out_dir, summary=args.summary)

@@ -119,8 +119,13 @@ class Controller:
 
     kind = "controller"
 
-    def __init__(self, kp=DEFAULT_KP, kd=DEFAULT_KD) -> None:
+    def __init__(self, kp=DEFAULT_KP, kd=DEFAULT_KD, *, sensor_delay: float = 0.0) -> None:
         self.kp, self.kd = check_gains(kp, kd)
+        sd = float(sensor_delay) if isinstance(sensor_delay, (int, float)) else float("nan")
+        if not (math.isfinite(sd) and sd >= 0):
+            raise ConfigError(f"sensor_delay must be a finite number of seconds >= 0, got {sensor_delay!r}")
+        self.sensor_delay = sd
+        self._delay_steps = 0
         self._kp0, self._kp1 = float(self.kp[0]), float(self.kp[1])
         self._kd0, self._kd1 = float(self.kd[0]), float(self.kd[1])
         self.dt: float | None = None
@@ -131,6 +136,20 @@ class Controller:
     def reset(self, dt: float) -> None:
         """Start a run with control period ``dt`` [s]. Learned parameters are kept."""
         self.dt = _check_positive("dt", dt)
+        self._delay_steps = int(round(self.sensor_delay / self.dt))
+
+    def _delayed(self, a: np.ndarray, fill_first: bool = False) -> np.ndarray:
+        """Rows of ``a`` delayed by the known sensor delay (the first row, or zeros, before)."""
+        d = self._delay_steps
+        if d == 0:
+            return a
+        out = np.empty_like(a)
+        n = a.shape[0]
+        m = min(d, n)
+        out[:m] = a[0] if fill_first else 0.0
+        if d < n:
+            out[d:] = a[:-d]
+        return out
 
     def prepare(self, reference: Reference, *, learn: bool = True) -> None:
         """Precompute everything reference-only for one segment and allocate its buffers."""
@@ -142,8 +161,10 @@ class Controller:
         self.learning = bool(learn)
         self._prepare_target(reference)
         self._prepare_feedforward(reference)
-        self._w = self.target_q.tolist()
-        self._wd = self.target_qd.tolist()
+        # with a known sensor delay d the measurement at step k is the state of step k - d:
+        # compare it with the target of step k - d (at perfect tracking u_fb = 0 again)
+        self._w = self._delayed(self.target_q, fill_first=True).tolist()
+        self._wd = self._delayed(self.target_qd, fill_first=True).tolist()
 
     def _alloc(self, n: int) -> None:
         self.tau_ff = np.zeros((n, 2))
@@ -179,7 +200,8 @@ class Controller:
 
     def structure(self) -> dict[str, Any]:
         """JSON-serializable description of the controller (what a parameter file must match)."""
-        return {"kind": self.kind, "kp": self.kp.tolist(), "kd": self.kd.tolist()}
+        return {"kind": self.kind, "kp": self.kp.tolist(), "kd": self.kd.tolist(),
+                "sensor_delay": self.sensor_delay}
 
 
 class PDController(Controller):
@@ -300,11 +322,16 @@ class Prefilter:
 
 
 class _FelBase(Controller):
-    """Shared buffers of the learning controllers."""
+    """What the learning controllers share: the adaptation gain alpha."""
 
-    def __init__(self, kp, kd, *, alpha: float) -> None:
+    def __init__(self, kp, kd, *, alpha: float, sensor_delay: float = 0.0) -> None:
         self.alpha = _check_positive("alpha", alpha)
-        super().__init__(kp, kd)
+        super().__init__(kp, kd, sensor_delay=sensor_delay)
+
+    def structure(self):
+        s = super().structure()
+        s["alpha"] = self.alpha
+        return s
 
 
 class MimoFelController(_FelBase):
@@ -380,7 +407,7 @@ class MimoFelController(_FelBase):
     def __init__(self, kp=DEFAULT_KP, kd=DEFAULT_KD, *, alpha: float = 20.0,
                  prefilter: Prefilter | None = None, u_filter: bool = False, bias: bool = False,
                  position_term: bool = False, preconditioner: str = "excitation", regularization: float = 1e-3,
-                 time_scale: float = 0.1) -> None:
+                 time_scale: float = 0.1, sensor_delay: float = 0.0) -> None:
         self.prefilter = prefilter if prefilter is not None else Prefilter()
         if not isinstance(self.prefilter, Prefilter):
             raise ConfigError(f"prefilter must be a Prefilter, got {type(prefilter).__name__}")
@@ -398,7 +425,7 @@ class MimoFelController(_FelBase):
         self._n_u = 2 * k if self.u_filter else 0
         self.n_eta = self._n_r + self._n_u + (1 if self.bias else 0)
         self.Theta = np.zeros((2, self.n_eta))
-        super().__init__(kp, kd, alpha=alpha)
+        super().__init__(kp, kd, alpha=alpha, sensor_delay=sensor_delay)
         self._xu = [0.0] * (2 * k)
 
     def structure(self):
@@ -463,6 +490,10 @@ class MimoFelController(_FelBase):
             self._etap = etap
             self._etap_buf = np.zeros(self.n_eta)
             self._u_gain = 1.0 / tr if tr > 0 else 0.0
+        if self.learning and self._delay_steps > 0:
+            self._etap = self._delayed(self._etap if self._etap is not eta else eta.copy())
+            if self._etap_buf is self._eta_buf:
+                self._etap_buf = np.zeros(self.n_eta)
 
     def step(self, k, q0, q1, qd0, qd1):
         w0, w1 = self._w[k]
@@ -629,7 +660,8 @@ class RegressorFelController(_FelBase):
 
     def __init__(self, kp=DEFAULT_KP, kd=DEFAULT_KD, *, alpha: float = 5.0, accel_scale: float = 20.0,
                  vel_scale: float = 2.0, coulomb: bool = False, friction_v0: float = 0.05,
-                 preconditioner: str = "excitation", regularization: float = 1e-3) -> None:
+                 preconditioner: str = "excitation", regularization: float = 1e-3,
+                 sensor_delay: float = 0.0) -> None:
         self.accel_scale = _check_positive("accel_scale", accel_scale)
         self.vel_scale = _check_positive("vel_scale", vel_scale)
         self.coulomb = bool(coulomb)
@@ -642,7 +674,7 @@ class RegressorFelController(_FelBase):
         self.theta = np.zeros(p)
         scales = np.array([accel_scale] * 4 + [vel_scale] * 2 + [1.0] * (p - 6))
         self.gamma = 1.0 / scales ** 2
-        super().__init__(kp, kd, alpha=alpha)
+        super().__init__(kp, kd, alpha=alpha, sensor_delay=sensor_delay)
 
     def structure(self):
         s = super().structure()
@@ -670,6 +702,9 @@ class RegressorFelController(_FelBase):
             self._YG = np.einsum("kij,lj->kil", Y, G) * self.dt  # rows Y_k (Gamma dt)^T
         else:
             self._YG = Y * (self.alpha * self.dt * self.gamma)[None, None, :]
+        if self._YG is not None:
+            # u_fb(k) answers the feedforward of step k - d: pair it with Y(k - d)
+            self._YG = self._delayed(self._YG)
         self._ff = np.zeros(2)
         self._fbv = np.zeros(2)
         self._g = np.zeros_like(self.theta)
@@ -724,11 +759,11 @@ class OracleFeedforward(Controller):
 
     kind = "oracle"
 
-    def __init__(self, arm, kp=DEFAULT_KP, kd=DEFAULT_KD) -> None:
+    def __init__(self, arm, kp=DEFAULT_KP, kd=DEFAULT_KD, *, sensor_delay: float = 0.0) -> None:
         if not hasattr(arm, "inverse_dynamics"):
             raise ConfigError("OracleFeedforward needs an ArmModel (with inverse_dynamics)")
         self._arm = arm
-        super().__init__(kp, kd)
+        super().__init__(kp, kd, sensor_delay=sensor_delay)
 
     def _prepare_feedforward(self, reference):
         q, qd, qdd = reference.q, reference.qd, reference.qdd
@@ -790,12 +825,12 @@ def make_controller(kind: str, *, arm=None, kp=DEFAULT_KP, kd=DEFAULT_KD, alpha:
     if alpha is not None:
         extra["alpha"] = alpha
     if kind == "pd":
-        return PDController(kp, kd)
+        return PDController(kp, kd, **{k: v for k, v in extra.items() if k == "sensor_delay"})
     if kind == "mimo-fel":
         return MimoFelController(kp, kd, **extra)
     if kind == "regressor-fel":
         return RegressorFelController(kp, kd, **extra)
-    return OracleFeedforward(arm, kp, kd)
+    return OracleFeedforward(arm, kp, kd, **{k: v for k, v in extra.items() if k == "sensor_delay"})
 
 
 def spr_margins(kp, kd, inertia_diag) -> dict[str, list[float]]:

@@ -49,8 +49,8 @@ FORMAT_VERSION = 1
 
 #: Structure entries that may differ between the file and the controller that
 #: loads it (they do not change what the parameters mean): the adaptation
-#: gain and the PD gains of K_fb.
-STRUCTURE_KEYS_FREE = frozenset({"alpha", "kp", "kd"})
+#: gain, the PD gains of K_fb and the known sensor delay.
+STRUCTURE_KEYS_FREE = frozenset({"alpha", "kp", "kd", "sensor_delay"})
 
 
 def file_sha256(path: str | os.PathLike[str]) -> str:
