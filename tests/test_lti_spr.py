@@ -72,3 +72,60 @@ def test_fel_check_paper_cases():
     # 002 Fig. 6 (W(z) = 1/(z+0.2), static K1): L1 is strictly proper, hence never discrete SPR
     rep6 = fel_spr_check(Plant.tf([1], [1, 0.3], dt=0.01), 0.5, ffd, prefilter=Plant.tf([1], [1, 0.2], dt=0.01))
     assert not rep6.ok and "strictly proper" in rep6.spr.reason
+
+
+def test_discrete_step_bound_is_sufficient_here():
+    # 002 eq. (8) "d large enough", made precise as alpha * max|eta|^2 < 2 min He L0^-1(e^jw).
+    from fel_mj.errors import PhysicsError
+    from fel_mj.lti.simulate import simulate_fel
+    Pd = Plant.tf([1, 0.2], [1, 0.3], dt=0.01)   # 002 Fig. 5 plant
+    ffd = Feedforward([1, -0.5], dt=0.01)
+
+    def r(t):
+        return np.sin(2 * t) + 0.5 * np.sin(5 * t) + 0.3
+    probe = simulate_fel(Pd, ffd, k_fb=0.5, reference=r, t_final=20.0, dt=0.01, alpha=0.01, record_eta=True)
+    rep = fel_spr_check(Pd, 0.5, ffd, eta_sq_max=float((probe.eta ** 2).sum(axis=1).max()))
+    good = simulate_fel(Pd, ffd, k_fb=0.5, reference=r, t_final=20.0, dt=0.01, alpha=0.9 * rep.alpha_max)
+    assert good.error_rms(15, 20) < 0.3 * good.error_rms(0, 5)
+    # measured on this machine: converges at 3x the bound, diverges at 6x (the bound is sufficient only)
+    with pytest.raises(PhysicsError, match="diverged"):
+        simulate_fel(Pd, ffd, k_fb=0.5, reference=r, t_final=20.0, dt=0.01, alpha=12 * rep.alpha_max)
+
+
+@pytest.mark.parametrize("xi2_input", ["u", "u_ff"])
+def test_fel_check_mimo(xi2_input):
+    Pm = Plant.ss([[-1, 0.5], [0, -2]], np.eye(2), [[1, 0], [0.3, 1]], [[1, 0.2], [0, 1]])
+    rep = fel_spr_check(Pm, 5 * np.eye(2), Feedforward([1, 5, 5], m=2), xi2_input=xi2_input)
+    assert rep.ok and rep.L0.D.shape == (2, 2) and rep.theta0.shape == (2, 10)
+
+
+@pytest.mark.parametrize("xi2_input", ["u", "u_ff"])
+@pytest.mark.parametrize("with_w", [False, True])
+def test_error_system_l0_is_exact(xi2_input, with_w):
+    # With a frozen Theta = Theta_0 + delta the loop is LTI and u_fb = -L0[delta eta] exactly
+    # (000 eqs. (20)-(23) for xi2 <- u; the derivation in fel_spr_check's docstring for xi2 <- u_ff).
+    from scipy import signal as sg
+    from fel_mj.lti.simulate import simulate_fel
+    dt = 0.01
+    if with_w:
+        P, W = Plant.tf([1, 0.5], [1, -0.2, 0.3], dt=dt), Plant.tf([0.8], [1, -0.2], dt=dt)
+    else:
+        P, W = Plant.tf([1, 0.2], [1, 0.3], dt=dt), None
+    ff = Feedforward([1, -0.3, 0.05], dt=dt)
+    rep = fel_spr_check(P, 0.5, ff, prefilter=W, xi2_input=xi2_input)
+    delta = np.zeros_like(rep.theta0)
+    if with_w:
+        delta[0, [0, 1, 3, 4]] = [0.05, -0.02, 0.03, 0.04]   # keep the constraint: move free entries only
+        from fel_mj.lti.prefilter import prefilter_constraint
+        con = prefilter_constraint(W, ff)
+        delta = con.expand(con.reduce(rep.theta0 + delta)) - rep.theta0
+    else:
+        delta[0] = [0.05, -0.02, 0.01, 0.03, 0.04]
+    t = np.arange(401) * dt
+    r = np.sin(3 * t) + 0.5 * np.cos(11 * t)
+    res = simulate_fel(P, ff, k_fb=0.5, reference=r, t_final=4.0, dt=dt, alpha=1.0, learn=False,
+                       theta0=rep.theta0 + delta, prefilter=W, xi2_input=xi2_input, record_eta=True)
+    v = res.eta @ delta[0]
+    L0 = rep.L0
+    _, y, _ = sg.dlsim(sg.StateSpace(L0.A, L0.B, L0.C, L0.D, dt=dt), v)
+    np.testing.assert_allclose(res.u_fb[:, 0], -y[:, 0], atol=1e-10 * max(1.0, np.abs(v).max()))

@@ -275,7 +275,10 @@ def fel_spr_check(plant, k_fb, ff, *, prefilter=None, alpha=None, eta_sq_max=Non
     - ``xi2_input="u_ff"`` (001 footnote 3): with :math:`\Psi = I - G_0 (sI - A_f)^{-1} B_f`,
       :math:`u_{ff} - u_0 = \Psi^{-1}[\psi\eta]` and :math:`e = -(I + P K_1)^{-1} P\, \Psi^{-1}[\psi\eta]`, so
       :math:`L_0 = K_1 (I + P K_1)^{-1} P\, \Psi^{-1}`: stable whenever the feedback loop is
-      (the two coincide only as K_1 -> 0 relative to the plant).
+      (Psi^{-1} is stable when Q(Theta_0) is).
+
+    Both formulas are exact for a frozen Theta = Theta_0 + delta (u_fb = -L0[delta eta]);
+    tests/test_lti_spr.py checks it sample by sample in discrete time.
 
     Parameters
     ----------
