@@ -146,3 +146,44 @@ def test_detect_convergence_finds_the_first_quiet_period():
 def test_bad_inputs(call, match):
     with pytest.raises(FelValueError, match=match):
         call()
+
+
+# ----------------------------------------------------------------------------- closed-loop runs
+
+def _mimo_plant():
+    """A 2x2 biproper, stable, minimum-phase plant as a left fraction with mu = 1 (poles -2.72, -2.28;
+    zeros -2, -1.88), and its exact coefficients."""
+    from fel_mj.lti.plant import Plant
+
+    true = LeftFactorization(D=np.array([np.eye(2), [[3.0, 0.5], [-0.4, 2.0]]]),
+                             N=np.array([[[1.0, 0.2], [0.1, 0.8]], [[2.0, 0.3], [0.2, 1.5]]]))
+    return Plant(*true.state_space()), true
+
+
+def test_mimo_fel_identification_recovers_the_left_factorization():
+    # 001 Section IV with m = 2: two frequencies x two directions, N_0 unknown (mu + 1 = 2
+    # frequencies suffice), K_fb never used in the estimate. Measured error 4e-4 (alpha = 30).
+    from fel_mj.lti.identification import identify_by_fel
+    from fel_mj.lti.parameterization import Feedforward
+
+    plant, true = _mimo_plant()
+    ff = Feedforward([1.0, 2.0], m=2)
+    ident = identify_by_fel(plant, ff, k_fb=2.0 * np.eye(2), frequencies=(0.7, 1.5), mu=1, alpha=30.0,
+                            budget=40.0, dt=2e-3, tol=1e-4)
+    assert len(ident.runs) == 4
+    np.testing.assert_allclose(ident.estimate.D, true.D, atol=2e-3)
+    np.testing.assert_allclose(ident.estimate.N, true.N, atol=2e-3)
+
+
+def test_mimo_conventional_identification_is_exact_without_noise():
+    # 001 Section V-B with m = 2: T = Y R^-1 from two directions, P = T (I - T)^-1 K^-1.
+    from fel_mj.lti.identification import identify_by_closed_loop_response
+    from fel_mj.lti.parameterization import Feedforward
+
+    plant, true = _mimo_plant()
+    ff = Feedforward([1.0, 2.0], m=2)
+    ident = identify_by_closed_loop_response(plant, ff, k_fb=2.0 * np.eye(2), frequencies=(0.7, 1.5), mu=1,
+                                             budget=30.0, dt=2e-3)
+    # transients of the 1DOF loop (slowest pole about -2.9) have died out after 15 s
+    np.testing.assert_allclose(ident.estimate.D, true.D, atol=1e-6)
+    np.testing.assert_allclose(ident.estimate.N, true.N, atol=1e-6)

@@ -154,7 +154,11 @@ def simulate_fel_af(plant, ff, *, k_fb, reference, t_final: float, alpha, theta0
         raise ConfigError(f"t_final must be a time [s] longer than dt={dt}, got {t_final!r}")
     if not (np.isscalar(af_gain) and np.isfinite(af_gain) and af_gain >= 0):
         raise ConfigError(f"af_gain must be a non-negative number, got {af_gain!r}")
-    K = np.asarray(k_fb, dtype=float)
+    try:
+        K = np.asarray(k_fb, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"k_fb must be a scalar or an ({m}, {m}) static gain for the AF loop, "
+                          f"got {type(k_fb).__name__}") from None
     K = np.eye(m) * float(K) if K.ndim == 0 else K
     if K.shape != (m, m) or not np.all(np.isfinite(K)):
         raise ConfigError(f"k_fb must be a scalar or an ({m}, {m}) static gain for the AF loop, got shape {K.shape}")

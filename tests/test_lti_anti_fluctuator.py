@@ -1,0 +1,114 @@
+"""The anti-fluctuator of 002 eqs. (67)-(68) around discrete-time FEL."""
+
+import numpy as np
+import pytest
+from scipy import signal
+
+from fel_mj.errors import ConfigError, FelValueError, PlantError
+from fel_mj.lti.anti_fluctuator import disturbance_gain, simulate_fel_af
+from fel_mj.lti.parameterization import Feedforward
+from fel_mj.lti.plant import Plant
+from fel_mj.lti.simulate import simulate_fel
+
+DT = 0.05
+P_NUM, P_DEN = [1.0, 0.2], [1.0, 0.3]   # 002: P(z) = (z + 0.2)/(z + 0.3)
+
+
+def _setup():
+    return Plant.tf(P_NUM, P_DEN, dt=DT), Feedforward([1.0, -0.5], dt=DT)
+
+
+def ref(t):
+    return np.sin(2 * np.pi * 0.5 * t) + 0.5 * np.sin(2 * np.pi * 6 * t)
+
+
+def dist(t):
+    return 0.4 * np.sin(2 * np.pi * 2.3 * t + 0.3)
+
+
+def test_without_af_the_loop_is_h1s_simulate_fel():
+    # same plant, law, disturbance: the AF loop with af=False must be the DTFEL loop itself
+    plant, ff = _setup()
+    a = simulate_fel_af(plant, ff, k_fb=0.5, reference=ref, t_final=10.0, alpha=0.2, disturbance=dist, af=False)
+    b = simulate_fel(plant, ff, k_fb=0.5, reference=ref, t_final=10.0, dt=DT, alpha=0.2, disturbance=dist)
+    assert a.y.shape == b.y.shape
+    np.testing.assert_allclose(a.y, b.y, atol=1e-12)
+    np.testing.assert_allclose(a.theta, b.theta, atol=1e-12)
+    assert np.all(a.a == 0)
+
+
+def test_zero_input_output_is_half_of_p_d():
+    # 002 remark below eq. (68): U = 0 gives Y/D = P/2 with the AF, P without (exact inverse, K = 0)
+    plant, ff = _setup()
+    theta0 = ff.ideal_theta(plant)
+    rng = np.random.default_rng(4)
+    d = rng.standard_normal(201)
+    kw = dict(k_fb=0.0, reference=lambda t: 0.0, t_final=10.0, alpha=1.0, theta0=np.zeros_like(theta0),
+              disturbance=d, learn=False)
+    no_af = simulate_fel_af(plant, ff, af=False, **kw)
+    # the AF's inverse is the feedforward's Q(Theta): give it Theta_0, with r = 0 it adds no u_ff
+    with_af = simulate_fel_af(plant, ff, af=True, **{**kw, "theta0": theta0})
+    pd = signal.lfilter(P_NUM, P_DEN, d)
+    np.testing.assert_allclose(no_af.y[:, 0], pd, atol=1e-12)
+    np.testing.assert_allclose(with_af.y[:, 0], 0.5 * pd, atol=1e-12)
+
+
+@pytest.mark.parametrize("beta, factor", [(1.0, 0.5), (3.0, 0.25), (0.5, 1 / 1.5)])
+def test_closed_loop_factor_is_one_over_one_plus_beta(beta, factor):
+    # with Q = P^-1 exactly, the disturbance-to-output transfer is P / ((1 + beta)(1 + P K)) in the loop
+    plant, ff = _setup()
+    theta0 = ff.ideal_theta(plant)
+    d = 0.5 * np.random.default_rng(2).standard_normal(201)
+    kw = dict(k_fb=0.5, reference=ref, t_final=10.0, alpha=0.2, theta0=theta0, learn=False)
+    g = {}
+    for af in (False, True):
+        clean = simulate_fel_af(plant, ff, af=af, af_gain=beta, **kw)
+        noisy = simulate_fel_af(plant, ff, af=af, af_gain=beta, disturbance=d, **kw)
+        g[af] = disturbance_gain(noisy.y, clean.y, d)
+    assert g[True] / g[False] == pytest.approx(factor, rel=1e-9)
+
+
+def test_learned_inverse_roughly_halves_the_gain():
+    # 002 Fig. 4: the AF uses the learning feedforward; after 5 s of clean learning the factor is
+    # near 1/2 (measured 0.48 in wongsura_fig8): not exact, Q_Theta is not yet P^-1 everywhere
+    plant, ff = _setup()
+    n = 201
+    d = np.zeros(n)
+    d[100:] = 0.5 * np.random.default_rng(0).standard_normal(n - 100)
+    mask = np.arange(n) >= 100
+    kw = dict(k_fb=0.5, reference=ref, t_final=10.0, alpha=0.2, af_start=5.0)
+    g = {}
+    for af in (False, True):
+        g[af] = disturbance_gain(simulate_fel_af(plant, ff, af=af, disturbance=d, **kw).y,
+                                 simulate_fel_af(plant, ff, af=af, **kw).y, d, mask)
+    assert 0.4 < g[True] / g[False] < 0.6
+
+
+def test_determinism():
+    plant, ff = _setup()
+    d = np.random.default_rng(9).standard_normal(201)
+    a = simulate_fel_af(plant, ff, k_fb=0.5, reference=ref, t_final=10.0, alpha=0.2, disturbance=d)
+    b = simulate_fel_af(plant, ff, k_fb=0.5, reference=ref, t_final=10.0, alpha=0.2, disturbance=d)
+    assert np.array_equal(a.y, b.y) and np.array_equal(a.theta, b.theta)
+
+
+@pytest.mark.parametrize("change, error, match", [
+    (dict(plant=Plant.tf([1.0, 0.2], [1.0, 0.3])), PlantError, "discrete time"),
+    (dict(af_gain=-1.0), ConfigError, "af_gain"),
+    (dict(k_fb=Plant.tf([1.0], [1.0, 0.1], dt=DT)), ConfigError, "static gain"),
+    (dict(disturbance=np.zeros(7)), ConfigError, "disturbance samples"),
+    (dict(ff=Feedforward([1.0, -0.5], dt=0.1)), ConfigError, "discrete Feedforward"),
+    (dict(t_final=0.01), ConfigError, "t_final"),
+])
+def test_bad_inputs(change, error, match):
+    plant, ff = _setup()
+    kw = dict(plant=plant, ff=ff, k_fb=0.5, reference=ref, t_final=1.0, alpha=0.2)
+    kw.update(change)
+    p, f = kw.pop("plant"), kw.pop("ff")
+    with pytest.raises(error, match=match):
+        simulate_fel_af(p, f, **kw)
+
+
+def test_disturbance_gain_needs_a_disturbance():
+    with pytest.raises(FelValueError, match="disturbance is zero"):
+        disturbance_gain(np.ones(5), np.zeros(5), np.zeros(5))
