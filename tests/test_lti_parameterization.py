@@ -74,3 +74,43 @@ def test_lower_degree_q_is_fitted_exactly():
     th = ff.tf_to_theta([2, 3], [1, 4])
     s = 1j * W
     np.testing.assert_allclose(ff.freqresp(th, W), (2 * s + 3) / (s + 4), rtol=1e-9)
+
+
+def test_regressor_and_law_reproduce_the_simulator_in_discrete_time():
+    # a hand-written DT loop with the reusable pieces (Regressor, FelLaw) gives simulate_fel's result
+    from fel_mj.lti.laws import FelLaw
+    from fel_mj.lti.simulate import simulate_fel
+    dt = 0.01
+    P = Plant.tf([1, 0.2], [1, 0.3], dt=dt)  # 002 Fig. 5
+    ff = Feedforward([1, -0.5], dt=dt)
+    t = np.arange(301) * dt
+    r = np.sin(2 * t) + 0.5 * np.sin(5 * t)
+    res = simulate_fel(P, ff, k_fb=0.5, reference=r, t_final=3.0, dt=dt, alpha=0.2)
+    reg, law = ff.regressor(), FelLaw(0.2, 1, ff.n_params, dt=dt)
+    Theta = np.zeros((1, ff.n_params))
+    x = np.zeros(P.n_states)
+    y = np.empty(t.size)
+    th = np.empty((t.size, ff.n_params))
+    for k in range(t.size):
+        th[k] = Theta[0]  # theta(k), recorded before its update as FelResult.theta is
+        eta = reg.set_reference([r[k]])
+        u_ff = float(Theta[0] @ eta)
+        # u = u_ff + K (r - C x - D u)  ->  u = (u_ff + K (r - C x)) / (1 + K D)
+        u = (u_ff + 0.5 * (r[k] - float(P.C[0] @ x))) / (1 + 0.5 * P.D[0, 0])
+        y[k] = float(P.C[0] @ x) + P.D[0, 0] * u
+        law.step(Theta, np.array([u - u_ff]), eta)   # 002 eq. (23), generalised to u_fb
+        reg.advance([r[k]], [u_ff])
+        x = P.A @ x + P.B[:, 0] * u
+    np.testing.assert_allclose(y, res.y[:, 0], atol=1e-12)
+    np.testing.assert_allclose(th, res.theta[:, 0, :], atol=1e-12)
+
+
+def test_continuous_regressor_is_zoh_exact():
+    ff = Feedforward([1, 5, 5])
+    reg = ff.regressor(h=0.01)
+    for _ in range(100):  # constant inputs: xi_1 -> steady state -F^-1 g r = [1/5, 0] r after 1 s (nearly)
+        reg.advance([2.0], [0.0])
+    from scipy.linalg import expm
+    k = 2
+    x_exact = np.linalg.solve(ff.F, (expm(ff.F * 1.0) - np.eye(k)) @ ff.g) * 2.0
+    np.testing.assert_allclose(reg.xi1, x_exact, atol=1e-12)

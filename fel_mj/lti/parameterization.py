@@ -20,7 +20,7 @@ import numpy as np
 
 from fel_mj.errors import ParameterError, PlantError
 
-__all__ = ["companion", "mimo_filter", "Feedforward"]
+__all__ = ["companion", "mimo_filter", "Feedforward", "Regressor"]
 
 
 def _monic_poly(poly, name: str = "poly") -> np.ndarray:
@@ -234,6 +234,10 @@ class Feedforward:
         return Q[:, 0, 0] if self.m == 1 else Q
 
     # ---------------------------------------------------------------- theta <-> Q
+    def regressor(self, h=None) -> "Regressor":
+        """A :class:`Regressor` for this parameterization (h: control period [s] in continuous time)."""
+        return Regressor(self, h)
+
     def theta_to_tf(self, theta):
         r"""Transfer-function coefficients of Q(Theta), highest power first.
 
@@ -374,6 +378,70 @@ class Feedforward:
                 + (" under the prefilter constraint" if constraint is not None else "")
                 + f" (relative residual {resid.max() / scale:.2e}): raise the order of poly to at least the plant order")
         return theta
+
+
+class Regressor:
+    r"""The regressor :math:`\eta = [\xi_1;\ \xi_2;\ r]` and its allocation-free update.
+
+    Discrete time (002 eqs. (15)-(16)): :math:`\xi(k+1) = A_f \xi(k) + B_f v(k)`, exact.
+    Continuous time (000 eqs. (11)-(12), 001 eq. (4)) sampled at a control period h with the
+    input held over the period (zero-order hold, exact for piecewise-constant r and v):
+    :math:`A_d = e^{A_f h}`, :math:`B_d = \int_0^h e^{A_f s} ds\, B_f`.
+
+    Typical loop (v = u_ff for 001 footnote 3, or u for 000 eq. (12))::
+
+        reg.set_reference(r_k)           # eta[2 nu m:] = r_k
+        u_ff = Theta @ reg.eta           # 001 eq. (6)
+        ...                              # u_fb from the measured error
+        law.step(Theta, u_fb, reg.eta, h)
+        reg.advance(r_k, u_ff)           # xi_1 <- r_k, xi_2 <- v_k
+
+    Attributes
+    ----------
+    eta : (l,) ndarray  the current regressor (views ``xi1``, ``xi2``, ``r`` into it)
+    Ad, Bd : the per-step filter matrices
+    """
+
+    def __init__(self, ff: "Feedforward", h=None):
+        from fel_mj.lti._check import check_dt
+        self.ff = ff
+        if ff.is_discrete:
+            if h is not None and abs(float(h) - ff.dt) > 1e-12 * ff.dt:
+                raise ParameterError(f"a discrete regressor steps at its dt = {ff.dt}, got h = {h}")
+            Ad, Bd = ff.A_f.copy(), ff.B_f.copy()
+            self.h = ff.dt
+        else:
+            from scipy.linalg import expm
+            self.h = check_dt(h, "h (control period)", error=ParameterError)
+            k, m = ff.B_f.shape
+            E = expm(np.block([[ff.A_f, ff.B_f], [np.zeros((m, k + m))]]) * self.h)
+            Ad, Bd = E[:k, :k], E[:k, k:]
+        self.Ad, self.Bd = Ad, Bd
+        k = ff.nu * ff.m
+        self.eta = np.zeros(ff.n_params)
+        self.xi1 = self.eta[:k]
+        self.xi2 = self.eta[k:2 * k]
+        self.r = self.eta[2 * k:]
+        self._a = np.empty(k)
+        self._b = np.empty(k)
+
+    def reset(self) -> None:
+        """Zero the filter states and the reference."""
+        self.eta[:] = 0.0
+
+    def set_reference(self, r) -> np.ndarray:
+        """Put the current reference r (m,) into eta; returns eta."""
+        self.r[:] = r
+        return self.eta
+
+    def advance(self, r, v) -> None:
+        """One step of the filters: xi_1 driven by r, xi_2 by v (both (m,), held over the step)."""
+        np.dot(self.Ad, self.xi1, out=self._a)
+        np.dot(self.Bd, np.atleast_1d(r), out=self._b)
+        np.add(self._a, self._b, out=self.xi1)
+        np.dot(self.Ad, self.xi2, out=self._a)
+        np.dot(self.Bd, np.atleast_1d(v), out=self._b)
+        np.add(self._a, self._b, out=self.xi2)
 
 
 def _nested(x) -> bool:
