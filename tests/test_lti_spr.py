@@ -129,3 +129,14 @@ def test_error_system_l0_is_exact(xi2_input, with_w):
     L0 = rep.L0
     _, y, _ = sg.dlsim(sg.StateSpace(L0.A, L0.B, L0.C, L0.D, dt=dt), v)
     np.testing.assert_allclose(res.u_fb[:, 0], -y[:, 0], atol=1e-10 * max(1.0, np.abs(v).max()))
+
+
+def test_relative_degree_two_prefilter_needs_dynamic_k1():
+    # 000 Section 4.4 Remark: with W of relative degree 2 and a static K1, L1 = K1 W (...)^-1 has
+    # relative degree 2, so it cannot be SPR ("K1(s) must contain higher derivatives").
+    P = Plant.tf([1], [1, 3, 2])
+    W = Plant.tf([4], [1, 4, 4])
+    ff = Feedforward([1, 6, 11, 6])
+    for xi2_input in ("u", "u_ff"):
+        rep = fel_spr_check(P, 5.0, ff, prefilter=W, xi2_input=xi2_input)
+        assert not rep.ok and "relative degree" in rep.spr.reason
