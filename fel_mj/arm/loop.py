@@ -272,6 +272,11 @@ def run_trials(arm, controller: Controller, reference: Reference, *, trials: int
             _emit(started, "on_event", t_run, "info",
                   f"trial {trial}: pen error rms {m.pen_error_rms_mm:.3f} mm, max {m.pen_error_max_mm:.3f} mm, "
                   f"feedback share {m.feedback_share:.3f}")
+            if learn and trial > 0 and m.pen_error_rms_mm > 2.0 * results[trial - 1].pen_error_rms_mm \
+                    and m.pen_error_rms_mm > results[0].pen_error_rms_mm:
+                _emit(started, "on_event", t_run, "warning",
+                      f"trial {trial}: the pen error doubled ({results[trial - 1].pen_error_rms_mm:.3f} -> "
+                      f"{m.pen_error_rms_mm:.3f} mm): the learning diverges; lower alpha")
             sat = float(np.mean(np.any(np.abs(seg.tau) >= limits * (1 - 1e-9), axis=1)))
             if sat > 0.01:
                 _emit(started, "on_event", t_run, "warning",

@@ -1,0 +1,149 @@
+"""Headless tracking checks: the learners learn the arm, on digits, an ellipse, and a heavier arm.
+
+Reference numbers are those measured on this code (10 trials, default gains
+and learners; ``python scripts/write_char.py 8 --compare`` prints them):
+
+==========  ======  ========  =============  ========
+task        PD mm   oracle %  regressor %    MIMO %
+==========  ======  ========  =============  ========
+8           4.52    0.79      0.90           2.6
+0           1.75    0.97      1.95           3.2
+ellipse     5.9     0.94      0.94           3.5
+8 (heavy)   7.68    0.47      0.63           2.1
+==========  ======  ========  =============  ========
+
+(% = RMS pen error as a percentage of PD's.) The thresholds below sit above
+these with a margin for platform differences; they are the targets of the brief
+where it states one (regressor < 1% of PD on the 8, MIMO < 20%).
+"""
+
+import numpy as np
+import pytest
+
+from fel_mj.arm.controllers import MimoFelController, OracleFeedforward, PDController, RegressorFelController
+from fel_mj.arm.loop import run_trials
+from fel_mj.arm.model import HEAVY_MODEL, ArmModel
+from fel_mj.arm.references import character_reference, ellipse_reference
+
+TRIALS = 10
+
+
+@pytest.fixture(scope="module")
+def arm():
+    return ArmModel()
+
+
+def _task(name):
+    return ellipse_reference(loops=2) if name == "ellipse" else character_reference(name)
+
+
+@pytest.fixture(scope="module")
+def results(arm):
+    """PD, oracle, and 10 trials of each learner on 0, 8 and the ellipse (about 10 s in all)."""
+    out = {}
+    for name in ("8", "0", "ellipse"):
+        ref = _task(name)
+        out[name] = {
+            "pd": run_trials(arm, PDController(), ref, trials=1).trials[0],
+            "oracle": run_trials(arm, OracleFeedforward(arm), ref, trials=1).trials[0],
+            "regressor-fel": run_trials(arm, RegressorFelController(), ref, trials=TRIALS).trials,
+            "mimo-fel": run_trials(arm, MimoFelController(), ref, trials=TRIALS).trials,
+        }
+    return out
+
+
+#: (task, learner, last-trial RMS error as a fraction of PD's); measured values in the module docstring
+TARGETS = [
+    ("8", "regressor-fel", 0.010),   # the brief's target: < 1% of PD on the default 8 (measured 0.90%)
+    ("8", "mimo-fel", 0.05),         # brief: < 20% (measured 2.6%)
+    ("0", "regressor-fel", 0.03),    # measured 1.95%; the oracle itself is at 0.97%
+    ("0", "mimo-fel", 0.06),         # measured 3.2%
+    ("ellipse", "regressor-fel", 0.015),  # measured 0.94%
+    ("ellipse", "mimo-fel", 0.06),        # measured 3.5%
+]
+
+
+@pytest.mark.parametrize("task", ["8", "0", "ellipse"])
+def test_pd_alone_leaves_a_clear_error(results, task):
+    pd = results[task]["pd"]
+    assert pd.pen_error_rms_mm > 1.0
+    assert pd.feedback_share == 1.0
+    assert results[task]["oracle"].pen_error_rms_mm < 0.02 * pd.pen_error_rms_mm
+
+
+@pytest.mark.parametrize("task, learner, fraction", TARGETS)
+def test_learners_reach_a_fraction_of_pd(results, task, learner, fraction):
+    pd = results[task]["pd"].pen_error_rms_mm
+    trials = results[task][learner]
+    assert trials[-1].pen_error_rms_mm < fraction * pd
+    # the error falls over trials (by at least a third: the slowest measured is MIMO on the
+    # ellipse, 6.4% -> 3.5% of PD, because trial 0 already learns within the trial), and the
+    # feedback share with it
+    assert trials[-1].pen_error_rms_mm < 0.67 * trials[0].pen_error_rms_mm
+    assert trials[-1].feedback_share < 0.5 * trials[0].feedback_share
+    assert trials[-1].param_norm > 0
+
+
+@pytest.mark.parametrize("task", ["8", "0", "ellipse"])
+def test_regressor_approaches_the_oracle(results, task):
+    reg = results[task]["regressor-fel"][-1].pen_error_rms_mm
+    oracle = results[task]["oracle"].pen_error_rms_mm
+    assert reg < 2.5 * oracle  # measured ratios 1.14 (8), 2.0 (0), 1.0 (ellipse)
+
+
+def test_the_same_learners_learn_the_heavy_arm():
+    """Unchanged learners (same gains, same alpha) on models/twolink_heavy.xml."""
+    arm = ArmModel(HEAVY_MODEL)
+    ref = character_reference("8")
+    pd = run_trials(arm, PDController(), ref, trials=1).trials[0].pen_error_rms_mm
+    reg = run_trials(arm, RegressorFelController(), ref, trials=TRIALS).trials
+    mimo = run_trials(arm, MimoFelController(), ref, trials=TRIALS).trials
+    assert reg[-1].pen_error_rms_mm < 0.015 * pd    # measured 0.63%
+    assert mimo[-1].pen_error_rms_mm < 0.05 * pd    # measured 2.1%
+    assert reg[-1].pen_error_rms_mm < 0.5 * reg[0].pen_error_rms_mm
+
+
+def test_ellipse_excitation_is_insufficient_yet_tracking_converges(arm):
+    """001 Theorem 1 on the arm: a one-frequency ellipse excites eta in two of four directions.
+
+    Over the steady loops (ramps cut off) the correlation matrix M of eta
+    (001 eq. (22)) has two eigenvalues below 1% of the largest (measured 0.16%
+    and 0.28%; on the 8 the smallest is 12%). With the printed law (001
+    eq. (7), no preconditioner) two runs from different starts, one shifted
+    along the weakest direction, track equally well, but keep different
+    parameters along that direction (measured: 12.7% of the shift remains,
+    against 2.6% for the same shift along the strongest direction).
+    """
+    ref = ellipse_reference(loops=2)
+    probe = MimoFelController(preconditioner="none")
+    probe.reset(ref.dt)
+    probe.prepare(ref)
+    ramp = int(ref.meta["ramp_s"] / ref.dt)
+    E = probe._eta[ramp:-ramp]
+    ev, V = np.linalg.eigh(E.T @ E / len(E))
+    rel = ev / ev[-1]
+    assert rel[0] < 0.01 and rel[1] < 0.01 and rel[2] > 0.1
+
+    probe8 = MimoFelController(preconditioner="none")
+    probe8.reset(ref.dt)
+    probe8.prepare(character_reference("8"))
+    ev8 = np.linalg.eigvalsh(probe8._eta.T @ probe8._eta)
+    assert ev8[0] / ev8[-1] > 0.05
+
+    shift = np.array([0.05, 0.02])
+    runs = {}
+    for label, start in (("zero", None), ("weak", V[:, 0]), ("strong", V[:, -1])):
+        c = MimoFelController(preconditioner="none", alpha=400.0)
+        if start is not None:
+            c.Theta[:] = np.outer(shift, start)
+        runs[label] = (run_trials(arm, c, ref, trials=TRIALS).trials, c.Theta.copy())
+    pd = run_trials(arm, PDController(), ref, trials=1).trials[0].pen_error_rms_mm
+    for label, (trials, _) in runs.items():
+        assert trials[-1].pen_error_rms_mm < 0.5 * trials[0].pen_error_rms_mm
+        assert trials[-1].pen_error_rms_mm < 0.2 * pd
+    e0 = runs["zero"][0][-1].pen_error_rms_mm
+    assert runs["weak"][0][-1].pen_error_rms_mm == pytest.approx(e0, rel=0.02)
+    weak_left = np.linalg.norm((runs["weak"][1] - runs["zero"][1]) @ V[:, 0]) / np.linalg.norm(shift)
+    strong_left = np.linalg.norm(runs["strong"][1] - runs["zero"][1]) / np.linalg.norm(shift)
+    assert weak_left > 2.5 * strong_left
+    assert weak_left > 0.05
