@@ -187,3 +187,40 @@ def test_mimo_conventional_identification_is_exact_without_noise():
     # transients of the 1DOF loop (slowest pole about -2.9) have died out after 15 s
     np.testing.assert_allclose(ident.estimate.D, true.D, atol=1e-6)
     np.testing.assert_allclose(ident.estimate.N, true.N, atol=1e-6)
+
+
+def test_dynamic_feedback_with_sensor_noise_is_refused_not_faked():
+    # the measured error is recovered from u_fb = K e; a dynamic K has no such inverse
+    from fel_mj.errors import ConfigError
+    from fel_mj.lti.identification import identify_by_closed_loop_response
+    from fel_mj.lti.parameterization import Feedforward
+    from fel_mj.lti.plant import Plant
+
+    plant = Plant.tf(NUM, DEN)
+    K = Plant.tf([5.0, 5.0], [1.0, 10.0])
+    with pytest.raises(ConfigError, match="needs a static K_fb"):
+        identify_by_closed_loop_response(plant, Feedforward([1, 5, 5]), k_fb=K, frequencies=(1.0, 2.0), mu=2,
+                                         budget=15.0, dt=1e-3, n0=1.0, output_noise_std=0.01, rng=0)
+    # without noise a dynamic K works: K(jw) enters P = T (I - T)^-1 K^-1
+    ident = identify_by_closed_loop_response(plant, Feedforward([1, 5, 5]), k_fb=K, frequencies=(1.0, 2.0),
+                                             mu=2, budget=30.0, dt=1e-3, n0=1.0)
+    np.testing.assert_allclose(ident.estimate.den, DEN, atol=1e-5)
+    np.testing.assert_allclose(ident.estimate.num, NUM, atol=1e-5)
+
+
+def test_q_stationarity_stop_is_more_accurate_than_the_error_stop():
+    # 001's plant at w = 1 rad/s, alpha = 3.5: the error amplitude falls below 1e-3 of the
+    # reference while Theta still drifts, so Q(jw) taken then is worse than when Q stops changing
+    from fel_mj.lti.identification import identify_by_fel
+    from fel_mj.lti.parameterization import Feedforward
+    from fel_mj.lti.plant import Plant
+
+    plant = Plant.tf(NUM, DEN)
+    kw = dict(k_fb=5.0, frequencies=(1.0, 2.0), mu=2, alpha=3.5, budget=60.0, dt=1e-3, tol=1e-3, n0=1.0)
+    by_q = identify_by_fel(plant, Feedforward([1, 5, 5]), criterion="q_change", **kw)
+    by_e = identify_by_fel(plant, Feedforward([1, 5, 5]), criterion="error", **kw)
+    for rq, re_ in zip(by_q.runs, by_e.runs):
+        assert rq.converged and re_.converged
+        assert re_.t_converged < rq.t_converged
+        assert abs(rq.xi[0] * P(rq.w) - 1) < abs(re_.xi[0] * P(re_.w) - 1)
+    assert siso_coefficient_errors(by_q.estimate, NUM, DEN)["max_abs"] < 0.05

@@ -8,7 +8,9 @@ sinusoidal references, both ending in the same linear least-squares fit:
   \\gamma_i^k = \\gamma_i^k` (eq. (36)): the learned feedforward is the plant inverse *at
   that frequency*, although :math:`\\Theta` need not reach :math:`\\Theta_0`. No knowledge of
   :math:`K_{fb}` is used. :func:`identify_by_fel` runs the 6-step algorithm of
-  Section IV, detecting convergence from the error signal.
+  Section IV and stops each run when it has converged: by default when the learned
+  Q(j omega_i) stops changing from one period to the next (:func:`detect_q_convergence`),
+  or when the error at omega_i has vanished (:func:`detect_convergence`).
 * **Conventional, one degree of freedom** (001 Section V-B). No feedforward: measure the
   closed-loop response :math:`T(j\\omega) = Y/R` by correlation over whole periods after
   the transients, recover :math:`P = T (I - T)^{-1} K^{-1}` (SISO :math:`T / (K(1-T))`)
@@ -32,6 +34,11 @@ which is what ``n0=`` does here; without it one more frequency is needed.
 Printed-number note: 001 Section IV's 4x4 system below eq. (39) is the same as eq. (39)
 reordered, with the unknowns ordered (d1, d2, n1, n2); the implementation builds the
 general eq. (37) instead and the tests check it reproduces that special case.
+
+Conditioning: for 001's example the 4x4 system has condition number ~400, so an error of
+1e-4 in Q(j omega_i) moves the coefficients by up to ~0.05. This is why the stopping
+test watches Q itself, and why 001's printed Q_Theta1, Q_Theta2 (four digits) do not give
+back its printed P_FEL (see :mod:`fel_mj.lti.experiments.sugimoto`).
 """
 
 from __future__ import annotations
@@ -41,7 +48,7 @@ from typing import Sequence
 
 import numpy as np
 
-from fel_mj.errors import FelValueError, ParameterError
+from fel_mj.errors import ConfigError, FelValueError, ParameterError
 
 __all__ = [
     "FrequencyPoint",
@@ -293,7 +300,7 @@ def fit_left_factorization(points: Sequence[FrequencyPoint], mu: int, *, n0=None
             f"{len(pts)} frequency point(s) give rank {rank} < {need} unknown rows for mu={mu}, m={m}"
             f"{'' if N0 is not None else ' with N_0 unknown'}: give more frequencies"
             f"{' or the known high-frequency gain n0' if N0 is None else ''}")
-    Xt, res, *_ = np.linalg.lstsq(Phi.T, Bm.T, rcond=None)
+    Xt, *_ = np.linalg.lstsq(Phi.T, Bm.T, rcond=None)
     X = Xt.T                       # (m, n_unknown_blocks*m)
     resid = float(np.linalg.norm(Phi.T @ Xt - Bm.T))
     blocks = [X[:, i * m:(i + 1) * m] for i in range(n_unknown_blocks)]
@@ -495,8 +502,7 @@ def detect_q_convergence(t, theta, ff, w: float, gamma=None, *, tol: float,
     idx = np.minimum(np.searchsorted(tt, tt[0] + period * np.arange(1, nb + 1) - 1e-9), tt.size - 1)
     prev = None
     for i in idx:
-        q = np.asarray(ff.freqresp(th[i], np.array([w])))
-        xi = (q.reshape(m, m) if q.size == m * m else q[0]) @ g
+        xi = np.asarray(ff.freqresp(th[i], np.array([w]))).reshape(m, m) @ g
         if prev is not None and np.linalg.norm(xi - prev) <= tol * np.linalg.norm(xi):
             return True, float(tt[i])
         prev = xi
@@ -649,7 +655,7 @@ def identify_by_fel(plant, ff, *, k_fb, frequencies, mu: int, alpha, budget, dt:
                                theta0=theta_start, output_noise_std=output_noise_std,
                                rng=gen if output_noise_std > 0 else None)
             t = np.asarray(res.t)
-            e_meas = _measured_error(res, k_fb, m)  # what the experimenter sees: r - y_measured
+            e_meas = _measured_error(res, k_fb, m, output_noise_std > 0)  # r - y_measured
             if criterion == "error":
                 ok, tc = detect_convergence(t, e_meas, res.r, wi, tol=tol, periods=periods)
             else:
@@ -660,11 +666,10 @@ def identify_by_fel(plant, ff, *, k_fb, frequencies, mu: int, alpha, budget, dt:
             if theta_window == "instant":
                 theta = th[ic].copy()
             else:
-                mask = whole_period_window(t, wi, t_end=t[ic], periods=periods) if t[ic] - t[0] >= periods * 2 * np.pi / wi \
-                    else slice(0, ic + 1)
+                enough = t[ic] - t[0] >= periods * 2 * np.pi / wi
+                mask = whole_period_window(t, wi, t_end=t[ic], periods=periods) if enough else slice(0, ic + 1)
                 theta = th[mask].mean(axis=0)
-            q = np.asarray(ff.freqresp(theta, np.array([wi])))
-            q = q.reshape(m, m) if q.size == m * m else q[0]
+            q = np.asarray(ff.freqresp(theta, np.array([wi]))).reshape(m, m)
             xi = q @ gamma  # 001 eq. (37): xi = Q_Theta(j w) gamma
             xis.append(xi)
             runs.append(FelRun(w=float(wi), gamma=gamma, converged=ok, t_converged=float(t[ic] - t[0]),
@@ -676,14 +681,17 @@ def identify_by_fel(plant, ff, *, k_fb, frequencies, mu: int, alpha, budget, dt:
     return FelIdentification(estimate=est, runs=tuple(runs), points=tuple(points))
 
 
-def _measured_error(res, k_fb, m: int) -> np.ndarray:
+def _measured_error(res, k_fb, m: int, noisy: bool) -> np.ndarray:
     """The error the sensor shows, target - (y + noise), (N, m).
 
     ``FelResult.e`` is the true error; with a static gain u_fb = K e_meas, so the
-    measured error is K^-1 u_fb. A dynamic K_fb has no such inverse: its true error is
-    returned (exact without sensor noise).
+    measured error is K^-1 u_fb. A dynamic K_fb has no such inverse: without sensor noise
+    the true error is the measured one; with noise it is refused rather than faked.
     """
     if hasattr(k_fb, "freqresp"):
+        if noisy:
+            raise ConfigError("with sensor noise the measured error is recovered from u_fb = K_fb e, "
+                              "which needs a static K_fb (scalar or matrix), got a dynamic one")
         return np.asarray(res.e)
     K = np.asarray(k_fb, dtype=float)
     u_fb = np.asarray(res.u_fb)
@@ -775,7 +783,7 @@ def identify_by_closed_loop_response(plant, ff, *, k_fb, frequencies, mu: int, b
                                rng=gen if output_noise_std > 0 else None)
             t = np.asarray(res.t)
             mask = whole_period_window(t, wi, t_start=t[0] + s_time)
-            y_meas = np.asarray(res.target) - _measured_error(res, k_fb, m)  # the sensor's y, noise included
+            y_meas = np.asarray(res.target) - _measured_error(res, k_fb, m, output_noise_std > 0)  # sensor y, noise in
             Y[:, k] = np.atleast_1d(phasor(y_meas, t, wi, mask))
             R[:, k] = np.atleast_1d(phasor(res.r, t, wi, mask))
         T = Y @ np.linalg.inv(R)

@@ -232,7 +232,7 @@ def _predicted_gain(plant, k: float, af_factor: float = 1.0) -> float:
     """H2 norm of af_factor * P/(1 + P K): rms(y) per rms(d) for white d (long-run)."""
     from scipy import signal
 
-    num, den = np.asarray(plant.tf_coeffs()[0], dtype=float).ravel(), np.asarray(plant.tf_coeffs()[1], dtype=float).ravel()
+    num, den = (np.asarray(c, dtype=float).ravel() for c in plant.tf_coeffs())
     cl_den = np.polyadd(den, k * num)
     _, h = signal.dimpulse((num, cl_den, DT), n=2000)
     return af_factor * float(np.sqrt(np.sum(h[0] ** 2)))
