@@ -37,6 +37,8 @@ from fel_mj.lti.prefilter import Constraint, prefilter_constraint
 
 __all__ = ["FelResult", "simulate_fel"]
 
+_CHUNK = 16384  # samples per chunk of the generated loop
+
 
 @dataclass(frozen=True, eq=False)
 class FelResult:
@@ -351,7 +353,7 @@ class _Model:
         dh = [f"dh_{j}" for j in range(m)]
         d1 = [f"d1_{j}" for j in range(m)]
         nz = [f"nz_{j}" for j in range(m)]
-        args = ["N", "h", "S0", "R0", "RH", "DI0", "DIH", "NZ", "OUT"]
+        args = ["n", "h", "S0", "R0", "RH", "DI0", "DIH", "NZ", "OUT", "last"]
         B = [f"def _run({', '.join(args)}):"]
         I = "    "
         if ns:
@@ -369,7 +371,7 @@ class _Model:
         if self.record_eta:
             for q in range(self.l):
                 B.append(I + f"ET_{q} = OUT['ET'][{q}]")
-        B.append(I + "for k in range(N):")
+        B.append(I + "for k in range(n):")
         J = I * 2
         for j in range(m):
             B.append(J + f"r0_{j} = R0_{j}[k]")
@@ -390,7 +392,7 @@ class _Model:
             for q in range(self.l):
                 B.append(J + f"ET_{q}[k] = {out['eta'][q]}")
         if ct:
-            B.append(J + "if k == N - 1:")
+            B.append(J + "if last and k == n - 1:")
             B.append(J + I + "break")
             for j in range(m):
                 B.append(J + f"rh_{j} = RH_{j}[k]; r1_{j} = R0_{j}[k + 1]")
@@ -420,7 +422,7 @@ class _Model:
                     B.append(J + f"{S[i]} = {S[i]} + {K1[i]}")  # 002 eq. (23)/(51): Theta(k+1) = Theta(k) + ...
                 else:
                     B.append(J + f"{S[i]} = {K1[i]}")
-        B.append(I + "return None")
+        B.append(I + "return [" + ", ".join(S) + "]")
         return "\n".join(B) + "\n"
 
 
@@ -529,23 +531,38 @@ def simulate_fel(plant, ff: Feedforward, *, k_fb, reference, t_final: float, dt:
     if learn:
         a, b = model.slices["th"]
         S0[a:b] = th_hat0.reshape(-1)
-    cols = lambda A: [A[:, j].tolist() for j in range(m)] if A is not None else [None] * m  # noqa: E731
-    OUT = {nm: [[0.0] * N for _ in range(m)] for nm in ("Y", "UF", "UB", "TG")}
+    # the loop runs in chunks: Python lists (fast to write from plain floats) live only per chunk,
+    # the trajectories are kept in numpy arrays (8 bytes per value)
+    C = _CHUNK
+    OUTc = {nm: [[0.0] * C for _ in range(m)] for nm in ("Y", "UF", "UB", "TG")}
     if learn:
-        OUT["TH"] = [[0.0] * N for _ in range(m * lh)]
+        OUTc["TH"] = [[0.0] * C for _ in range(m * lh)]
     if record_eta:
-        OUT["ET"] = [[0.0] * N for _ in range(ff.n_params)]
-    ns_["_run"](N, dt, S0.tolist(), cols(R0), cols(RH), cols(DI0) if has_dist else [None] * m,
-                cols(DIH) if has_dist and ct else [None] * m, cols(NZ), OUT)
+        OUTc["ET"] = [[0.0] * C for _ in range(ff.n_params)]
+    store = {nm: np.empty((N, len(v))) for nm, v in OUTc.items()}
+    none = [None] * m
 
-    stack = lambda key: np.array(OUT[key], dtype=float).T  # noqa: E731
-    y, uff, ufb, tg = stack("Y"), stack("UF"), stack("UB"), stack("TG")
+    def cols(A, a, b):
+        return [A[a:b, j].tolist() for j in range(m)]
+    S = S0.tolist()
+    run = ns_["_run"]
+    for k0 in range(0, N, C):
+        k1 = min(k0 + C, N)
+        n = k1 - k0
+        e1 = min(k1 + 1, N)
+        S = run(n, dt, S, cols(R0, k0, e1), cols(RH, k0, k1) if ct else none,
+                cols(DI0, k0, e1) if has_dist else none, cols(DIH, k0, k1) if has_dist and ct else none,
+                cols(NZ, k0, k1) if has_noise else none, OUTc, k1 == N)
+        for nm, lists in OUTc.items():
+            store[nm][k0:k1] = np.array(lists, dtype=float)[:, :n].T
+
+    y, uff, ufb, tg = store["Y"], store["UF"], store["UB"], store["TG"]
     if learn:
-        th_hat = np.array(OUT["TH"], dtype=float).T.reshape(N, m, lh)
+        th_hat = store["TH"].reshape(N, m, lh)
     else:
         th_hat = np.broadcast_to(th_hat0, (N, m, lh))
     theta = th_hat @ model.T + model.O
-    eta = np.array(OUT["ET"], dtype=float).T if record_eta else None
+    eta = store["ET"] if record_eta else None
     bad = ~np.isfinite(y).all(axis=1) | ~np.isfinite(theta.reshape(N, -1)).all(axis=1)
     if bad.any():
         k = int(np.argmax(bad))
