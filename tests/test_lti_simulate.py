@@ -146,7 +146,8 @@ def test_chunked_loop_is_seamless(monkeypatch, discrete):
         P, ff, dt = Plant.tf([1, 0.2], [1, 0.3], dt=0.01), Feedforward([1, -0.5], dt=0.01), 0.01
     else:
         P, ff, dt = P4, FF, 1e-2
-    kw = dict(k_fb=5.0 if not discrete else 0.5, reference=ref, t_final=3.0, dt=dt, alpha=1.0,
+    kw = dict(k_fb=5.0 if not discrete else 0.5, reference=ref, t_final=3.0, dt=dt,
+              alpha=1.0 if not discrete else 0.05,  # DT: below the step bound of fel_spr_check
               disturbance=lambda t: 0.1 * np.sin(t), output_noise_std=0.01, rng=1, record_eta=True,
               prefilter=None if discrete else W4)
     whole = simulate_fel(P, ff, **kw)
