@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import sys
 from typing import Any
 
 from fel_mj.arm.types import RunListener
@@ -50,6 +51,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     import rerun as rr
 
     rr.script_add_args(r)
+    for action in r._group_actions:
+        if "--headless" in action.option_strings:
+            action.help = "accepted for Rerun's script convention: nothing is spawned unless --spawn"
+        if "--save" in action.option_strings:
+            action.metavar = "OUT.rrd"
+            action.help = ("save the live recording to this .rrd file; if it exists (e.g. the second "
+                           "character of a run), OUT-<run folder>.rrd is written instead")
     r.add_argument("--spawn", action="store_true",
                    help="spawn a Rerun viewer and stream the run to it live (needs a display)")
 
@@ -98,5 +106,11 @@ def make_listeners(args: argparse.Namespace, run_dir: str | os.PathLike[str]) ->
     if live_requested(args):
         from fel_mj.record.rerun_live import RerunLive
 
+        save = getattr(args, "save", None)
+        if save and os.path.exists(save):
+            stem = save[:-4] if save.endswith(".rrd") else save
+            new = f"{stem}-{os.path.basename(os.path.normpath(os.fspath(run_dir)))}.rrd"
+            print(f"fel_mj: {save} exists; saving this run's live recording to {new}", file=sys.stderr)
+            args = argparse.Namespace(**{**vars(args), "save": new})
         listeners.append(RerunLive.from_args(args, view_rate_hz=rate))
     return listeners

@@ -240,16 +240,14 @@ class McapRunWriter:
         from foxglove_schemas_protobuf.PointCloud_pb2 import PointCloud
         from mcap.writer import CompressionType
 
-        try:
-            self._file = open(self.path, "xb")  # never overwrite a log
-        except FileExistsError:
-            raise ConfigError(f"{self.path} already exists; a run never overwrites a log") from None
-        except OSError as exc:
-            raise ConfigError(f"cannot create {self.path}: {exc.strerror}") from None
+        # everything that can fail on bad input is done before the file exists
         self.info = info
         self.joint_names = tuple(info.joint_names)
         self.stride = view_stride(info.dt, self.view_rate_hz)
         chain = chain_from_mjcf(info.model_xml_path)
+        missing = [n for n in chain.moving_joint_names if n not in self.joint_names]
+        if missing:
+            raise ConfigError(f"joint names {list(self.joint_names)} miss the model's joints {missing}")
         self.chain = chain
         self.tf_frames = [(j.parent, j.child) for j in chain.joints]
         self._js = schemas.joint_state_layout(self.joint_names)
@@ -258,6 +256,16 @@ class McapRunWriter:
         # pen height in the world frame, for the 3-D pen paths (the arm moves in a plane)
         zero = np.zeros((1, len(self.joint_names)))
         self.pen_z = float(chain.world_positions(zero, self.joint_names).get("pen", np.zeros((1, 3)))[0, 2])
+        urdf = mjcf_to_urdf(info.model_xml_path)
+        with open(info.model_xml_path, "rb") as f:
+            model_bytes = f.read()
+        config_json = json.dumps(info.config, sort_keys=True, default=str)
+        try:
+            self._file = open(self.path, "xb")  # never overwrite a log
+        except FileExistsError:
+            raise ConfigError(f"{self.path} already exists; a run never overwrites a log") from None
+        except OSError as exc:
+            raise ConfigError(f"cannot create {self.path}: {exc.strerror}") from None
 
         w = _batch_writer_class()(self._file, chunk_size=self.chunk_size, compression=CompressionType.ZSTD)
         self._w = w
@@ -296,10 +304,8 @@ class McapRunWriter:
             "pen_z": repr(self.pen_z),
         }
         w.add_metadata("fel_mj", meta)
-        w.add_metadata("config", {"json": json.dumps(info.config, sort_keys=True, default=str)})
-        with open(info.model_xml_path, "rb") as f:
-            w.add_attachment(0, 0, os.path.basename(info.model_xml_path), "application/xml", f.read())
-        urdf = mjcf_to_urdf(info.model_xml_path)
+        w.add_metadata("config", {"json": config_json})
+        w.add_attachment(0, 0, os.path.basename(info.model_xml_path), "application/xml", model_bytes)
         enc = schemas._ros2_encoder("std_msgs/msg/String", schemas.STRING_MSGDEF)
         w.add_message(self.ch["robot_description"], 0, enc({"data": urdf}), 0)
         self._log(0, "info", f"run started: task {info.task}, controller {info.controller}, "

@@ -1,0 +1,116 @@
+"""Measure what logging costs: the same run with and without the recorders.
+
+    python -m fel_mj.record.bench [--trials 4] [--repeats 3] [--view-rate 200] [--live]
+
+Runs a digit-8 task (MIMO-FEL, no baselines) alternately with logging off and
+with the MCAP writer (and, with ``--live``, the Rerun stream to a file), and
+prints the loop wall times (the fastest of the repeats: the least disturbed
+by other processes on a shared machine), their ratio, and the log size per
+trial. Wall-clock timings are only meaningful as ratios on the same machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+
+
+class _Timed:
+    """Wraps a listener and adds up the wall time spent inside its calls."""
+
+    def __init__(self, inner, clock: list[float]) -> None:
+        self.inner, self.clock = inner, clock
+
+    def _call(self, name, *a):
+        t0 = time.perf_counter()
+        try:
+            return getattr(self.inner, name)(*a)
+        finally:
+            self.clock[0] += time.perf_counter() - t0
+
+    def on_run_start(self, info):
+        self._call("on_run_start", info)
+
+    def on_segment(self, segment):
+        self._call("on_segment", segment)
+
+    def on_event(self, t, level, message):
+        self._call("on_event", t, level, message)
+
+    def on_run_end(self, summary, error):
+        self._call("on_run_end", summary, error)
+
+
+def measure(trials: int = 4, repeats: int = 3, view_rate_hz: float = 200.0, live: bool = False,
+            out_dir: str | None = None) -> dict[str, float]:
+    """Loop wall times [s] with and without logging, their ratio, and the MCAP size.
+
+    Two measures: the A/B ratio of separate runs (``overhead``), and, within
+    each logged run, the time spent inside the listeners' calls against the rest
+    of the loop (``overhead_in_run``, the median over repeats): the second is
+    immune to the machine getting busier between runs.
+
+    Returns
+    -------
+    dict
+        ``wall_off_s``, ``wall_on_s`` (fastest of ``repeats``), ``overhead`` (on/off - 1),
+        ``overhead_in_run``, ``mcap_bytes``, ``bytes_per_trial``, ``bytes_per_sim_s``, ``sim_time_s``.
+    """
+    from fel_mj.arm.api import RunConfig, write_character
+    from fel_mj.record import cli
+
+    out = out_dir or tempfile.mkdtemp(prefix="fel_mj_bench_")
+    parser = argparse.ArgumentParser()
+    cli.add_arguments(parser)
+    argv = ["--view-rate", str(view_rate_hz)]
+    cfg = RunConfig(trials=trials, out_dir=out, baselines=False, controller="mimo-fel")
+    walls: dict[str, list[float]] = {"off": [], "on": []}
+    size, sim = 0, 0.0
+    shares: list[float] = []
+    for rep in range(repeats):
+        for mode in ("off", "on"):
+            if mode == "off":
+                lis = None
+            else:
+                extra = ["--save", os.path.join(out, f"live{rep}.rrd")] if live else []
+                args = parser.parse_args(argv + extra)
+                clock = [0.0]
+                lis = lambda d, a=args, c=clock: [_Timed(x, c) for x in cli.make_listeners(a, d)]  # noqa: E731
+            r = write_character("8", config=cfg, listeners=lis)[0]
+            walls[mode].append(r.summary.wall_time_s)
+            if mode == "on":
+                shares.append(clock[0] / (r.summary.wall_time_s - clock[0]))
+                size = os.path.getsize(os.path.join(r.run_dir, "run.mcap"))
+                sim = r.summary.sim_time_s
+    off, on = min(walls["off"]), min(walls["on"])
+    shares.sort()
+    return {"wall_off_s": off, "wall_on_s": on, "overhead": on / off - 1.0,
+            "overhead_in_run": shares[len(shares) // 2], "mcap_bytes": float(size),
+            "bytes_per_trial": size / trials, "bytes_per_sim_s": size / sim if sim else float("nan"),
+            "sim_time_s": sim}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description="logging overhead of the MCAP writer (and the live Rerun stream)")
+    p.add_argument("--trials", type=int, default=4)
+    p.add_argument("--repeats", type=int, default=3)
+    p.add_argument("--view-rate", type=float, default=200.0, metavar="HZ")
+    p.add_argument("--live", action="store_true", help="also stream to Rerun (a file sink)")
+    a = p.parse_args(argv)
+    r = measure(a.trials, a.repeats, a.view_rate, a.live)
+    what = "MCAP + live Rerun" if a.live else "MCAP"
+    print(f"loop wall time, fastest of {a.repeats}: off {r['wall_off_s']:.3f} s, {what} {r['wall_on_s']:.3f} s "
+          f"-> overhead {100 * r['overhead']:.1f}% (view rate {a.view_rate:g} Hz, {a.trials} trials, "
+          f"{r['sim_time_s']:.1f} s simulated)")
+    print(f"time inside the recorders / rest of the loop, same run (median of {a.repeats}): "
+          f"{100 * r['overhead_in_run']:.1f}%")
+    print(f"run.mcap: {r['mcap_bytes'] / 1e6:.2f} MB, {r['bytes_per_trial'] / 1e3:.0f} kB per trial, "
+          f"{r['bytes_per_sim_s'] / 1e3:.0f} kB per simulated second")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
