@@ -19,7 +19,7 @@ from fel_mj.arm.api import cli_main, cli_parser, ellipse_task, pair, run_task
 
 
 def main(argv=None) -> int:
-    parser = cli_parser(__doc__.splitlines()[0])
+    parser = cli_parser(__doc__.splitlines()[0], prog="ellipse.py")
     t = parser.add_argument_group("the ellipse")
     t.add_argument("--center", type=pair, default=None, metavar="X,Y",
                    help="centre relative to the shoulder [m] (default 0,0.30)")

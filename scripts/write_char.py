@@ -2,7 +2,7 @@
 """Write one-stroke characters with the two-link arm, learning over trials (001 Fig. 3).
 
     python scripts/write_char.py 8                      # 10 trials of MIMO-FEL, table, logs/<run>/
-    python scripts/write_char.py 0 8 --controller regressor-fel --trials 5
+    python scripts/write_char.py 0 8 --controller regressor-fel --trials 5   # one run per character
     python scripts/write_char.py 8 --compare            # every controller, the target table
     python scripts/write_char.py 8 --save-params p.npz; python scripts/write_char.py 8 --load-params p.npz --freeze
 
@@ -11,13 +11,15 @@ Everything here is callable from Python: :func:`fel_mj.arm.write_character`.
 
 from __future__ import annotations
 
+import dataclasses
+import pathlib
 import sys
 
 from fel_mj.arm.api import character_task, cli_main, cli_parser, pair, run_task
 
 
 def main(argv=None) -> int:
-    parser = cli_parser(__doc__.splitlines()[0])
+    parser = cli_parser(__doc__.splitlines()[0], prog="write_char.py")
     t = parser.add_argument_group("the characters")
     t.add_argument("chars", nargs="+", metavar="CHAR", help="one or more characters, e.g. 0 8")
     t.add_argument("--height", type=float, default=None, help="cap height [m] (default 0.08)")
@@ -37,8 +39,16 @@ def main(argv=None) -> int:
                                elbow=args.elbow, config=config) for c in chars]
 
         def runner(config, listeners, progress):
-            return [run_task(r, task=f"digit-{c}" if c.isdigit() else f"char-{c}", config=config,
-                             listeners=listeners, progress=progress) for c, r in zip(chars, refs)]
+            results = []
+            for c, r in zip(chars, refs):
+                cfg = config
+                if config.save_params and len(chars) > 1:  # one file per character: p.npz -> p-8.npz
+                    stem = pathlib.Path(config.save_params)
+                    cfg = dataclasses.replace(config, save_params=str(stem.with_name(
+                        f"{stem.name[:-4] if stem.name.endswith('.npz') else stem.name}-{c}.npz")))
+                results.append(run_task(r, task=f"digit-{c}" if c.isdigit() else f"char-{c}", config=cfg,
+                                        listeners=listeners, progress=progress))
+            return results
 
         return refs, runner
 

@@ -533,9 +533,9 @@ class _Parser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {message}\n")
 
 
-def cli_parser(description: str) -> argparse.ArgumentParser:
+def cli_parser(description: str, prog: str | None = None) -> argparse.ArgumentParser:
     """The options every arm task script shares."""
-    p = _Parser(description=description, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p = _Parser(prog=prog, description=description, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     g = p.add_argument_group("controller and run")
     g.add_argument("--controller", choices=CONTROLLER_KINDS, default="mimo-fel")
     g.add_argument("--trials", type=int, default=10, help="scored trials")

@@ -1,0 +1,173 @@
+"""scripts/write_char.py and scripts/ellipse.py end to end: files, bad input, SIGTERM."""
+
+import importlib.util
+import json
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+REPO = pathlib.Path(__file__).resolve().parents[1]
+SCRIPTS = REPO / "scripts"
+
+
+def _load(name):
+    spec = importlib.util.spec_from_file_location(name, SCRIPTS / f"{name}.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(autouse=True)
+def _keep_sigterm():
+    old = signal.getsignal(signal.SIGTERM)
+    yield
+    signal.signal(signal.SIGTERM, old)
+
+
+@pytest.fixture(scope="module")
+def write_char():
+    return _load("write_char")
+
+
+@pytest.fixture(scope="module")
+def ellipse():
+    return _load("ellipse")
+
+
+def _runs(out):
+    return sorted(p for p in pathlib.Path(out).iterdir() if p.is_dir()) if pathlib.Path(out).exists() else []
+
+
+def test_write_char_end_to_end(write_char, tmp_path, capsys):
+    out = tmp_path / "logs"
+    rc = write_char.main(["8", "--trials", "2", "--duration", "1.5", "--out-dir", str(out), "--quiet",
+                          "--summary", str(tmp_path / "s.json")])
+    assert rc == 0
+    (run,) = _runs(out)
+    assert run.name.endswith("-digit-8")
+    assert {p.name for p in run.iterdir()} == {"summary.json", "params.npz", "run.mcap"}
+    doc = json.loads((run / "summary.json").read_text())
+    assert doc["status"] == "complete" and doc["controller"] == "mimo-fel"
+    assert len(doc["trials"]) == 2 and set(doc["baselines"]) == {"pd", "oracle"}
+    assert doc["trials"][1]["pen_error_rms_mm"] < doc["baselines"]["pd"]["pen_error_rms_mm"]
+    assert json.loads((tmp_path / "s.json").read_text()) == doc
+    text = capsys.readouterr().out
+    assert "pd (1)" in text and "oracle (1)" in text and "mimo-fel 1" in text
+
+
+def test_two_characters_two_runs_and_params_round_trip(write_char, tmp_path):
+    out = tmp_path / "logs"
+    p = tmp_path / "learned.npz"
+    rc = write_char.main(["0", "8", "--controller", "regressor-fel", "--trials", "3", "--no-baselines",
+                          "--no-mcap", "--out-dir", str(out), "--quiet", "--save-params", str(p)])
+    assert rc == 0
+    runs = _runs(out)
+    assert [r.name.split("-", 2)[-1] for r in runs] == ["digit-0", "digit-8"]
+    p8 = tmp_path / "learned-8.npz"
+    assert p8.is_file() and (tmp_path / "learned-0.npz").is_file()
+    learned = json.loads((runs[1] / "summary.json").read_text())["trials"][-1]
+    # frozen replay of the saved parameters: nothing is learned, the last learned trial is reproduced
+    rc = write_char.main(["8", "--controller", "regressor-fel", "--trials", "2", "--load-params", str(p8),
+                          "--freeze", "--no-mcap", "--out-dir", str(out), "--quiet"])
+    assert rc == 0
+    last = _runs(out)[-1]
+    doc = json.loads((last / "summary.json").read_text())
+    t = doc["trials"]
+    assert t[0]["param_norm"] == t[1]["param_norm"] == pytest.approx(learned["param_norm"], rel=1e-12)
+    # the final parameters track at least as well as the last learning trial, which used them
+    # only at its end (measured 0.041 mm replayed against 0.043 mm learning)
+    assert t[0]["pen_error_rms_mm"] <= 1.02 * learned["pen_error_rms_mm"]
+    assert t[1]["pen_error_rms_mm"] == pytest.approx(t[0]["pen_error_rms_mm"], rel=1e-3)
+    assert t[0]["pen_error_rms_mm"] < 0.05 * doc["baselines"]["pd"]["pen_error_rms_mm"]
+    from fel_mj.arm.params import read_params
+
+    saved, _ = read_params(p8)
+    replayed, meta = read_params(last / "params.npz")
+    np.testing.assert_array_equal(saved["theta"], replayed["theta"])
+    assert meta["trials_learned"] == 3  # frozen trials do not count
+
+
+def test_ellipse_end_to_end(ellipse, tmp_path):
+    out = tmp_path / "logs"
+    rc = ellipse.main(["--trials", "1", "--loops", "1", "--period", "1.5", "--axes", "0.05,0.03",
+                       "--rotation", "20", "--out-dir", str(out), "--quiet", "--no-mcap"])
+    assert rc == 0
+    (run,) = _runs(out)
+    doc = json.loads((run / "summary.json").read_text())
+    ref = doc["config"]["reference"]
+    assert ref["semi_axes_m"] == [0.05, 0.03] and ref["rotation_rad"] == pytest.approx(np.radians(20))
+
+
+BAD = [
+    (["@"], "write_char", "character"),
+    (["8", "--height", "-1"], "write_char", "height"),
+    (["8", "--center", "0.9,0.9"], "write_char", "reach"),
+    (["8", "--trials", "0"], "write_char", "trials must be a positive integer"),
+    (["8", "--kp=-1,2"], "write_char", "kp must be finite and > 0"),
+    (["8", "--freeze"], "write_char", "freeze replays loaded parameters"),
+    (["8", "--load-params", "/nonexistent/p.npz"], "write_char", "parameter file not found"),
+    (["8", "--model", "/nonexistent/arm.xml"], "write_char", "model file not found"),
+    (["8", "--delay-ms", "-3"], "write_char", "delay_ms must be a finite number >= 0"),
+    (["8", "--controller", "pd", "--save-params", "x.npz"], "write_char", "no parameters to load or save"),
+    (["8", "--view-rate", "-1"], "write_char", "view-rate"),
+    (["--axes", "0,0.03"], "ellipse", "semi"),
+    (["--period", "0"], "ellipse", "period"),
+]
+
+
+@pytest.mark.parametrize("argv, script, match", BAD)
+def test_bad_input_one_line_exit_2_nothing_written(argv, script, match, tmp_path, capsys, write_char, ellipse):
+    mod = write_char if script == "write_char" else ellipse
+    out = tmp_path / "logs"
+    rc = mod.main(argv + ["--out-dir", str(out), "--quiet"])
+    assert rc == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert "Traceback" not in err
+    assert match.lower() in err.lower(), err
+    assert _runs(out) == []
+
+
+def test_argparse_errors_are_one_line_exit_2(write_char, capsys):
+    with pytest.raises(SystemExit) as exc:
+        write_char.main(["8", "--controller", "lqr"])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "invalid choice" in err[0]
+
+
+def test_sigterm_finishes_the_logs(tmp_path):
+    """SIGTERM mid-run: exit 143, one line, a complete summary of the trials done, a readable MCAP."""
+    out = tmp_path / "logs"
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+    proc = subprocess.Popen([sys.executable, str(SCRIPTS / "write_char.py"), "8", "--trials", "200",
+                             "--no-baselines", "--out-dir", str(out), "--quiet"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, cwd=tmp_path)
+    try:
+        deadline = time.time() + 60
+        while time.time() < deadline and not (_runs(out) and any(_runs(out)[0].iterdir())):
+            time.sleep(0.2)
+        time.sleep(1.5)  # a few trials
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 143, err
+    lines = [ln for ln in err.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1 and "stopped" in lines[0] and "Traceback" not in err
+    (run,) = _runs(out)
+    doc = json.loads((run / "summary.json").read_text())
+    assert doc["status"].startswith("stopped: Terminated")
+    assert 0 < len(doc["trials"]) < 200
+    from mcap.reader import make_reader
+
+    with open(run / "run.mcap", "rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and summary.statistics.message_count > 0
