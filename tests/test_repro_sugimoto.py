@@ -97,3 +97,11 @@ def test_plot_writes_a_png(result, tmp_path):
 def test_printed_estimates_are_the_papers():
     assert PAPER_P_FEL == ((1.0, 2.8387, 1.8611), (1.0, 6.8567, 11.1334))
     assert PAPER_P_CON == ((1.0, 3.405, 2.5697), (1.0, 7.15, 14.51))
+
+
+def test_more_time_gives_a_better_estimate(result):
+    # 001 V-A: "if we take more time than t_1 and t_2 ... the result of estimation becomes better";
+    # measured 0.053 -> 1.3e-4 with the Q-change stop at 1e-5 per period (about 55 s per run)
+    errs = result.settings["coefficient_errors"]
+    assert errs["fel_long"] < 1e-3 < errs["fel"]
+    assert _row(result, "more time").ok

@@ -39,6 +39,8 @@ FREQUENCIES = (1.0, 2.0)        # [rad/s]
 BUDGETS = (20.0, 40.0)          # t_1, t_2 [s]
 M_WINDOW = 100.0                # [s]: 001's printed M has M_55 = int_0^100 sin^2 = 50.2183
 ALPHA = 3.5                     # not printed in 001; reproduces the printed Q_Theta1, Q_Theta2
+LONG_BUDGET = 80.0              # [s] per frequency, for the "more time" claim
+LONG_TOL = 1e-5                 # Q change per period that stops those longer runs
 PAPER_M = np.array([[1.2161, 0.012, 3.8782, 3.0599, 4.9343],
                     [0.012, 1.2022, -2.9742, 3.8524, 6.0719],
                     [3.8782, -2.9742, 20.1335, 0.1532, 0.6543],
@@ -156,6 +158,10 @@ def sugimoto_section5(*, alpha: float = ALPHA, dt: float = 1e-3, tol: float = 1e
     * Eq. (22): M over [0, 100] s at omega_1 (the window the printed M implies:
       M_55 = int_0^100 sin^2 t dt = 50.2183), its eigenvalues and rank at
       :data:`~fel_mj.lti.excitation.DEFAULT_RANK_RTOL`.
+    * Printed-number disagreement: 001's own Q_Theta1, Q_Theta2 fed to eq. (37) give
+      (s^2+2.954s+1.960)/(s^2+6.958s+11.756), not the printed P_FEL (the 4x4 system has
+      condition ~400 and the printed Q's have four digits), so the paper's 0.867 error is
+      not what its printed data imply (0.24).
     * Section IV / Fig. 5-7: the FEL estimate (eqs. (35)-(39), N_0 = 1 known as in eq. (38)),
       each run stopped when Q(j omega_i) changes by less than ``tol`` per period, at the
       latest at t_1, t_2; the conventional estimate (Section V-B) from the same budgets:
@@ -173,6 +179,9 @@ def sugimoto_section5(*, alpha: float = ALPHA, dt: float = 1e-3, tol: float = 1e
     kw = dict(k_fb=K_FB, frequencies=FREQUENCIES, mu=2, budget=BUDGETS, dt=dt, n0=1.0)
     fel = identify_by_fel(plant, ff, alpha=alpha, tol=tol, **kw)
     con = identify_by_closed_loop_response(plant, ff, **kw)
+    # "if we take more time than t_1 and t_2 ... the estimation becomes better" (001 V-A):
+    # a tighter stop and a longer budget
+    fel_long = identify_by_fel(plant, ff, alpha=alpha, tol=LONG_TOL, **{**kw, "budget": LONG_BUDGET})
     fel_n, con_n = [], []
     for seed in range(seeds):
         rng = np.random.default_rng(seed)
@@ -233,6 +242,13 @@ def sugimoto_section5(*, alpha: float = ALPHA, dt: float = 1e-3, tol: float = 1e
         measured=f"{_tf_str(fel.estimate.num, fel.estimate.den)}: {e_fel:.2g} (runs used {ran}); "
                  f"noise {noise_std:g}: mean {e_fel_n.mean():.2g} over {seeds} seeds",
         ok=bool(e_fel < paper_fel)))
+    e_long = err(fel_long.estimate)
+    rows.append(ClaimRow(
+        claim="more time gives a better FEL estimate",
+        paper="better if we take more time than t_1, t_2",
+        measured=f"{e_fel:.2g} with ({BUDGETS[0]:g}, {BUDGETS[1]:g}) s; {e_long:.2g} stopping at a Q change "
+                 f"< {LONG_TOL:g}/period ({', '.join(f'{r.t_converged:.1f}' for r in fel_long.runs)} s used)",
+        ok=bool(e_long < e_fel)))
     rows.append(ClaimRow(
         claim="P_con (1DOF, lock-in, K_fb known), max |coefficient error|, same budget",
         paper=f"{_tf_str(*PAPER_P_CON)}: {paper_con:.3g}",
@@ -250,6 +266,7 @@ def sugimoto_section5(*, alpha: float = ALPHA, dt: float = 1e-3, tol: float = 1e
                     filter_poly=FILTER_POLY, frequencies=FREQUENCIES, budgets=BUDGETS, ff=ff,
                     coefficient_errors=dict(fel=e_fel, con=e_con, fel_noisy=e_fel_n.tolist(),
                                             con_noisy=e_con_n.tolist(), con_k_wrong=err(con_wrong),
+                                            fel_long=e_long,
                                             paper_fel=paper_fel, paper_con=paper_con))
     return SugimotoResult(
         name="sugimoto_section5",
