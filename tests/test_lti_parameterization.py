@@ -114,3 +114,14 @@ def test_continuous_regressor_is_zoh_exact():
     k = 2
     x_exact = np.linalg.solve(ff.F, (expm(ff.F * 1.0) - np.eye(k)) @ ff.g) * 2.0
     np.testing.assert_allclose(reg.xi1, x_exact, atol=1e-12)
+
+
+def test_mimo_theta_tf_roundtrip():
+    P = Plant.ss([[-1, 0.5], [0, -2]], np.eye(2), [[1, 0], [0.3, 1]], [[1, 0.2], [0, 1]])
+    ff = Feedforward([1, 5, 5], m=2)
+    th = ff.ideal_theta(P)
+    num, den = ff.theta_to_tf(th)          # per element over a common denominator
+    assert num.shape[:2] == (2, 2)
+    nested = [[num[i, j] for j in range(2)] for i in range(2)]
+    th2 = ff.tf_to_theta(nested, den)
+    np.testing.assert_allclose(ff.freqresp(th2, W), ff.freqresp(th, W), atol=1e-9)

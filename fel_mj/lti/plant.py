@@ -34,25 +34,34 @@ def _ro(a: np.ndarray) -> np.ndarray:
     return a
 
 
-def _minreal(A, B, C, tol=1e-9):
-    """Drop uncontrollable, then unobservable states (orthogonal projections, SVD rank)."""
+def _ctrb_basis(A, B, tol):
+    """Orthonormal basis of the controllable subspace, built block by block with
+    re-orthogonalization (an Arnoldi-style staircase; raw Krylov powers are ill-conditioned)."""
     n = A.shape[0]
-    if n == 0:
+    scale = max(1.0, np.linalg.norm(A, 2), np.linalg.norm(B, 2) if B.size else 0.0)
+    u, s, _ = np.linalg.svd(B, full_matrices=False) if B.size else (np.zeros((n, 0)), np.zeros(0), None)
+    new = u[:, s > tol * scale]
+    basis = new
+    while new.shape[1] and basis.shape[1] < n:
+        W = A @ new
+        for _ in range(2):
+            W = W - basis @ (basis.T @ W)
+        u, s, _ = np.linalg.svd(W, full_matrices=False)
+        new = u[:, s > tol * scale]
+        basis = np.hstack([basis, new])
+    return basis
+
+
+def _minreal(A, B, C, tol=1e-9):
+    """Drop uncontrollable, then unobservable states (orthogonal projections)."""
+    if A.shape[0] == 0:
         return A, B, C
-    for _ in range(2):  # controllable part, then (by duality) observable part
-        K = [B]
-        for _k in range(n - 1):
-            K.append(A @ K[-1])
-        K = np.hstack(K)
-        u, s, _vt = np.linalg.svd(K)
-        r = int(np.sum(s > tol * max(1.0, s[0] if s.size else 1.0)))
-        T = u[:, :r]
-        A, B, C = T.T @ A @ T, T.T @ B, C @ T
-        A, B, C = A.T, C.T, B.T  # dual
-        n = A.shape[0]
-        if n == 0:
-            break
-    return A, B, C
+    T = _ctrb_basis(A, B, tol)
+    A, B, C = T.T @ A @ T, T.T @ B, C @ T
+    if A.shape[0] == 0:
+        return A, B, C
+    T = _ctrb_basis(A.T, C.T, tol)  # observable subspace by duality
+    return T.T @ A @ T, T.T @ B, C @ T
 
 
 @dataclass(frozen=True, eq=False)
