@@ -272,3 +272,25 @@ def test_reader_rejects_bad_files(tmp_path, logged):
         read_run(cut)
     with pytest.raises(LogFormatError, match="is not a file"):
         read_run(tmp_path)
+
+
+def test_a_real_run_through_the_arm_loop(tmp_path):
+    """The arm's loop and the writer together: the log's trials are the run's trials."""
+    api = pytest.importorskip("fel_mj.arm.api")
+    import argparse
+
+    from fel_mj.record import cli
+
+    p = argparse.ArgumentParser()
+    cli.add_arguments(p)
+    args = p.parse_args([])
+    cfg = api.RunConfig(trials=2, out_dir=str(tmp_path), baselines=False, controller="mimo-fel", seed=3)
+    res = api.write_character("8", config=cfg, listeners=lambda d: cli.make_listeners(args, d))[0]
+    log = read_run(os.path.join(res.run_dir, "run.mcap"))
+    assert [s.phase for s in log.segments] == ["write", "return", "write"]
+    assert [t.metrics for t in log.trials] == [m.as_dict() for m in res.summary.trials]
+    assert log.meta["seed"] == 3 and log.meta["controller"] == res.controller
+    assert log.run_end["status"] == "ok"
+    np.testing.assert_array_equal(log.params[sorted(log.params)[0]], res.summary.params[sorted(log.params)[0]])
+    t = log.signal("t")
+    assert np.all(np.diff(t) > 0)  # simulation time runs on over the segments

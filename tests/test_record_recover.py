@@ -102,17 +102,69 @@ def test_cut_anywhere_recovers_only_whole_chunks(tmp_path):
     assert not rep.truncated and rep.messages == len(original)
 
 
-@pytest.mark.parametrize("script", ["recover_mcap.py", "replay.py"])
-def test_scripts_reject_bad_input_in_one_line(tmp_path, script):
+def _script_main(name):
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(f"_script_{name}", os.path.join(REPO, "scripts", f"{name}.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod.main
+
+
+def _foreign_mcap(path):
+    from mcap.writer import Writer
+
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start()
+        sid = w.register_schema("x", "jsonschema", b"{}")
+        w.add_message(w.register_channel("/x", "json", sid), 0, b"{}", 0)
+        w.finish()
+
+
+def test_replay_rejects_bad_logs_in_one_line(tmp_path, capsys):
     txt = tmp_path / "notes.txt"
     txt.write_text("not a log")
-    for arg, msg in ((tmp_path / "missing.mcap", "no such file"), (txt, "is not an MCAP file")):
-        out = subprocess.run([sys.executable, os.path.join(REPO, "scripts", script), str(arg)] +
-                             (["--save", str(tmp_path / "x.rrd")] if script == "replay.py" else []),
-                             capture_output=True, text=True, cwd=REPO)
-        assert out.returncode == 2
-        assert out.stderr.count("\n") == 1 and msg in out.stderr and "Traceback" not in out.stderr
-    assert not (tmp_path / "x.rrd").exists()
+    foreign = tmp_path / "foreign.mcap"
+    _foreign_mcap(foreign)
+    os.makedirs(tmp_path / "r")
+    from fel_mj.record.mcap_writer import McapRunWriter
+
+    good = tmp_path / "r" / "run.mcap"
+    fr.play([McapRunWriter(good)], fr.make_info(str(tmp_path / "r")), fr.make_segments(1, 300, rng=0))
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(good.read_bytes()[:-100])
+    cases = ((tmp_path / "missing.mcap", "no such file"), (txt, "is not an MCAP file"),
+             (foreign, "not a fel_mj run log"), (cut, "truncated"), (tmp_path, "is not a file"))
+    main = _script_main("replay")
+    for arg, msg in cases:
+        assert main([str(arg), "--save", str(tmp_path / "x.rrd")]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and msg in err, (arg, err)
+    assert main([str(cut), "--save", str(tmp_path / "x.rrd")]) == 2
+    assert "scripts/recover_mcap.py" in capsys.readouterr().err  # the truncated log names the way out
+    assert not (tmp_path / "x.rrd").exists() and not (tmp_path / "x.rrd.part").exists()
+    # and as a real process: one line on stderr, exit status 2, no traceback
+    out = subprocess.run([sys.executable, os.path.join(REPO, "scripts", "replay.py"), str(foreign)],
+                         capture_output=True, text=True, cwd=REPO)
+    assert out.returncode == 2 and out.stderr.count("\n") == 1 and "Traceback" not in out.stderr
+
+
+def test_recover_script_rejects_bad_input_in_one_line(tmp_path, capsys):
+    txt = tmp_path / "notes.txt"
+    txt.write_text("not a log")
+    empty = tmp_path / "empty.mcap"
+    empty.write_bytes(b"\x89MCAP0\r\n")
+    main = _script_main("recover_mcap")
+    for arg, msg in ((tmp_path / "missing.mcap", "no such file"), (txt, "is not an MCAP file"),
+                     (empty, "nothing to recover")):
+        assert main([str(arg)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and msg in err, (arg, err)
+    out = subprocess.run([sys.executable, os.path.join(REPO, "scripts", "recover_mcap.py"), str(txt)],
+                         capture_output=True, text=True, cwd=REPO)
+    assert out.returncode == 2 and out.stderr.count("\n") == 1 and "Traceback" not in out.stderr
+    assert not (tmp_path / "empty.recovered.mcap").exists()
 
 
 def test_recover_refuses_an_existing_output(tmp_path):
