@@ -26,6 +26,7 @@ learning; 001 eq. (7)).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any, Mapping
@@ -306,12 +307,8 @@ class Prefilter:
         # is a linear filter of the input; run it as one lfilter each, from rest at r0.
         u = r_ext - r0
         xi = np.empty((k, u.shape[0], m))
-        for i in range(k):
-            C = np.zeros((1, k))
-            C[0, i] = 1.0
-            Ad, Bd, Cd, Dd, _ = cont2discrete((F, g[:, None], C, np.zeros((1, 1))), dt, method="foh")
-            b, a = ss2tf(Ad, Bd, Cd, Dd)
-            xi[i] = lfilter(b[0], a, u, axis=0)
+        for i, (b, a) in enumerate(_component_filters(float(self.omega), k, float(dt))):
+            xi[i] = lfilter(b, a, u, axis=0)
         xi[0] += r0 / gain
         out = np.empty((k + 1, u.shape[0], m))
         out[:k] = gain * xi
@@ -319,6 +316,22 @@ class Prefilter:
         out[k] = gain * (r_ext + np.tensordot(f, xi, axes=(0, 0)))
         out = out[:, 2 * shift: 2 * shift + n]
         return np.ascontiguousarray(np.moveaxis(out, 0, 1))
+
+
+@functools.lru_cache(maxsize=32)
+def _component_filters(omega: float, k: int, dt: float) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+    """(b, a) of each state of (sI - F)^{-1} g, d(s) = (s + omega)^k, first-order hold at dt (cached)."""
+    F, g = companion(np.poly(np.full(k, -omega)))
+    out = []
+    for i in range(k):
+        C = np.zeros((1, k))
+        C[0, i] = 1.0
+        Ad, Bd, Cd, Dd, _ = cont2discrete((F, g[:, None], C, np.zeros((1, 1))), dt, method="foh")
+        b, a = ss2tf(Ad, Bd, Cd, Dd)
+        b.setflags(write=False)
+        a.setflags(write=False)
+        out.append((b[0], a))
+    return tuple(out)
 
 
 class _FelBase(Controller):
@@ -470,7 +483,7 @@ class MimoFelController(_FelBase):
         if self.bias:
             self._eta_buf[-1] = 1.0
         self._ff = np.zeros(2)
-        self._fb = np.zeros(2)
+        self._fb = np.zeros((2, 1))
         self._dTheta = np.zeros_like(self.Theta)
         self._adt = self.alpha * self.dt
         self._etap = eta
@@ -512,9 +525,9 @@ class MimoFelController(_FelBase):
         np.dot(self.Theta, eta, out=ff)  # 001 eq. (6): u_ff = Theta eta
         ff0, ff1 = ff.tolist()
         if self.learning:
-            fb = self._fb
-            fb[0] = self._adt * fb0
-            fb[1] = self._adt * fb1
+            fb = self._fb  # (2, 1)
+            fb[0, 0] = self._adt * fb0
+            fb[1, 0] = self._adt * fb1
             if self._etap is self._eta:
                 etap = eta
             elif self.u_filter:
@@ -524,7 +537,7 @@ class MimoFelController(_FelBase):
                 etap[self._n_r: self._n_r + self._n_u] = [g * x for x in self._xu]
             else:
                 etap = self._etap[k]
-            np.outer(fb, etap, out=self._dTheta)
+            np.multiply(fb, etap, out=self._dTheta)  # u_fb (Gamma eta)^T, no allocation
             self.Theta += self._dTheta  # 001 eq. (7), Euler step; 002 eq. (23)
             self.param_trace[k] = math.sqrt(float(np.vdot(self.Theta, self.Theta)))
         if self.u_filter:

@@ -74,21 +74,21 @@ class SensorOptions:
 class Sensors:
     """A preallocated ring buffer of the true state: delay and noise in the feedback path.
 
-    The ring holds ``d + 1`` rows (q0, q1, qd0, qd1); at step k the controller
-    reads the row written at step k - d. Before the first d steps of the run it
-    reads the initial state.
+    The ring holds ``d + 1`` rows (q0, q1, qd0, qd1) as tuples of floats; at
+    step k the controller reads the row written at step k - d. Before the first
+    d steps of the run it reads the initial state.
     """
 
     def __init__(self, options: SensorOptions, dt: float, rng: np.random.Generator) -> None:
         self.options = options
         self.d = options.delay_steps(dt)
-        self.ring = np.zeros((self.d + 1, 4))
+        self.ring: list[tuple[float, float, float, float]] = [(0.0, 0.0, 0.0, 0.0)] * (self.d + 1)
         self._rng = rng
         self._i = 0
 
     def start(self, q, qd) -> None:
-        self.ring[:, :2] = q
-        self.ring[:, 2:] = qd
+        row = (float(q[0]), float(q[1]), float(qd[0]), float(qd[1]))
+        self.ring = [row] * (self.d + 1)
         self._i = 0
 
     def noise(self, n: int) -> list | None:
@@ -127,10 +127,12 @@ def run_segment(arm, controller: Controller, reference: Reference, sensors: Sens
     """
     controller.prepare(reference, learn=learn)
     n = reference.n_steps
-    Q = np.empty((n, 2))     # what the controller saw
-    QD = np.empty((n, 2))
-    QT = np.empty((n, 2))    # the true angles (for the pen and the joint error)
-    TAU = np.empty((n, 2))
+    # per-step storage in Python lists of tuples (cheaper than numpy row writes), arrays at the end
+    Q: list = []     # what the controller saw
+    QD: list = []
+    QT: list = []    # the true angles (for the pen and the joint error)
+    TAU: list = []   # the applied (clipped) torque
+    q_app, qd_app, qt_app, tau_app = Q.append, QD.append, QT.append, TAU.append
     ring = sensors.ring
     d = sensors.d
     size = d + 1
@@ -141,30 +143,33 @@ def run_segment(arm, controller: Controller, reference: Reference, sensors: Sens
     apply = arm.apply
     phys = arm.step
     for k in range(n):
-        # sensors: true state into the ring, the controller reads the row d steps old
-        ring[i, :2] = qv
-        ring[i, 2:] = qdv
-        QT[k] = qv
-        j = i - d
-        if j < 0:
-            j += size
-        q0, q1, qd0, qd1 = ring[j].tolist()
+        q0, q1 = qt = qv.tolist()
+        qd0, qd1 = qdv.tolist()
+        qt_app(qt)
+        if d:
+            # sensors: the true state into the ring, the controller reads the row d steps old
+            ring[i] = (q0, q1, qd0, qd1)
+            i += 1
+            if i == size:
+                i = 0
+            q0, q1, qd0, qd1 = ring[i]
         if noise is not None:
             z = noise[k]
             q0 += z[0]
             q1 += z[1]
             qd0 += z[2]
             qd1 += z[3]
-        Q[k] = (q0, q1)
-        QD[k] = (qd0, qd1)
-        i += 1
-        if i == size:
-            i = 0
+        q_app((q0, q1))
+        qd_app((qd0, qd1))
         tau = step(k, q0, q1, qd0, qd1)
         apply(tau)
-        TAU[k] = ctrl
+        tau_app(ctrl.tolist())
         phys()
     sensors._i = i
+    Q = np.array(Q, dtype=float)
+    QD = np.array(QD, dtype=float)
+    QT = np.array(QT, dtype=float)
+    TAU = np.array(TAU, dtype=float)
     pen = forward(QT, arm.link_lengths)
     metrics = None
     if phase == "write":
