@@ -112,3 +112,36 @@ def test_bad_inputs(change, error, match):
 def test_disturbance_gain_needs_a_disturbance():
     with pytest.raises(FelValueError, match="disturbance is zero"):
         disturbance_gain(np.ones(5), np.zeros(5), np.zeros(5))
+
+
+def test_mimo_exact_inverse_halves_the_gain_and_tracks_exactly():
+    # a 2x2 biproper DT plant; with Theta_0 (Q = P^-1) the loop tracks exactly, and the AF halves
+    # the disturbance's effect, as 002 eqs. (67)-(68) say for any square P
+    P = Plant(np.diag([0.3, -0.2]), np.eye(2), np.array([[0.5, 0.1], [0.2, 0.4]]),
+              np.array([[1.0, 0.2], [0.1, 1.0]]), DT)
+    ff = Feedforward([1.0, -0.5], m=2, dt=DT)
+    theta0 = ff.ideal_theta(P)
+
+    def ref2(t):
+        return np.array([np.sin(2 * np.pi * 0.5 * t), np.cos(2 * np.pi * 1.3 * t)])
+
+    d = 0.5 * np.random.default_rng(1).standard_normal((201, 2))
+    g = {}
+    for af in (False, True):
+        kw = dict(k_fb=0.5 * np.eye(2), reference=ref2, t_final=10.0, alpha=0.1, theta0=theta0, learn=False, af=af)
+        clean = simulate_fel_af(P, ff, **kw)
+        assert np.max(np.abs(clean.e[50:])) < 1e-12
+        g[af] = disturbance_gain(simulate_fel_af(P, ff, disturbance=d, **kw).y, clean.y, d)
+    assert g[True] / g[False] == pytest.approx(0.5, rel=1e-9)
+
+
+def test_divergence_is_a_physics_error_without_warnings():
+    import warnings
+
+    from fel_mj.errors import PhysicsError
+
+    plant, ff = _setup()
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        with pytest.raises(PhysicsError, match="diverged"):
+            simulate_fel_af(plant, ff, k_fb=0.5, reference=ref, t_final=100.0, alpha=500.0)

@@ -174,52 +174,57 @@ def simulate_fel_af(plant, ff, *, k_fb, reference, t_final: float, alpha, theta0
         af_on[t >= af_start - 1e-12] = True
 
     A, B, C, Dp = P.A, P.B, P.C, P.D
-    Af, Bf = ff.A_f, ff.B_f
-    k = Af.shape[0]
+    k = ff.A_f.shape[0]
+    # the four regressor filters [xi_1 (of r), xi_2 (of u_ff, 001 footnote 3), z_1 (of y), z_2 (of
+    # the AF inverse's own output)] advance together: S <- A4 S + B4 [r; u_ff; y; v]
+    A4 = np.kron(np.eye(4), ff.A_f)
+    B4 = np.kron(np.eye(4), ff.B_f)
+    S = np.zeros(4 * k)
+    S_in = np.zeros(4 * m)
     x = np.zeros(A.shape[0])
-    xi1 = np.zeros(k)   # filter of r
-    xi2 = np.zeros(k)   # filter of u_ff (001 footnote 3)
-    z1 = np.zeros(k)    # AF inverse: filter of y
-    z2 = np.zeros(k)    # AF inverse: filter of its own output
     eta = np.zeros(l)
     eye = np.eye(m)
-    zero = np.zeros((m, m))
+    siso = m == 1
     out = {name: np.zeros((n, m)) for name in ("y", "e", "u_ff", "u_fb", "u", "a")}
+    Y, E, UFF, UFB, U, AA = (out[name] for name in ("y", "e", "u_ff", "u_fb", "u", "a"))
     theta_hist = np.zeros((n, m, l))
-    # the 3m x 3m system of (u, y, a) at one sample; only the AF rows change with Theta
-    Mat = np.zeros((3 * m, 3 * m))
-    rhs = np.zeros(3 * m)
-    for i in range(n):
-        eta[:k], eta[k:2 * k], eta[2 * k:] = xi1, xi2, r[i]
-        u_ff = theta @ eta                               # 001 eq. (6)
-        Fm, Gm, Hm = theta[:, :k], theta[:, k:2 * k], theta[:, 2 * k:]
-        s_v = Fm @ z1 + Gm @ z2                          # state part of Q_Theta y
-        beta = af_gain if af_on[i] else 0.0
-        # rows: u + K y = u_ff + K r ;  y - Dp u - Dp a = C x + Dp d ;  a - beta u + beta H y = -beta s_v
-        Mat[:m, :m], Mat[:m, m:2 * m], Mat[:m, 2 * m:] = eye, K, zero
-        Mat[m:2 * m, :m], Mat[m:2 * m, m:2 * m], Mat[m:2 * m, 2 * m:] = -Dp, eye, -Dp
-        Mat[2 * m:, :m], Mat[2 * m:, m:2 * m], Mat[2 * m:, 2 * m:] = -beta * eye, beta * Hm, eye
-        rhs[:m] = u_ff + K @ r[i]
-        rhs[m:2 * m] = C @ x + Dp @ d[i]                 # 002 eq. (67)
-        rhs[2 * m:] = -beta * s_v                        # 002 eq. (68), A = beta (U - Q y)
-        sol = np.linalg.solve(Mat, rhs)
-        u, y, a = sol[:m], sol[m:2 * m], sol[2 * m:]
-        u_fb = u - u_ff
-        v = s_v + Hm @ y                                 # Q_Theta y, the AF's plant inverse (002 Fig. 4)
-        out["y"][i], out["e"][i], out["u_ff"][i] = y, r[i] - y, u_ff
-        out["u_fb"][i], out["u"][i], out["a"][i] = u_fb, u, a
-        theta_hist[i] = theta
-        # advance one sample
-        x = A @ x + B @ (u + d[i] + a)
-        xi1 = Af @ xi1 + Bf @ r[i]
-        xi2 = Af @ xi2 + Bf @ u_ff
-        z1 = Af @ z1 + Bf @ y
-        z2 = Af @ z2 + Bf @ v
-        if learn:
-            fel_step(theta, u_fb, eta, gain)  # 001 eq. (7) / 002 eq. (23), in place
-        if not np.all(np.isfinite(theta)) or not np.all(np.isfinite(x)):
-            raise PhysicsError(f"the AF loop diverged at t = {t[i]:.4g} s (non-finite state or Theta): "
-                               "lower alpha or check the feedback gain")
+    Dp00 = float(Dp[0, 0])
+    with np.errstate(over="ignore", invalid="ignore"):  # a divergence is reported below, once
+        for i in range(n):
+            eta[:2 * k] = S[:2 * k]
+            eta[2 * k:] = r[i]
+            u_ff = theta @ eta                               # 001 eq. (6)
+            s_v = theta[:, :2 * k] @ S[2 * k:]               # state part of Q_Theta y (the AF's inverse)
+            H = theta[:, 2 * k:]
+            beta = af_gain if af_on[i] else 0.0
+            b = u_ff + K @ r[i]
+            # u = b - K y (feedback), y = C x + Dp (u + d + a) (002 eq. (67)), a = beta (u - s_v - H y)
+            # (002 eq. (68)); eliminating u and a leaves one m x m system for y:
+            # (I + Dp ((1 + beta) K + beta H)) y = C x + Dp ((1 + beta) b + d - beta s_v)
+            rhs = C @ x + Dp @ ((1.0 + beta) * b + d[i] - beta * s_v)
+            Mat = (1.0 + beta) * K + beta * H
+            if siso:
+                y = rhs / (1.0 + Dp00 * Mat[0, 0])
+            else:
+                y = np.linalg.solve(eye + Dp @ Mat, rhs)
+            Hy = H @ y
+            u = b - K @ y
+            a = beta * (u - s_v - Hy)
+            v = s_v + Hy                                     # Q_Theta y (002 Fig. 4)
+            u_fb = u - u_ff
+            Y[i], E[i], UFF[i], UFB[i], U[i], AA[i] = y, r[i] - y, u_ff, u_fb, u, a
+            theta_hist[i] = theta
+            # advance one sample
+            x = A @ x + B @ (u + d[i] + a)
+            S_in[:m], S_in[m:2 * m], S_in[2 * m:3 * m], S_in[3 * m:] = r[i], u_ff, y, v
+            S = A4 @ S + B4 @ S_in
+            if learn:
+                fel_step(theta, u_fb, eta, gain)  # 001 eq. (7) / 002 eq. (23), in place
+    # one check after the loop (NaN and inf propagate), not one per sample
+    bad = ~(np.isfinite(Y).all(axis=1) & np.isfinite(theta_hist).all(axis=(1, 2)))
+    if bad.any():
+        raise PhysicsError(f"the AF loop diverged at t = {t[np.argmax(bad)]:.4g} s (non-finite output or "
+                           "Theta): lower alpha or check the feedback gain")
     return AfResult(t=t, r=r, d=d, theta=theta_hist, af_on=af_on, **out)
 
 
