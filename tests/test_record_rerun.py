@@ -142,3 +142,34 @@ def test_cli_listeners(tmp_path, monkeypatch):
         cli.make_listeners(parse("--spawn"), tmp_path)
     with pytest.raises(ConfigError, match="--view-rate must be a rate >= 0"):
         cli.make_listeners(parse("--view-rate", "-2"), tmp_path)
+
+
+@pytest.mark.filterwarnings("ignore:RRD file has no footer")  # a receiver stopped by SIGINT writes none
+def test_live_stream_to_a_running_viewer(tmp_path):
+    """--connect: a headless receiver (`rerun --bind 127.0.0.1 --save`) gets the live views."""
+    import signal
+    import socket
+    import time
+
+    from rerun.chunk import RrdReader
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    out = tmp_path / "received.rrd"
+    recv = subprocess.Popen([RERUN, "--bind", "127.0.0.1", "--port", str(port), "--save", str(out)],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        url = f"rerun+http://127.0.0.1:{port}/proxy"
+        for _ in range(50):  # wait for the receiver to listen
+            with socket.socket() as s:
+                if s.connect_ex(("127.0.0.1", port)) == 0:
+                    break
+            time.sleep(0.1)
+        fr.play([RerunLive(connect=url)], fr.make_info(str(tmp_path)), fr.make_segments(2, 500, rng=0))
+        time.sleep(0.5)
+    finally:
+        recv.send_signal(signal.SIGINT)
+        recv.wait(timeout=20)
+    entities = {str(c.entity_path) for c in RrdReader(str(out)).stream()}
+    assert {"/arm/links", "/arm/trials/001/trace", "/plots/u_ff/shoulder", "/events", "/params/theta"} <= entities
