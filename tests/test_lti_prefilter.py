@@ -64,3 +64,22 @@ def test_mimo_constraint_and_ideal_theta():
     Q = ff.freqresp(th, w)
     np.testing.assert_allclose(Q @ P.freqresp(w), np.eye(2) * W.freqresp(w)[:, None, None], atol=1e-9)
     assert con.residual(th) < 1e-12
+
+
+@pytest.mark.parametrize("dt", [None, 0.05])
+def test_default_theta_is_admissible_and_stable(dt):
+    from fel_mj.lti.prefilter import default_theta
+    poly = [1, 5, 5] if dt is None else [1, -0.3, 0.05]
+    ff = Feedforward(poly, dt=dt)
+    W = Plant.tf([10], [1, 10]) if dt is None else Plant.tf([0.5], [1, -0.5], dt=dt)
+    con = prefilter_constraint(W, ff)
+    th = default_theta(con, ff)
+    assert con.residual(th) < 1e-12
+    num, den = ff.theta_to_tf(th)
+    np.testing.assert_allclose(num, 0, atol=1e-12)  # c = k = 0: no feedforward from r yet
+    roots = np.roots(den)
+    assert (np.all(roots.real < 0) if dt is None else np.all(np.abs(roots) < 1))
+    # the zero learned part instead gives 000 Fig. 4's unstable denominator s^2 + 5s - 50
+    if dt is None:
+        _, den0 = ff.theta_to_tf(con.expand(np.zeros((1, con.n_learned))))
+        np.testing.assert_allclose(den0, [1, 5, -50], atol=1e-12)

@@ -46,7 +46,7 @@ import numpy as np
 from fel_mj.errors import ParameterError, PlantError
 from fel_mj.lti.plant import Plant, as_plant
 
-__all__ = ["Constraint", "prefilter_constraint", "paper_h_constraint"]
+__all__ = ["Constraint", "prefilter_constraint", "paper_h_constraint", "default_theta"]
 
 
 def _remainders(omega: np.ndarray, upto: int) -> np.ndarray:
@@ -188,3 +188,31 @@ def paper_h_constraint(omega, f):
     n = f.size
     R = _remainders(omega, n)  # R[i, j-1] = h_i^{(j)}
     return R[:n].T.copy(), -R[n].copy()
+
+
+def default_theta(con: Constraint, ff) -> np.ndarray:
+    r"""A safe starting Theta (m, l) that satisfies the constraint: F = 0, H = 0 (u_ff starts at 0
+    for r), off-diagonal G blocks 0, and each diagonal block d chosen so that the denominator of
+    Q is :math:`D_Q = \omega(s)\beta(s)` with a stable :math:`\beta`: :math:`(s + \rho)^{n-k}`,
+    :math:`\rho` the mean of :math:`-\operatorname{Re}` of the roots of d(s) (continuous), or
+    :math:`z^{n-k}` (discrete).
+
+    Why: :math:`\hat\Theta = 0` gives :math:`\bar d = m`, and then :math:`D_Q` may be unstable
+    (000 Fig. 4: :math:`D_Q = s^2 + 5s - 50`), which makes the frozen loop or the first seconds of
+    learning diverge when xi_2 filters u (000 eq. (12)).
+    """
+    nu, m, k = ff.nu, ff.m, con.k
+    if ff.is_discrete:
+        beta = np.zeros(nu - k + 1)
+        beta[0] = 1.0
+    else:
+        rho = float(np.mean(-np.roots(ff.poly).real))
+        beta = np.poly(-rho * np.ones(nu - k)) if nu > k else np.array([1.0])
+    DQ = np.polymul(con.omega, beta)  # monic, degree nu
+    dvec = (ff.poly[1:] - DQ[1:])[::-1]  # 000 eq. (10): s^{i-1} coefficient of D_Q is f_i - d_i
+    th = np.zeros((m, ff.n_params))
+    for i in range(m):
+        th[i, nu * m + i * nu: nu * m + (i + 1) * nu] = dvec
+    if con.residual(th) > 1e-9 * max(1.0, float(np.abs(th).max())):  # pragma: no cover - by construction
+        raise ParameterError("internal: the default theta does not satisfy the prefilter constraint")
+    return th

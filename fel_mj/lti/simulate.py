@@ -33,7 +33,7 @@ from fel_mj.errors import ConfigError, ParameterError, PhysicsError, PlantError,
 from fel_mj.lti._check import check_gain, check_positive, check_rng
 from fel_mj.lti.parameterization import Feedforward
 from fel_mj.lti.plant import Plant, as_plant
-from fel_mj.lti.prefilter import Constraint, prefilter_constraint
+from fel_mj.lti.prefilter import Constraint, default_theta, prefilter_constraint
 
 __all__ = ["FelResult", "simulate_fel"]
 
@@ -443,7 +443,9 @@ def simulate_fel(plant, ff: Feedforward, *, k_fb, reference, t_final: float, dt:
     t_final : float [s]  the last sample time; N = round(t_final/dt) + 1 samples.
     dt : float [s]  the step (must equal plant.dt for a discrete plant).
     alpha : float > 0 or (l_hat, l_hat) SPD Gamma  (l_hat = l, or the constrained count with W).
-    theta0 : (m, l) initial Theta (default zeros; with W, zeros of the learned part).
+    theta0 : (m, l) initial Theta (default zeros; with W, :func:`~fel_mj.lti.prefilter.default_theta`:
+        F = H = 0 and d giving Q a stable denominator omega(s) beta(s), since zeros of the learned
+        part can make Q unstable, e.g. 000 Fig. 4).
     prefilter : Plant or None  W: target = W r per channel, and the constrained
         parameterization of 000 Section 4 / 002 eqs. (28)-(51).
     learn : bool  False freezes Theta at theta0.
@@ -494,7 +496,8 @@ def simulate_fel(plant, ff: Feedforward, *, k_fb, reference, t_final: float, dt:
     lh = ff.n_params if con is None else con.n_learned
     gain = check_gain(alpha, lh)
     if theta0 is None:
-        th_hat0 = np.zeros((m, lh))
+        # zeros; with a prefilter a stable start under the constraint (see prefilter.default_theta)
+        th_hat0 = np.zeros((m, lh)) if con is None else con.reduce(default_theta(con, ff))
     else:
         th_full = ff.check_theta(theta0, "theta0")
         if con is None:

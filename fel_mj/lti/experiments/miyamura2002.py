@@ -12,7 +12,10 @@ Choices the paper leaves open, stated here once (the factories take them as keyw
   are compared over whole periods (the first and the last).
 - alpha = 10 over t in [0, 100] s, RK4 at dt = 2 ms. The paper's "before adaptation from step
   0 to 50, after from 50 to 100" is drawn as the loop with theta = 0 on [0, 50] and with the
-  learned theta frozen on [50, 100].
+  learned theta frozen on [50, 100] ("before" is feedback only: u_ff = 0).
+- With W, learning starts from :func:`~fel_mj.lti.prefilter.default_theta` (c = k = 0 and a stable
+  denominator (s+10)(s+2.5) for Q): the constrained theta_hat = 0 would give Q the unstable
+  denominator s^2 + 5s - 50.
 - Parameter convergence (Theorem 1, "Q tends to P^{-1}") is slow with a scalar alpha: the
   regressor correlation M = mean(eta eta^T) of this reference has eigenvalues from about 1e-4 to 3,
   so the weakest direction moves at alpha * 1e-4 per second. 000 Section 3.3's matrix-gain form
@@ -89,7 +92,7 @@ class Miyamura2002Result(ExperimentResult):
         a2.plot(L.t, L.r[:, 0], "k", lw=0.8, label="r")
         if not np.allclose(L.target, L.r):
             a2.plot(L.t, L.target[:, 0], "k:", lw=0.8, label="W r")
-        a2.plot(b.t[half], b.y[half, 0], "C3", lw=1.0, label="y before adaptation (theta = 0)")
+        a2.plot(b.t[half], b.y[half, 0], "C3", lw=1.0, label="y before adaptation (feedback only)")
         a2.plot(a.t[~half], a.y[~half, 0], "C2", lw=1.0, label="y after adaptation (theta learned by the Gamma law)")
         a2.axvline(0.5 * L.t[-1], color="0.5", lw=0.8)
         a2.set_xlim(0, L.t[-1])
@@ -123,8 +126,9 @@ def _run_set(P, ff, W, alpha, t_final, dt, gamma_scale):
     con = learning.constraint
     G = _gamma_from(learning, gamma_scale, con)
     whitened = simulate_fel(P, ff, alpha=G, **{**kw, "t_final": 2 * t_final})
-    th0 = None if con is None else con.expand(np.zeros((1, con.n_learned)))
-    before = simulate_fel(P, ff, alpha=1.0, learn=False, theta0=th0, **kw)
+    th0 = learning.theta[0]
+    # before adaptation = feedback only: with xi_2 <- u_ff and F = H = 0, u_ff stays exactly 0
+    before = simulate_fel(P, ff, alpha=1.0, learn=False, theta0=th0, **{**kw, "xi2_input": "u_ff"})
     after = simulate_fel(P, ff, alpha=1.0, learn=False, theta0=whitened.theta_final, **kw)
     return learning, whitened, before, after
 
