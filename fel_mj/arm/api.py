@@ -32,7 +32,7 @@ from fel_mj.arm.controllers import (CONTROLLER_KINDS, DEFAULT_KD, DEFAULT_KP, Co
 from fel_mj.arm.loop import SensorOptions, run_trials
 from fel_mj.arm.params import load_into, save_params
 from fel_mj.arm.types import Reference, RunInfo, RunListener, RunSummary, TrialData, TrialMetrics
-from fel_mj.errors import ConfigError, ParameterError
+from fel_mj.errors import ConfigError
 
 __all__ = ["RunConfig", "RunResult", "ProgressBar", "write_character", "draw_ellipse", "run_task",
            "compare_controllers", "format_table", "cli_parser", "cli_main", "config_from_args", "pair"]

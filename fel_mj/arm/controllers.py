@@ -56,9 +56,11 @@ __all__ = [
     "spr_margins",
 ]
 
-#: Default PD gains per joint (shoulder, elbow) [N m/rad] and [N m s/rad]. Tuned on
-#: models/twolink.xml: see :func:`spr_margins` for the natural frequencies and the
-#: Nakanishi-Schaal condition they give at the default writing pose.
+#: Default PD gains per joint (shoulder, elbow) [N m/rad] and [N m s/rad], tuned on
+#: models/twolink.xml. With H the largest diagonal of M(q) along the default 8
+#: (0.0689, 0.0116 kg m^2) they give omega_n = 12.0, 13.1 rad/s, zeta = 0.72, 0.82,
+#: and K_D^2 / (H K_P) = 2.09, 2.70 > 1 (Nakanishi-Schaal; :func:`spr_margins`). On
+#: models/twolink_heavy.xml (H = 0.0985, 0.0214): 10.1, 9.7 rad/s, zeta 0.60, ratio 1.46.
 DEFAULT_KP: tuple[float, float] = (10.0, 2.0)
 DEFAULT_KD: tuple[float, float] = (1.2, 0.25)
 

@@ -205,10 +205,6 @@ def load_into(controller, path: str | os.PathLike[str], *,
     return meta, notes
 
 
-def _structure(meta: Mapping[str, Any]) -> Mapping[str, Any]:
-    return meta.get("structure") or {}
-
-
 def _umask() -> int:
     """The process umask (mkstemp makes 0600 files; give the result the usual mode)."""
     mask = os.umask(0o022)
