@@ -171,3 +171,28 @@ def test_sigterm_finishes_the_logs(tmp_path):
     with open(run / "run.mcap", "rb") as f:
         summary = make_reader(f).get_summary()
     assert summary is not None and summary.statistics.message_count > 0
+
+
+def test_run_folders_never_reuse_a_name(tmp_path):
+    import datetime as dt
+
+    from fel_mj.errors import ConfigError
+    from fel_mj.runs import git_commit, make_run_dir, task_slug, write_json_atomic
+
+    now = dt.datetime(2026, 12, 12, 9, 0, 0)
+    a = make_run_dir("digit 8", tmp_path, now=now)
+    b = make_run_dir("digit 8", tmp_path, now=now)
+    c = make_run_dir("digit 8", tmp_path, now=now)
+    assert [p.name for p in (a, b, c)] == ["20261212-090000-digit-8", "20261212-090000-digit-8-2",
+                                          "20261212-090000-digit-8-3"]
+    with pytest.raises(ConfigError, match="task name"):
+        task_slug("///")
+    f = tmp_path / "x.json"
+    write_json_atomic(f, {"a": np.float64(1.5), "b": np.arange(2)})
+    assert json.loads(f.read_text()) == {"a": 1.5, "b": [0, 1]}
+    with pytest.raises(ValueError):
+        write_json_atomic(f, {"a": float("nan")})  # allow_nan=False: never a half-valid file
+    assert json.loads(f.read_text()) == {"a": 1.5, "b": [0, 1]}
+    assert sorted(p.name for p in tmp_path.iterdir() if p.is_file()) == ["x.json"]
+    commit = git_commit(REPO)
+    assert commit is None or len(commit.split("+")[0]) == 40

@@ -35,7 +35,7 @@ import os
 import pathlib
 import tempfile
 import zipfile
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
