@@ -24,6 +24,20 @@ which is 000's difference equation (32) (and 002 eq. (46)): row j of 000's
 dimensions do not match; the consistent right side is :math:`-h_n = w_1 h_{n-1} + \dots + w_k h_{n-k}`,
 the scalar form printed just after 000 eq. (32).)
 
+Printed typos this derivation resolves (checked in tests/test_lti_prefilter.py):
+
+- 000 eq. (44): numerator "(2k + c1)" with denominator "(5 - d1)": one polynomial d(s) = s^2+5s+5
+  needs "5k + c1"; the printed constraint (47) d1 = 55 + 10 d2 agrees with s^2+5s+5 (f1 = 2 would
+  give d1 = 52 + 10 d2).
+- 000 eqs. (33)-(34) and 002 eqs. (48)-(49): the right side is a (k, k-1) matrix times a k-vector;
+  the consistent right side is :math:`-h^{(j)}_n` (the scalar line after 000 eq. (32), 002 eq. (47)).
+- 002 eq. (45): the column multiplying the banded w-matrix should be the ratios b_i/b_k of the
+  plant numerator (as in 000 eq. (31)), not :math:`[0 \dots 0\ w_k \dots w_1]^T`, which is the
+  additive term; 002 after eq. (47) says "n-k independent solutions" where there are k (j = 1..k);
+  002 writes :math:`\bar d = [d_1 \dots d_n]` for :math:`[d_1 \dots d_k]`.
+- 000 eq. (39) defines :math:`G_1 = (1 - c_w^T (sI-F)^{-1} g_w) P^{-1}`; by analogy with eq. (20) it
+  is :math:`d_w`, and the learned count "2n - k" omits k (it is 2n - k + 1).
+
 MIMO (001's form, W applied per channel): every polynomial block of G must satisfy the same
 divisibility, :math:`\delta_{ij} d(s) - G_{ij}(s) \equiv 0 \pmod \omega`, which for m = 1 is the
 above. The learned parameters per row are then :math:`\hat\theta_i` of length
