@@ -11,8 +11,6 @@ from __future__ import annotations
 import os
 from typing import Any
 
-import numpy as np
-
 from fel_mj.errors import ConfigError
 from fel_mj.record.mcap_reader import RunLog, read_run
 from fel_mj.record.rerun_views import ArmRerunLogger, arm_blueprint, task_frame
