@@ -224,3 +224,15 @@ def test_q_stationarity_stop_is_more_accurate_than_the_error_stop():
         assert re_.t_converged < rq.t_converged
         assert abs(rq.xi[0] * P(rq.w) - 1) < abs(re_.xi[0] * P(re_.w) - 1)
     assert siso_coefficient_errors(by_q.estimate, NUM, DEN)["max_abs"] < 0.05
+
+
+def test_warm_start_starts_each_run_from_the_previous_theta():
+    from fel_mj.lti.identification import identify_by_fel
+    from fel_mj.lti.parameterization import Feedforward
+    from fel_mj.lti.plant import Plant
+
+    kw = dict(k_fb=5.0, frequencies=(1.0, 2.0), mu=2, alpha=3.5, budget=10.0, dt=1e-3, tol=1e-3, n0=1.0)
+    cold = identify_by_fel(Plant.tf(NUM, DEN), Feedforward([1, 5, 5]), **kw)
+    warm = identify_by_fel(Plant.tf(NUM, DEN), Feedforward([1, 5, 5]), warm_start=True, **kw)
+    assert np.all(cold.runs[1].result.theta[0] == 0)
+    np.testing.assert_array_equal(warm.runs[1].result.theta[0], warm.runs[0].theta)

@@ -623,7 +623,9 @@ def identify_by_fel(plant, ff, *, k_fb, frequencies, mu: int, alpha, budget, dt:
     theta0 : (m, l) array_like, optional
         Initial Theta of every run (default zeros).
     warm_start : bool
-        Start each run from the previous run's Theta instead of theta0.
+        Start each run from the previous run's Theta instead of theta0. Measured on 001's
+        example (alpha = 3.5, 60 s budget): it hurts, the omega_2 run starting from the
+        omega_1 Theta has not converged after 60 s, from zero it converges at 34.6 s.
     theta_window : {"instant", "period"}
         Take Theta at t_c, or average it over the last ``periods`` periods before t_c
         (smooths the jitter sensor noise puts on Theta).
