@@ -708,13 +708,14 @@ class RegressorFelController(_FelBase):
         elif self.preconditioner == "excitation":
             # Gamma = alpha (R + eps I)^-1, R = mean_k Y_k^T Y_k over the segment (reference only):
             # every excited direction of theta adapts at the same rate alpha [1/s].
-            R = np.einsum("kij,kil->jl", Y, Y) / Y.shape[0]
+            Yf = Y.reshape(-1, Y.shape[2])
+            R = (Yf.T @ Yf) / Y.shape[0]
             eps = self.regularization * np.trace(R) / R.shape[0]
             if eps > 0:
                 G = self.alpha * np.linalg.inv(R + eps * np.eye(R.shape[0]))
             else:  # a reference that excites nothing (at rest): nothing to learn
                 G = np.zeros_like(R)
-            self._YG = np.einsum("kij,lj->kil", Y, G) * self.dt  # rows Y_k (Gamma dt)^T
+            self._YG = (Yf @ (G.T * self.dt)).reshape(Y.shape)  # rows Y_k (Gamma dt)^T
         else:
             self._YG = Y * (self.alpha * self.dt * self.gamma)[None, None, :]
         if self._YG is not None:
