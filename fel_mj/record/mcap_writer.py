@@ -174,6 +174,9 @@ def _batch_writer_class():
                 room = max(1, (chunk_size - cb.count) // row_bytes + 1)
                 r1 = min(m, r0 + room)
                 start = cb.count
+                # bytes first, bookkeeping after: an interrupt in between leaves unindexed
+                # messages (still readable by a stream reader), never index entries without bytes
+                cb.record_writer.write(rec[r0:r1].tobytes())
                 if cb.num_messages == 0:
                     cb.message_start_time = int(lt[r0])
                 else:
@@ -187,7 +190,6 @@ def _batch_writer_class():
                         idx = cb.message_indices[c] = _FastMessageIndex(channel_id=c, records=[])
                     idx.records.extend(zip(lts, (base + within[k]).tolist()))
                     stats.channel_message_counts[c] += r1 - r0
-                cb.record_writer.write(rec[r0:r1].tobytes())
                 cb.num_messages += (r1 - r0) * len(channel_ids)
                 if stats.message_count == 0:
                     stats.message_start_time = int(lt[r0])
