@@ -317,14 +317,15 @@ def pe_level(eta, t=None, *, dt=None, window: float, step: float | None = None) 
     if not (np.isscalar(step) and step > 0):
         raise FelValueError(f"step must be a positive time [s], got {step!r}")
     starts = np.arange(tt[0], tt[-1] - window + 1e-12, step)
-    # cumulative trapezoid integral of the outer products: one pass, then differences
-    outer = a[:, :, None] * a[:, None, :]
-    h = np.diff(tt)[:, None, None]
-    cum = np.concatenate([np.zeros((1,) + outer.shape[1:]),
-                          np.cumsum(0.5 * h * (outer[1:] + outer[:-1]), axis=0)])
     i0 = np.searchsorted(tt, starts)
-    i1 = np.searchsorted(tt, starts + window)
-    i1 = np.minimum(i1, tt.size - 1)
-    xi = cum[i1] - cum[i0]  # 001 eq. (16)
-    lam_min = np.linalg.eigvalsh(xi)[:, 0]
+    i1 = np.minimum(np.searchsorted(tt, starts + window), tt.size - 1)
+    lam_min = np.empty(starts.size)
+    h = np.diff(tt)
+    for j, (a0, a1) in enumerate(zip(i0, i1)):
+        seg = a[a0:a1 + 1]
+        w = np.zeros(seg.shape[0])                     # trapezoid weights on the window
+        w[:-1] += 0.5 * h[a0:a1]
+        w[1:] += 0.5 * h[a0:a1]
+        xi = (seg * w[:, None]).T @ seg                 # 001 eq. (16): Xi(t0, delta)
+        lam_min[j] = np.linalg.eigvalsh(xi)[0]
     return tt[i0], np.clip(lam_min, 0.0, None)
