@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 import sys
 
+import fel_mj.arm.references as refs
 from fel_mj.arm.api import cli_main, cli_parser, ellipse_task, pair, run_task
 
 
@@ -22,12 +23,13 @@ def main(argv=None) -> int:
     parser = cli_parser(__doc__.splitlines()[0], prog="ellipse.py")
     t = parser.add_argument_group("the ellipse")
     t.add_argument("--center", type=pair, default=None, metavar="X,Y",
-                   help="centre relative to the shoulder [m] (default 0,0.30)")
-    t.add_argument("--axes", type=pair, default=None, metavar="A,B", help="semi-axes [m] (default 0.06,0.04)")
-    t.add_argument("--rotation", type=float, default=None, help="rotation of the first axis from +x [deg]")
-    t.add_argument("--period", type=float, default=None, help="time of one loop [s] (default 2)")
-    t.add_argument("--loops", type=int, default=None, help="loops per trial (default 1)")
-    t.add_argument("--elbow", choices=("down", "up"), default=None, help="elbow configuration (default down)")
+                   help=f"centre relative to the shoulder [m] (default {refs.CENTER[0]:g},{refs.CENTER[1]:g})")
+    t.add_argument("--axes", type=pair, default=None, metavar="A,B",
+                   help=f"semi-axes [m] (default {refs.ELLIPSE_SEMI_AXES[0]:g},{refs.ELLIPSE_SEMI_AXES[1]:g})")
+    t.add_argument("--rotation", type=float, default=None, help="rotation of the first axis from +x [deg] (default 0)")
+    t.add_argument("--period", type=float, default=None, help=f"time of one loop [s] (default {refs.ELLIPSE_PERIOD:g})")
+    t.add_argument("--loops", type=int, default=None, help="loops per trial (ellipse_reference's default)")
+    t.add_argument("--elbow", choices=("down", "up"), default=None, help=f"elbow configuration (default {refs.ELBOW})")
     try:
         import fel_mj.record.cli as recording
     except ImportError as exc:

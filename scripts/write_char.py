@@ -15,6 +15,7 @@ import dataclasses
 import pathlib
 import sys
 
+import fel_mj.arm.references as refs
 from fel_mj.arm.api import character_task, cli_main, cli_parser, pair, run_task
 
 
@@ -22,11 +23,13 @@ def main(argv=None) -> int:
     parser = cli_parser(__doc__.splitlines()[0], prog="write_char.py")
     t = parser.add_argument_group("the characters")
     t.add_argument("chars", nargs="+", metavar="CHAR", help="one or more characters, e.g. 0 8")
-    t.add_argument("--height", type=float, default=None, help="cap height [m] (default 0.08)")
-    t.add_argument("--duration", type=float, default=None, help="writing time of one character [s] (default 3)")
+    t.add_argument("--height", type=float, default=None, help=f"cap height [m] (default {refs.HEIGHT:g})")
+    t.add_argument("--duration", type=float, default=None,
+                   help=f"writing time of one character [s] (default {refs.CHAR_DURATION:g})")
     t.add_argument("--center", type=pair, default=None, metavar="X,Y",
-                   help="centre of the character relative to the shoulder [m] (default 0,0.30)")
-    t.add_argument("--elbow", choices=("down", "up"), default=None, help="elbow configuration (default down)")
+                   help="centre of the character relative to the shoulder [m] "
+                        f"(default {refs.CENTER[0]:g},{refs.CENTER[1]:g}; write --center=-0.05,0.3 for x < 0)")
+    t.add_argument("--elbow", choices=("down", "up"), default=None, help=f"elbow configuration (default {refs.ELBOW})")
     try:
         import fel_mj.record.cli as recording
     except ImportError as exc:

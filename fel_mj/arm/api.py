@@ -526,6 +526,15 @@ def pair(text: str) -> tuple[float, float]:
     return vals[0], vals[1]
 
 
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Shows a default only when there is one (None and False say nothing)."""
+
+    def _get_help_string(self, action):
+        if action.default in (None, False) or action.default is argparse.SUPPRESS:
+            return action.help
+        return super()._get_help_string(action)
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse with the house rule for errors: one line, exit 2."""
 
@@ -535,19 +544,19 @@ class _Parser(argparse.ArgumentParser):
 
 def cli_parser(description: str, prog: str | None = None) -> argparse.ArgumentParser:
     """The options every arm task script shares."""
-    p = _Parser(prog=prog, description=description, formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p = _Parser(prog=prog, description=description, formatter_class=_HelpFormatter)
     g = p.add_argument_group("controller and run")
     g.add_argument("--controller", choices=CONTROLLER_KINDS, default="mimo-fel")
     g.add_argument("--trials", type=int, default=10, help="scored trials")
     g.add_argument("--kp", type=pair, default=DEFAULT_KP, metavar="KP1,KP2", help="PD gains [N m/rad]")
     g.add_argument("--kd", type=pair, default=DEFAULT_KD, metavar="KD1,KD2", help="PD gains [N m s/rad]")
-    g.add_argument("--alpha", type=float, default=None, help="adaptation gain (default: the controller's)")
+    g.add_argument("--alpha", type=float, default=None, help="adaptation gain (the controller's own by default)")
     g.add_argument("--delay-ms", type=float, default=0.0, help="sensor delay in the feedback path [ms]")
     g.add_argument("--no-delay-compensation", action="store_true",
                    help="do not tell the controllers the sensor delay (shows what it costs)")
     g.add_argument("--noise-std", type=float, default=0.0, help="sensor noise on the angles [rad]")
     g.add_argument("--seed", type=int, default=None, help="seed of the sensor noise")
-    g.add_argument("--model", default=None, help="MJCF file (default models/twolink.xml)")
+    g.add_argument("--model", default=None, help="MJCF file (models/twolink.xml by default)")
     g.add_argument("--load-params", default=None, metavar="NPZ", help="start from these learned parameters")
     g.add_argument("--save-params", default=None, metavar="NPZ",
                    help="also write the learned parameters here (always written to the run folder)")
