@@ -196,3 +196,17 @@ def test_run_folders_never_reuse_a_name(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir() if p.is_file()) == ["x.json"]
     commit = git_commit(REPO)
     assert commit is None or len(commit.split("+")[0]) == 40
+
+
+def test_python_api_does_what_the_scripts_do(tmp_path):
+    from fel_mj.arm import RunConfig, draw_ellipse, write_character
+
+    cfg = RunConfig(controller="regressor-fel", trials=2, out_dir=str(tmp_path), baselines=False)
+    (res,) = write_character("8", duration=1.5, config=cfg)
+    assert res.summary_path.is_file() and res.params_path.is_file()
+    assert len(res.trials) == 2 and res.trials[1].pen_error_rms_mm < res.trials[0].pen_error_rms_mm
+    assert "regressor-fel 1" in res.table()
+    res2 = draw_ellipse(loops=1, config=RunConfig(trials=1, out_dir=str(tmp_path)))
+    assert res2.run_dir.name.endswith("-ellipse") and set(res2.baselines) == {"pd", "oracle"}
+    # no listeners given: no MCAP (the recorders are the scripts' choice)
+    assert not (res2.run_dir / "run.mcap").exists()
