@@ -236,3 +236,42 @@ def test_warm_start_starts_each_run_from_the_previous_theta():
     warm = identify_by_fel(Plant.tf(NUM, DEN), Feedforward([1, 5, 5]), warm_start=True, **kw)
     assert np.all(cold.runs[1].result.theta[0] == 0)
     np.testing.assert_array_equal(warm.runs[1].result.theta[0], warm.runs[0].theta)
+
+
+def test_to_plant_realizes_the_estimate_continuous_and_discrete():
+    from fel_mj.lti.plant import Plant
+
+    est = fit_left_factorization(points_from_response([1.0, 2.0], P([1.0, 2.0])), 2, n0=1.0)
+    pl = est.to_plant()
+    assert pl.dt is None
+    assert pl.freqresp([1.3])[0] == pytest.approx(P(1.3), abs=1e-10)
+    Pz = Plant.tf([1.0, 0.5], [1.0, -0.3], dt=0.05)
+    w = np.array([10.0, 30.0])
+    estz = fit_left_factorization(points_from_response(w, Pz.freqresp(w)), 1, dt=0.05)
+    np.testing.assert_allclose(estz.num, [1.0, 0.5], atol=1e-12)
+    np.testing.assert_allclose(estz.den, [1.0, -0.3], atol=1e-12)
+    assert estz.to_plant().dt == 0.05
+    assert estz.to_plant().freqresp([7.0])[0] == pytest.approx(Pz.freqresp([7.0])[0], abs=1e-12)
+    with pytest.raises(FelValueError, match="Nyquist"):
+        fit_left_factorization(points_from_response([70.0], Pz.freqresp([10.0])), 1, n0=1.0, dt=0.05)
+
+
+def test_discrete_time_fel_identification():
+    # eq. (37) in z: a DTFEL loop (002) identifies P(z) = (z + 0.5)/(z - 0.3) with N_0 unknown from
+    # two frequencies; measured coefficient error 5e-6 at alpha = 0.3 (both runs stop on the Q test)
+    from fel_mj.lti.identification import identify_by_closed_loop_response, identify_by_fel
+    from fel_mj.lti.parameterization import Feedforward
+    from fel_mj.lti.plant import Plant
+
+    dt = 0.05
+    plant = Plant.tf([1.0, 0.5], [1.0, -0.3], dt=dt)
+    ff = Feedforward([1.0, -0.5], dt=dt)
+    fel = identify_by_fel(plant, ff, k_fb=0.5, frequencies=(10.0, 30.0), mu=1, alpha=0.3, budget=30.0, dt=dt,
+                          tol=1e-6)
+    assert all(r.converged for r in fel.runs)
+    np.testing.assert_allclose(fel.estimate.num, [1.0, 0.5], atol=1e-4)
+    np.testing.assert_allclose(fel.estimate.den, [1.0, -0.3], atol=1e-4)
+    assert fel.estimate.dt == dt
+    con = identify_by_closed_loop_response(plant, ff, k_fb=0.5, frequencies=(10.0, 30.0), mu=1, budget=30.0, dt=dt)
+    np.testing.assert_allclose(con.estimate.num, [1.0, 0.5], atol=1e-9)
+    np.testing.assert_allclose(con.estimate.den, [1.0, -0.3], atol=1e-9)

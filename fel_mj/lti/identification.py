@@ -31,6 +31,10 @@ frequency (:math:`m^2` at :math:`\\omega = 0`), so :math:`\\mu` frequencies dete
 everything but :math:`N_0`; 001's example (eq. (38)-(39)) takes :math:`N_0 = 1` as known,
 which is what ``n0=`` does here; without it one more frequency is needed.
 
+Discrete time: a plant with a sample time (002's DTFEL) is identified the same way, with
+z = e^{j omega dt} in place of s in eqs. (33)-(37) (``dt=`` of :func:`fit_left_factorization`;
+the experiment functions take it from the plant).
+
 Printed-number note: 001 Section IV's 4x4 system below eq. (39) is the same as eq. (39)
 reordered, with the unknowns ordered (d1, d2, n1, n2); the implementation builds the
 general eq. (37) instead and the tests check it reproduces that special case.
@@ -157,6 +161,8 @@ def points_from_response(w, p_hat) -> list[FrequencyPoint]:
 class LeftFactorization:
     """A plant as a left polynomial fraction P(s) = D(s)^-1 N(s), 001 eqs. (33)-(34).
 
+    Continuous time (``dt=None``), or discrete time with z in place of s (``dt`` [s]).
+
     Attributes
     ----------
     D : (mu+1, m, m) ndarray
@@ -165,11 +171,14 @@ class LeftFactorization:
         N[k] = N_k: :math:`\\mathcal N(s) = \\sum_k N_k s^{\\mu-k}`; N_0 nonsingular (biproper).
     residual : float
         Norm of the least-squares residual of eq. (37) (0 when exactly determined).
+    dt : float or None [s]
+        Sample time of a discrete-time factorization in z.
     """
 
     D: np.ndarray
     N: np.ndarray
     residual: float = 0.0
+    dt: float | None = None
 
     def __post_init__(self):
         D = np.asarray(self.D, dtype=float)
@@ -178,6 +187,8 @@ class LeftFactorization:
             raise ParameterError(f"D and N must both have shape (mu+1, m, m) with mu >= 1, got {D.shape}, {N.shape}")
         if not np.allclose(D[0], np.eye(D.shape[1])):
             raise ParameterError("D must be monic: D[0] = I")
+        if self.dt is not None and not (np.isscalar(self.dt) and np.isfinite(self.dt) and self.dt > 0):
+            raise ParameterError(f"dt must be None (continuous) or a positive sample time [s], got {self.dt!r}")
         object.__setattr__(self, "D", D)
         object.__setattr__(self, "N", N)
 
@@ -206,9 +217,8 @@ class LeftFactorization:
             raise FelValueError(f"num/den are for SISO factorizations, this one has m = {self.m}")
 
     def freqresp(self, w) -> np.ndarray:
-        """P(j w) = D(jw)^-1 N(jw), (K, m, m) complex for w of shape (K,) [rad/s]."""
-        ww = np.atleast_1d(np.asarray(w, dtype=float))
-        s = 1j * ww
+        """P(j w) = D(jw)^-1 N(jw) (or at z = e^{j w dt}), (K, m, m) complex for w (K,) [rad/s]."""
+        s = _frequency_variable(w, self.dt)
         powers = s[:, None] ** np.arange(self.mu, -1, -1)[None, :]  # (K, mu+1)
         Dw = np.einsum("kp,pij->kij", powers, self.D)
         Nw = np.einsum("kp,pij->kij", powers, self.N)
@@ -236,16 +246,23 @@ class LeftFactorization:
         return A, B, C, self.N[0].copy()
 
     def to_plant(self):
-        """The estimate as a continuous-time :class:`fel_mj.lti.plant.Plant`."""
+        """The estimate as a :class:`fel_mj.lti.plant.Plant` (discrete when ``dt`` is set)."""
         from fel_mj.lti.plant import Plant
 
         if self.m == 1:
-            return Plant.from_tf(self.num, self.den)
+            return Plant.tf(self.num, self.den, dt=self.dt)
         A, B, C, D = self.state_space()
-        return Plant.from_ss(A, B, C, D)
+        return Plant(A, B, C, D, self.dt)
 
 
-def fit_left_factorization(points: Sequence[FrequencyPoint], mu: int, *, n0=None) -> LeftFactorization:
+def _frequency_variable(w, dt) -> np.ndarray:
+    """s = j w, or z = e^{j w dt} in discrete time, for w (K,) [rad/s]."""
+    ww = np.atleast_1d(np.asarray(w, dtype=float))
+    return 1j * ww if dt is None else np.exp(1j * ww * float(dt))
+
+
+def fit_left_factorization(points: Sequence[FrequencyPoint], mu: int, *, n0=None,
+                           dt: float | None = None) -> LeftFactorization:
     """Solve 001 eq. (37) for the coefficient matrices of eq. (34), by least squares.
 
     Parameters
@@ -257,6 +274,9 @@ def fit_left_factorization(points: Sequence[FrequencyPoint], mu: int, *, n0=None
     n0 : (m, m) array_like or float, optional
         Known high-frequency gain N_0 = P(inf) (001's example takes N_0 = 1). If None it is
         estimated, which needs one more frequency.
+    dt : float or None [s]
+        None: continuous time, eq. (37) at s = j omega_i. A sample time: the same equation in
+        z at z = e^{j omega_i dt} (a discrete plant, e.g. 002's); then omega_i < pi / dt.
 
     Returns
     -------
@@ -275,11 +295,18 @@ def fit_left_factorization(points: Sequence[FrequencyPoint], mu: int, *, n0=None
     m = pts[0].m
     if any(p.m != m for p in pts):
         raise FelValueError(f"all points must have the same size m, got {[p.m for p in pts]}")
+    if dt is not None:
+        if not (np.isscalar(dt) and np.isfinite(dt) and dt > 0):
+            raise FelValueError(f"dt must be None (continuous) or a positive sample time [s], got {dt!r}")
+        fast = [p.w for p in pts if p.w * dt >= np.pi]
+        if fast:
+            raise FelValueError(f"frequencies must lie below the Nyquist frequency pi/dt = {np.pi / dt:.4g} "
+                                f"rad/s, got {fast[0]:g}")
     N0 = None if n0 is None else _check_square(n0, m, "n0", dtype=float)
     n_unknown_blocks = 2 * mu + (1 if N0 is None else 0)
     cols, rhs = [], []
     for p in pts:
-        s = 1j * p.w
+        s = complex(_frequency_variable(p.w, dt)[0])
         blocks = []
         if N0 is None:
             blocks.append(s ** mu * p.xi)
@@ -308,7 +335,7 @@ def fit_left_factorization(points: Sequence[FrequencyPoint], mu: int, *, n0=None
         N0 = blocks.pop(0)
     Nk = [N0] + blocks[:mu]
     Dk = [np.eye(m)] + blocks[mu:]
-    return LeftFactorization(D=np.array(Dk), N=np.array(Nk), residual=resid)
+    return LeftFactorization(D=np.array(Dk), N=np.array(Nk), residual=resid, dt=dt)
 
 
 def siso_coefficient_errors(est: LeftFactorization, num, den) -> dict[str, float]:
@@ -679,7 +706,7 @@ def identify_by_fel(plant, ff, *, k_fb, frequencies, mu: int, alpha, budget, dt:
             if warm_start:
                 theta_start = theta
         points.append(FrequencyPoint(float(wi), np.column_stack(xis), G))
-    est = fit_left_factorization(points, mu, n0=n0)  # step 6
+    est = fit_left_factorization(points, mu, n0=n0, dt=getattr(plant, "dt", None))  # step 6
     return FelIdentification(estimate=est, runs=tuple(runs), points=tuple(points))
 
 
@@ -793,5 +820,5 @@ def identify_by_closed_loop_response(plant, ff, *, k_fb, frequencies, mu: int, b
         tm = t[mask]
         runs.append(ConventionalRun(w=float(wi), window=(float(tm[0]), float(tm[-1])), T=T, P=P, result=res))
         pts += points_from_response([wi], P[None])
-    est = fit_left_factorization(pts, mu, n0=n0)
+    est = fit_left_factorization(pts, mu, n0=n0, dt=getattr(plant, "dt", None))
     return ConventionalIdentification(estimate=est, runs=tuple(runs), points=tuple(pts))
