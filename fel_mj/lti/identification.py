@@ -570,7 +570,8 @@ class FelRun:
     w : float [rad/s]
     gamma : (m,) ndarray
     converged : bool
-        Whether the error criterion of :func:`detect_convergence` was met within the budget.
+        Whether the stopping test (Q change or error, see :func:`identify_by_fel`) was met
+        within the budget.
     t_converged : float [s]
         When it was met (or the budget's end).
     theta : (m, l) ndarray
@@ -622,9 +623,9 @@ def identify_by_fel(plant, ff, *, k_fb, frequencies, mu: int, alpha, budget, dt:
     Parameters
     ----------
     plant : Plant
-        Continuous-time, m x m, biproper.
+        m x m, biproper; continuous time, or discrete time (then eq. (37) is solved in z).
     ff : Feedforward
-        The parameterization Q(Theta) (001 eqs. (3)-(6)).
+        The parameterization Q(Theta) (001 eqs. (3)-(6)), of the plant's time domain.
     k_fb : float or (m, m) array_like or Plant
         The fixed feedback controller.
     frequencies : (K,) array_like [rad/s]
@@ -640,9 +641,10 @@ def identify_by_fel(plant, ff, *, k_fb, frequencies, mu: int, alpha, budget, dt:
         Relative change of Q(j omega_i) per period (``"q_change"``) or relative error
         amplitude at omega_i (``"error"``) that counts as converged.
     criterion : {"q_change", "error"}
-        The stopping test. The error test alone stops too early for identification: at
-        001's omega_1 = 1 rad/s the error amplitude is 1e-3 of the reference while
-        Q(j omega) is still off by 1e-2, Theta drifting.
+        The stopping test. The error test alone stops too early for identification. Measured
+        on 001's example (alpha = 3.5, tol = 1e-3, 60 s budget): the error test stops the
+        omega_1 run at 18.8 s with |P Q - 1| = 2.2e-3 at omega_1 and a coefficient error of
+        1.1; the Q test stops it at 31.4 s with 2.1e-4 and 0.020.
     directions : (m, m) array_like, optional
         Columns gamma^k (default the unit vectors).
     n0 : optional
