@@ -151,7 +151,7 @@ def sugimoto_section5(*, alpha: float = ALPHA, dt: float = 1e-3, tol: float = 1e
     :math:`K_{fb} = 5`, :math:`A_f = [0\\;1; -5\\;-5]`, :math:`B_f = [0; 1]`,
     :math:`r_i = \\sin(\\omega_i t)`, :math:`\\omega = 1, 2` rad/s, learning law 001 eq. (7),
     Theta(0) = 0. The paper does not print alpha: alpha = 3.5 reproduces the printed
-    Q_Theta1 (at t_1 = 20 s) and Q_Theta2 (at t_2 = 40 s) to about 0.01 in every coefficient,
+    Q_Theta1 (at t_1 = 20 s) and Q_Theta2 (at t_2 = 40 s) to within 0.022 in every coefficient,
     so we take it as the paper's.
 
     * Fig. 4: the errors vanish; rows give |E(j w)| / |R| over the last period of each budget.
