@@ -9,11 +9,19 @@ controller through the real trial loop (sensors, controller.step, apply,
 mj_step, per-segment metrics and TrialData), then a 3-trial MIMO-FEL run with
 and without the MCAP writer. The cases run interleaved (A B C ... A B C ...)
 and the table reports medians, as x-real-time at the model's 1 kHz and as
-time per step relative to the raw loop. Wall-clock numbers on a shared
-machine move; the ratios measured in one run are what to compare.
+time per step relative to the raw loop, both for elapsed (wall) time and for
+the process's CPU time. Wall-clock numbers on a shared machine move with the
+other jobs; the CPU-time ratios measured in one run are what to compare.
 """
 
 from __future__ import annotations
+
+import os
+
+# The control loop's matrices are tiny: BLAS worker threads only compete with it for the
+# cores (measured with scripts/benchmark.py: regressor-FEL 17.7 -> 9.4 us per step with one
+# thread). Set before numpy loads; export OPENBLAS_NUM_THREADS to override.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import argparse
 import statistics
@@ -30,27 +38,37 @@ from fel_mj.arm.model import ArmModel
 from fel_mj.arm.references import character_reference
 
 
-def _raw(arm: ArmModel, n: int) -> float:
+def _clock() -> tuple[float, float]:
+    return time.perf_counter(), time.process_time()
+
+
+def _since(t0: tuple[float, float]) -> tuple[float, float]:
+    """(wall, cpu) seconds since ``t0``: on a shared machine the cpu time is the steadier one."""
+    w, c = _clock()
+    return w - t0[0], c - t0[1]
+
+
+def _raw(arm: ArmModel, n: int) -> tuple[float, float]:
     m, d = arm.model, arm.data
     arm.reset((0.3, 1.5))
-    t = time.perf_counter()
+    t = _clock()
     for _ in range(n):
         mujoco.mj_step(m, d)
-    return time.perf_counter() - t
+    return _since(t)
 
 
-def _trial(arm: ArmModel, kind: str, ref, ctrl_cache: dict) -> float:
+def _trial(arm: ArmModel, kind: str, ref, ctrl_cache: dict) -> tuple[float, float]:
     ctrl = ctrl_cache.setdefault(kind, make_controller(kind, arm=arm))
     ctrl.reset(ref.dt)
     arm.reset(ref.q[0], ref.qd[0])
     sens = Sensors(SensorOptions(), ref.dt, None)
     sens.start(ref.q[0], ref.qd[0])
-    t = time.perf_counter()
+    t = _clock()
     run_segment(arm, ctrl, ref, sens, index=0, phase="write", t0=0.0, learn=kind in ("mimo-fel", "regressor-fel"))
-    return time.perf_counter() - t
+    return _since(t)
 
 
-def _run(arm: ArmModel, ref, mcap: bool, tmp: str, i: int) -> float:
+def _run(arm: ArmModel, ref, mcap: bool, tmp: str, i: int) -> tuple[float, float]:
     listeners = []
     info = None
     if mcap:
@@ -63,9 +81,9 @@ def _run(arm: ArmModel, ref, mcap: bool, tmp: str, i: int) -> float:
                        link_lengths=tuple(arm.link_lengths), dt=ref.dt, seed=None, version="bench",
                        git_commit=None)
     ctrl = make_controller("mimo-fel", arm=arm)
-    t = time.perf_counter()
+    t = _clock()
     run_trials(arm, ctrl, ref, trials=3, listeners=listeners, info=info)
-    return time.perf_counter() - t
+    return _since(t)
 
 
 def main(argv=None) -> int:
@@ -81,10 +99,9 @@ def main(argv=None) -> int:
     ref = character_reference(args.char)
     n = ref.n_steps
     kinds = ("pd", "mimo-fel", "regressor-fel", "oracle")
-    times: dict[str, list[float]] = {k: [] for k in ("raw mj_step", *kinds)}
+    times: dict[str, list[tuple[float, float]]] = {k: [] for k in ("raw mj_step", *kinds)}
     cache: dict = {}
-    runs: dict[str, list[float]] = {"mcap off": [], "mcap on": []}
-    ret_steps = 0
+    runs: dict[str, list[tuple[float, float]]] = {"mcap off": [], "mcap on": []}
     with tempfile.TemporaryDirectory() as tmp:
         for rep in range(args.reps):
             times["raw mj_step"].append(_raw(arm, n))
@@ -94,20 +111,29 @@ def main(argv=None) -> int:
                 for mode in ("mcap off", "mcap on"):
                     runs[mode].append(_run(arm, ref, mode == "mcap on", tmp, rep))
     dt = ref.dt
-    raw = statistics.median(times["raw mj_step"]) / n
+
+    def med(v, j):
+        return statistics.median(x[j] for x in v)
+
     print(f"{ref.name}: {n} steps of {dt * 1e3:g} ms, median of {args.reps} interleaved repetitions")
-    print(f"{'loop':>16} {'us/step':>9} {'x real time':>12} {'vs raw':>8}")
+    print("(wall: elapsed time; cpu: this process's CPU time, steadier when other jobs share the cores)")
+    print(f"{'loop':>16} {'wall us/step':>13} {'x real time':>12} {'cpu us/step':>12} {'x real time':>12} "
+          f"{'cpu vs raw':>11}")
+    raw_cpu = med(times["raw mj_step"], 1) / n
     for k, v in times.items():
-        per = statistics.median(v) / n
-        print(f"{k:>16} {per * 1e6:9.2f} {dt / per:12.1f} {per / raw:8.2f}")
+        w, c = med(v, 0) / n, med(v, 1) / n
+        print(f"{k:>16} {w * 1e6:13.2f} {dt / w:12.1f} {c * 1e6:12.2f} {dt / c:12.1f} {c / raw_cpu:11.2f}")
     if not args.no_mcap:
         ret_steps = int(round(RunConfig().return_duration / dt)) + 1
         steps = 3 * n + 2 * ret_steps
-        off = statistics.median(runs["mcap off"])
-        on = statistics.median(runs["mcap on"])
-        print(f"3-trial mimo-fel run ({steps} steps incl. returns):")
-        print(f"{'mcap off':>16} {off / steps * 1e6:9.2f} {dt * steps / off:12.1f}")
-        print(f"{'mcap on':>16} {on / steps * 1e6:9.2f} {dt * steps / on:12.1f}   logging costs {100 * (on / off - 1):+.1f}%")
+        print(f"3-trial mimo-fel run ({steps} steps incl. returns), MCAP writer off / on:")
+        off_w, off_c = med(runs["mcap off"], 0), med(runs["mcap off"], 1)
+        for mode in ("mcap off", "mcap on"):
+            w, c = med(runs[mode], 0), med(runs[mode], 1)
+            extra = (f"   logging costs {100 * (w / off_w - 1):+.1f}% wall, {100 * (c / off_c - 1):+.1f}% cpu"
+                     if mode == "mcap on" else "")
+            print(f"{mode:>16} {w / steps * 1e6:13.2f} {dt * steps / w:12.1f} {c / steps * 1e6:12.2f} "
+                  f"{dt * steps / c:12.1f}{extra}")
     return 0
 
 
