@@ -6,7 +6,7 @@
 
 Rows: a raw ``mj_step`` loop (no controller), then one write trial of each
 controller through the real trial loop (sensors, controller.step, apply,
-mj_step, per-segment metrics and TrialData), then a 3-trial MIMO-FEL run with
+mj_step, per-segment metrics and TrialData), then a 10-trial MIMO-FEL run with
 and without the MCAP writer. The cases run interleaved (A B C ... A B C ...)
 and the table reports medians, as x-real-time at the model's 1 kHz and as
 time per step relative to the raw loop, both for elapsed (wall) time and for
@@ -36,6 +36,9 @@ from fel_mj.arm.controllers import make_controller
 from fel_mj.arm.loop import SensorOptions, Sensors, run_segment, run_trials
 from fel_mj.arm.model import ArmModel
 from fel_mj.arm.references import character_reference
+
+#: Trials of the logging on/off comparison (the scripts' default run)
+RUN_TRIALS = 10
 
 
 def _clock() -> tuple[float, float]:
@@ -82,7 +85,7 @@ def _run(arm: ArmModel, ref, mcap: bool, tmp: str, i: int) -> tuple[float, float
                        git_commit=None)
     ctrl = make_controller("mimo-fel", arm=arm)
     t = _clock()
-    run_trials(arm, ctrl, ref, trials=3, listeners=listeners, info=info)
+    run_trials(arm, ctrl, ref, trials=RUN_TRIALS, listeners=listeners, info=info)
     return _since(t)
 
 
@@ -125,8 +128,8 @@ def main(argv=None) -> int:
         print(f"{k:>16} {w * 1e6:13.2f} {dt / w:12.1f} {c * 1e6:12.2f} {dt / c:12.1f} {c / raw_cpu:11.2f}")
     if not args.no_mcap:
         ret_steps = int(round(RunConfig().return_duration / dt)) + 1
-        steps = 3 * n + 2 * ret_steps
-        print(f"3-trial mimo-fel run ({steps} steps incl. returns), MCAP writer off / on:")
+        steps = RUN_TRIALS * n + (RUN_TRIALS - 1) * ret_steps
+        print(f"{RUN_TRIALS}-trial mimo-fel run ({steps} steps incl. returns), MCAP writer off / on:")
         off_w, off_c = med(runs["mcap off"], 0), med(runs["mcap off"], 1)
         for mode in ("mcap off", "mcap on"):
             w, c = med(runs[mode], 0), med(runs[mode], 1)
