@@ -19,9 +19,9 @@ import time
 
 
 class _Timed:
-    """Wraps a listener and adds up the wall time spent inside its calls."""
+    """Wraps a listener and adds up the wall time spent inside its calls, per kind of call."""
 
-    def __init__(self, inner, clock: list[float]) -> None:
+    def __init__(self, inner, clock: dict[str, float]) -> None:
         self.inner, self.clock = inner, clock
 
     def _call(self, name, *a):
@@ -29,7 +29,7 @@ class _Timed:
         try:
             return getattr(self.inner, name)(*a)
         finally:
-            self.clock[0] += time.perf_counter() - t0
+            self.clock[name] = self.clock.get(name, 0.0) + time.perf_counter() - t0
 
     def on_run_start(self, info):
         self._call("on_run_start", info)
@@ -49,15 +49,17 @@ def measure(trials: int = 4, repeats: int = 3, view_rate_hz: float = 200.0, live
     """Loop wall times [s] with and without logging, their ratio, and the MCAP size.
 
     Two measures: the A/B ratio of separate runs (``overhead``), and, within
-    each logged run, the time spent inside the listeners' calls against the rest
-    of the loop (``overhead_in_run``, the median over repeats): the second is
-    immune to the machine getting busier between runs.
+    each logged run, the time spent inside the listeners' per-segment calls
+    (``on_segment``, ``on_event``) against the rest of the loop
+    (``overhead_in_run``, the median over repeats): the second is immune to the
+    machine getting busier between runs. The once-per-run costs (opening files,
+    compiling the model for the URDF, finishing) are ``fixed_s``.
 
     Returns
     -------
     dict
         ``wall_off_s``, ``wall_on_s`` (fastest of ``repeats``), ``overhead`` (on/off - 1),
-        ``overhead_in_run``, ``mcap_bytes``, ``bytes_per_trial``, ``bytes_per_sim_s``, ``sim_time_s``.
+        ``overhead_in_run``, ``fixed_s``, ``mcap_bytes``, ``bytes_per_trial``, ``bytes_per_sim_s``, ``sim_time_s``.
     """
     from fel_mj.arm.api import RunConfig, write_character
     from fel_mj.record import cli
@@ -70,6 +72,7 @@ def measure(trials: int = 4, repeats: int = 3, view_rate_hz: float = 200.0, live
     walls: dict[str, list[float]] = {"off": [], "on": []}
     size, sim = 0, 0.0
     shares: list[float] = []
+    fixeds: list[float] = []
     for rep in range(repeats):
         for mode in ("off", "on"):
             if mode == "off":
@@ -77,18 +80,23 @@ def measure(trials: int = 4, repeats: int = 3, view_rate_hz: float = 200.0, live
             else:
                 extra = ["--save", os.path.join(out, f"live{rep}.rrd")] if live else []
                 args = parser.parse_args(argv + extra)
-                clock = [0.0]
+                clock: dict[str, float] = {}
                 lis = lambda d, a=args, c=clock: [_Timed(x, c) for x in cli.make_listeners(a, d)]  # noqa: E731
             r = write_character("8", config=cfg, listeners=lis)[0]
             walls[mode].append(r.summary.wall_time_s)
             if mode == "on":
-                shares.append(clock[0] / (r.summary.wall_time_s - clock[0]))
+                per_seg = clock.get("on_segment", 0.0) + clock.get("on_event", 0.0)
+                fixed = clock.get("on_run_start", 0.0) + clock.get("on_run_end", 0.0)
+                shares.append(per_seg / (r.summary.wall_time_s - per_seg - fixed))
+                fixeds.append(fixed)
                 size = os.path.getsize(os.path.join(r.run_dir, "run.mcap"))
                 sim = r.summary.sim_time_s
     off, on = min(walls["off"]), min(walls["on"])
     shares.sort()
+    fixeds.sort()
     return {"wall_off_s": off, "wall_on_s": on, "overhead": on / off - 1.0,
-            "overhead_in_run": shares[len(shares) // 2], "mcap_bytes": float(size),
+            "overhead_in_run": shares[len(shares) // 2], "fixed_s": fixeds[len(fixeds) // 2],
+            "mcap_bytes": float(size),
             "bytes_per_trial": size / trials, "bytes_per_sim_s": size / sim if sim else float("nan"),
             "sim_time_s": sim}
 
@@ -105,8 +113,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"loop wall time, fastest of {a.repeats}: off {r['wall_off_s']:.3f} s, {what} {r['wall_on_s']:.3f} s "
           f"-> overhead {100 * r['overhead']:.1f}% (view rate {a.view_rate:g} Hz, {a.trials} trials, "
           f"{r['sim_time_s']:.1f} s simulated)")
-    print(f"time inside the recorders / rest of the loop, same run (median of {a.repeats}): "
-          f"{100 * r['overhead_in_run']:.1f}%")
+    print(f"same run, median of {a.repeats}: time inside the recorders' per-segment calls / rest of the loop "
+          f"{100 * r['overhead_in_run']:.1f}%, plus {1e3 * r['fixed_s']:.0f} ms once per run (start, finish)")
     print(f"run.mcap: {r['mcap_bytes'] / 1e6:.2f} MB, {r['bytes_per_trial'] / 1e3:.0f} kB per trial, "
           f"{r['bytes_per_sim_s'] / 1e3:.0f} kB per simulated second")
     return 0

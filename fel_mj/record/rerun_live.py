@@ -61,6 +61,7 @@ class RerunLive:
         self.rec = None
         self.logger: ArmRerunLogger | None = None
         self._last_t = 0.0
+        self._last_params: dict = {}
 
     @classmethod
     def from_args(cls, args: argparse.Namespace, view_rate_hz: float = 200.0) -> "RerunLive":
@@ -118,7 +119,7 @@ class RerunLive:
             self.rec.send_blueprint(arm_blueprint(self._info.joint_names, self._info.link_lengths, center, extent))
             self._framed = True
         if segment.params:
-            self.logger.log_params(segment.params)
+            self._last_params = segment.params  # shown at the end (a bar chart costs a pyarrow import)
         self._last_t = float(segment.t[-1])
 
     def on_event(self, t: float, level: str, message: str) -> None:
@@ -131,8 +132,9 @@ class RerunLive:
         try:
             if error is not None:
                 self.logger.log_events([self._last_t], ["error"], [f"run failed: {type(error).__name__}: {error}"])
-            if summary is not None and summary.params:
-                self.logger.log_params(summary.params)
+            params = summary.params if summary is not None else self._last_params
+            if params:
+                self.logger.log_params(params)
             self.rec.flush()
             if self.serve and error is None:
                 print("fel_mj: serving the recording until Ctrl-C", file=sys.stderr)

@@ -206,7 +206,7 @@ class ArmRerunLogger:
         pos = self.chain.world_positions(np.asarray(arrays["q"])[ia], self.joint_names)
         pts = np.stack([pos[f] for f in self._arm_frames if f in pos], axis=1)  # (M, F, 3)
         m, nf = pts.shape[0], pts.shape[1]
-        self._send("/arm/links", t[ia], rr.LineStrips3D.columns(strips=list(pts)))
+        self._send("/arm/links", t[ia], rr.LineStrips3D.columns(strips=pts))  # (M, F, 3): M strips, fast path
         self._send("/arm/joints", t[ia], rr.Points3D.columns(positions=pts.reshape(m * nf, 3)).partition([nf] * m))
         self._send("/arm/pen", t[ia], rr.Points3D.columns(positions=self._xyz(np.asarray(arrays["pen"])[ia])))
 
