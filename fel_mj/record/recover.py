@@ -139,7 +139,12 @@ def recover(path: str | os.PathLike[str], output: str | os.PathLike[str] | None 
                     profile = rec.profile
                     header_library = f"{rec.library} (recovered by fel_mj)"
         except Exception as exc:  # the first incomplete or damaged record ends the data
-            reason = f"stopped at a damaged or incomplete record: {type(exc).__name__}"
+            from mcap.exceptions import EndOfFile
+
+            if isinstance(exc, EndOfFile):
+                reason = "the file ends inside a record, with no footer"
+            else:
+                reason = f"stopped at a damaged record ({type(exc).__name__}: {exc})"
     if not channels and not metadata and not attachments:
         raise LogFormatError(f"{src} holds no complete schema, channel, chunk or metadata record; nothing to recover")
 
