@@ -147,3 +147,17 @@ def test_ellipse_excitation_is_insufficient_yet_tracking_converges(arm):
     strong_left = np.linalg.norm(runs["strong"][1] - runs["zero"][1]) / np.linalg.norm(shift)
     assert weak_left > 2.5 * strong_left
     assert weak_left > 0.05
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("learner", [MimoFelController, RegressorFelController])
+def test_learning_holds_over_40_trials(arm, learner):
+    """No slow drift: the error after 40 trials is within 5% of the error after 10.
+
+    Measured on the default 8 over 30 trials: MIMO-FEL 2.60% of PD from trial 4
+    on, the regressor 0.90% from trial 3 on (both flat to 3 digits).
+    """
+    ref = character_reference("8")
+    trials = run_trials(arm, learner(), ref, trials=40).trials
+    assert trials[-1].pen_error_rms_mm < 1.05 * trials[9].pen_error_rms_mm
+    assert max(m.pen_error_rms_mm for m in trials[10:]) < 1.1 * trials[9].pen_error_rms_mm
