@@ -177,3 +177,32 @@ def test_recover_refuses_an_existing_output(tmp_path):
     with pytest.raises(LogFormatError, match="already exists"):
         recover(p, tmp_path / "taken.mcap")
     assert (tmp_path / "taken.mcap").read_bytes() == b"keep"
+
+
+def test_a_damaged_chunk_in_the_middle_is_left_out(tmp_path):
+    """A chunk failing its CRC is skipped; the chunks after it are still recovered."""
+    from mcap.reader import make_reader
+
+    from fel_mj.record.mcap_writer import McapRunWriter
+
+    os.makedirs(tmp_path / "r")
+    full = tmp_path / "r" / "run.mcap"
+    fr.play([McapRunWriter(full)], fr.make_info(str(tmp_path / "r")), fr.make_segments(3, 800, rng=2))
+    with open(full, "rb") as f:
+        r = make_reader(f)
+        s = r.get_summary()
+        original = [(c.topic, m.log_time, bytes(m.data)) for _, c, m in r.iter_messages()]
+    victim = s.chunk_indexes[len(s.chunk_indexes) // 2]
+    data = bytearray(full.read_bytes())
+    at = victim.chunk_start_offset + victim.chunk_length - 20  # inside its compressed records
+    data[at] ^= 0xFF
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(data))
+    rep = recover(bad)
+    assert rep.skipped_chunks == 1 and rep.chunks == len(s.chunk_indexes) - 1
+    assert not rep.truncated  # reading went on to the footer
+    with open(rep.output, "rb") as f:
+        got = {(c.topic, m.log_time, bytes(m.data)) for _, c, m in make_reader(f).iter_messages()}
+    lost = [x for x in original if x not in got]
+    assert lost and all(victim.message_start_time <= t <= victim.message_end_time for _, t, _ in lost)
+    assert got <= set(original) and "1 damaged chunk left out" in rep.summary_line()

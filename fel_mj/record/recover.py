@@ -4,7 +4,8 @@
 needs no footer or index), keeps every schema, channel, metadata record,
 attachment and every message of every *complete* chunk (checked against its
 CRC), stops at the first incomplete record, and writes a new, indexed,
-summarized file next to the damaged one. The writer flushes a chunk at the end
+summarized file next to the damaged one. A chunk that fails its CRC (its
+framing intact) is left out and reading goes on. The writer flushes a chunk at the end
 of every segment, so what is lost is at most the segment under way.
 """
 
@@ -35,6 +36,8 @@ class RecoveryReport:
         True when the source ended inside a record (it had no valid footer).
     reason : str
         Why reading stopped ("end of file", or the error met).
+    skipped_chunks : int
+        Chunks that failed their CRC or decompression and were left out (reading went on after them).
     """
 
     source: str
@@ -45,11 +48,15 @@ class RecoveryReport:
     attachments: int
     truncated: bool
     reason: str
+    skipped_chunks: int = 0
 
     def summary_line(self) -> str:
         state = "truncated" if self.truncated else "complete"
+        n = self.skipped_chunks
+        skipped = f", {n} damaged chunk{'s' if n != 1 else ''} left out" if n else ""
         return (f"recovered {self.messages} messages in {self.chunks} chunks, {self.metadata} metadata records, "
-                f"{self.attachments} attachments from {self.source} ({state}: {self.reason}) -> {self.output}")
+                f"{self.attachments} attachments from {self.source} ({state}: {self.reason}{skipped}) "
+                f"-> {self.output}")
 
 
 def recovered_path(path: str) -> str:
@@ -107,6 +114,7 @@ def recover(path: str | os.PathLike[str], output: str | os.PathLike[str] | None 
     header_library = "fel_mj recover"
     profile = ""
     n_chunks = 0
+    n_skipped = 0
     truncated = True
     reason = "end of file"
     with open(src, "rb") as f:
@@ -114,7 +122,11 @@ def recover(path: str | os.PathLike[str], output: str | os.PathLike[str] | None 
         try:
             for rec in reader.records:
                 if isinstance(rec, Chunk):
-                    inner = breakup_chunk(rec, validate_crc=True)  # raises on a damaged chunk
+                    try:
+                        inner = breakup_chunk(rec, validate_crc=True)
+                    except Exception:  # a damaged chunk whose framing is intact: skip it, read on
+                        n_skipped += 1
+                        continue
                     n_chunks += 1
                     for r in inner:
                         if isinstance(r, Schema):
@@ -178,4 +190,5 @@ def recover(path: str | os.PathLike[str], output: str | os.PathLike[str] | None 
             os.remove(tmp)
         raise
     return RecoveryReport(source=src, output=out, chunks=n_chunks, messages=kept, metadata=len(metadata),
-                          attachments=len(attachments), truncated=truncated, reason=reason)
+                          attachments=len(attachments), truncated=truncated, reason=reason,
+                          skipped_chunks=n_skipped)
