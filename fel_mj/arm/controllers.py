@@ -384,10 +384,12 @@ class MimoFelController(_FelBase):
       bias makes the law an integral action on u_fb (dTheta_bias/dt = alpha
       u_fb): trial 0 looks good, but the parameters then chase the
       configuration within each trial, drift across trials and burst.
-    - no u0-hat block (``u_filter``): it closes a loop inside Q; without the
-      position term the learning then diverged within the first trial (alpha
-      5 preconditioned, 150 plain); with the position term and bias it ran at
-      about 2% of PD but with the drift and bursts above.
+    - no u0-hat block (``u_filter``): it closes a loop inside Q, whose poles
+      (the roots of 1 - G (sI - A_f)^{-1} B_f) the law does not keep stable;
+      without the position term the learning diverged on the default 8 in the
+      first trial at alpha 1, 2 and 5 (preconditioned) and within 1-14 s at
+      alpha 20, 50 and 150 (plain law); with the position term and bias it ran
+      at about 2% of PD, with the drift and bursts above.
     - ``preconditioner="excitation"``: Gamma = alpha (R + eps I)^{-1},
       R = mean(eta eta^T) over the segment (reference only), so every excited
       direction adapts at the same rate alpha [1/s]; on an ellipse R is
