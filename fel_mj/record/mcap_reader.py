@@ -343,10 +343,13 @@ def _assemble(p, meta, config, run_end, attachments, by_topic) -> RunLog:
     def clouds(topic: str) -> list[tuple[int, np.ndarray]]:
         out = []
         trials = [s.index for s in segments if s.phase == "write"]
-        for k, (_t, d) in enumerate(by_topic.get(topic, [])):
+        for _t, d in by_topic.get(topic, []):
             m = PointCloud()
             m.ParseFromString(d)
+            if not m.data:  # the empty placeholder at t = 0
+                continue
             pts = np.frombuffer(m.data, dtype="<f4").reshape(-1, m.point_stride // 4)[:, :3].astype(float)
+            k = len(out)
             out.append((trials[k] if k < len(trials) else k, pts))
         return out
 

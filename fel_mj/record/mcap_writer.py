@@ -310,6 +310,9 @@ class McapRunWriter:
         w.add_attachment(0, 0, os.path.basename(info.model_xml_path), "application/xml", model_bytes)
         enc = schemas._ros2_encoder("std_msgs/msg/String", schemas.STRING_MSGDEF)
         w.add_message(self.ch["robot_description"], 0, enc({"data": urdf}), 0)
+        # empty pen paths at t = 0: Rerun's 3-D view flags entities whose frame has no data yet
+        for topic in ("/pen/trace", "/pen/reference"):
+            w.add_message(self.ch[topic], 0, schemas.pointcloud_bytes(0, "world", np.zeros((0, 3))), 0)
         self._log(0, "info", f"run started: task {info.task}, controller {info.controller}, "
                              f"seed {info.seed}, dt {info.dt:g} s, fel_mj {info.version}"
                              + (f" ({info.git_commit})" if info.git_commit else ""))
