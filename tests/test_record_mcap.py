@@ -111,6 +111,12 @@ def test_per_step_topics_are_the_decimated_signals(logged, segments):
     np.testing.assert_array_equal(it["trial"], np.concatenate([np.full(i.size, s.index) for s, i in zip(segments, idx)]))
     np.testing.assert_array_equal(it["phase"], np.concatenate(
         [np.full(i.size, schemas.PHASE_CODES[s.phase]) for s, i in zip(segments, idx)]))
+    # per trial
+    k1 = [n for n, s in enumerate(segments) if s.phase == "write" and s.index == 1][0]
+    np.testing.assert_array_equal(log.internals_of(1)["u_fb"], segments[k1].tau_fb[idx[k1]])
+    np.testing.assert_array_equal(log.trial(1).arrays["q"], segments[k1].q)
+    with pytest.raises(LogFormatError, match="no trial 9"):
+        log.trial(9)
     # /tf: the pen frame in the world equals forward kinematics of the logged angles
     chain = chain_from_mjcf(info.model_xml_path)
     assert set(log.tf) == {"upper_arm", "forearm", "pen"}

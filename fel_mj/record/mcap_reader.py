@@ -117,6 +117,19 @@ class RunLog:
         """The write segments (scored trials), in order."""
         return [s for s in self.segments if s.phase == "write"]
 
+    def trial(self, index: int) -> SegmentLog:
+        """The write segment of trial ``index``."""
+        for s in self.segments:
+            if s.phase == "write" and s.index == index:
+                return s
+        raise LogFormatError(f"no trial {index} in {self.path}; it holds trials {[s.index for s in self.trials]}")
+
+    def internals_of(self, index: int, phase: str = "write") -> dict[str, np.ndarray]:
+        """``/fel/internals`` rows of one trial (``phase`` "write" or "return")."""
+        it = self.internals
+        mask = (it["trial"] == index) & (it["phase"] == schemas.PHASE_CODES[phase])
+        return {k: v[mask] for k, v in it.items()}
+
     @property
     def params(self) -> dict[str, np.ndarray]:
         """The learned parameters at the end of the run (the ``params.npz`` attachment)."""
