@@ -299,3 +299,26 @@ def test_a_real_run_through_the_arm_loop(tmp_path):
     np.testing.assert_array_equal(log.params[sorted(log.params)[0]], res.summary.params[sorted(log.params)[0]])
     t = log.signal("t")
     assert np.all(np.diff(t) > 0)  # simulation time runs on over the segments
+
+
+def test_tf_layout_matches_the_reference_encoder():
+    rng = np.random.default_rng(5)
+    frames = [("world", "upper_arm"), ("upper_arm", "forearm"), ("forearm", "pen")]
+    lay = schemas.tf_layout(frames)
+    v = {"sec": np.array([3, 4]), "nanosec": np.array([5, 999_999_999])}
+    for k in range(3):
+        for c in ("tx", "ty", "tz", "qx", "qy", "qz", "qw"):
+            v[f"{c}_{k}"] = rng.standard_normal(2)
+    rows = lay.encode(2, v)
+    enc = schemas._ros2_encoder("tf2_msgs/msg/TFMessage", schemas.TF_MESSAGE_MSGDEF)
+    for r in range(2):
+        msg = {"transforms": [
+            {"header": {"stamp": {"sec": int(v["sec"][r]), "nanosec": int(v["nanosec"][r])}, "frame_id": p},
+             "child_frame_id": c,
+             "transform": {"translation": {a: float(v[f"t{a}_{k}"][r]) for a in "xyz"},
+                           "rotation": {a: float(v[f"q{a}_{k}"][r]) for a in "xyzw"}}}
+            for k, (p, c) in enumerate(frames)]}
+        assert rows[r].tobytes() == enc(msg)
+    back = lay.decode(rows)
+    np.testing.assert_array_equal(back["nanosec"], v["nanosec"])
+    np.testing.assert_array_equal(back["qw_2"], v["qw_2"])

@@ -196,15 +196,13 @@ def tf_layout(frames: Sequence[tuple[str, str]]) -> FixedLayout:
     Fields: ``sec``, ``nanosec`` (shared by every transform), and for transform
     ``k``: ``tx_k ty_k tz_k`` (translation [m]) and ``qx_k qy_k qz_k qw_k``.
     """
-    fields: dict[str, str] = {"sec": "<i4", "nanosec": "<u4"}
-    comps = ("tx", "ty", "tz", "qx", "qy", "qz", "qw")
+    # the stamp appears once per transform: each gets its own sentinel, and _TiedLayout
+    # fills them all from ``sec`` / ``nanosec``
+    fields: dict[str, str] = {}
     for k in range(len(frames)):
-        for c in comps:
+        fields[f"sec_{k}"], fields[f"nanosec_{k}"] = "<i4", "<u4"
+        for c in ("tx", "ty", "tz", "qx", "qy", "qz", "qw"):
             fields[f"{c}_{k}"] = "<f8"
-    # the stamp appears once per transform: give each its own sentinel, then tie them
-    per = {f"sec_{k}": "<i4" for k in range(len(frames))}
-    per.update({f"nanosec_{k}": "<u4" for k in range(len(frames))})
-    all_fields = {**per, **{k: v for k, v in fields.items() if k not in ("sec", "nanosec")}}
 
     def make(v: Mapping[str, Any]) -> dict[str, Any]:
         return {"transforms": [
@@ -215,7 +213,7 @@ def tf_layout(frames: Sequence[tuple[str, str]]) -> FixedLayout:
                                         "w": v[f"qw_{k}"]}}}
             for k, (p, c) in enumerate(frames)]}
 
-    lay = _find_layout(_ros2_encoder("tf2_msgs/msg/TFMessage", TF_MESSAGE_MSGDEF), make, all_fields)
+    lay = _find_layout(_ros2_encoder("tf2_msgs/msg/TFMessage", TF_MESSAGE_MSGDEF), make, fields)
     return _TiedLayout(lay, len(frames))
 
 
