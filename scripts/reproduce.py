@@ -8,8 +8,10 @@
 
 Each call writes a fresh run folder ``<out>/<YYYYmmdd-HHMMSS>-reproduce[-n]/`` holding
 ``NAME.png`` per reproduction and ``summary.json`` (rows, run times, commit). An existing
-folder is never reused. Exit status: 0 when every claim agrees, 1 when a claim does not
-(or a reproduction raised), 2 for a bad command line.
+folder is never reused. A claim we found not to hold as printed is shown as
+``NO (finding)`` with the reason. Exit status: 0 when every claim agrees or disagrees
+with a documented finding, 1 when a claim disagrees without one (or a reproduction
+raised), 2 for a bad command line.
 """
 
 from __future__ import annotations
@@ -33,7 +35,7 @@ def _table(result) -> str:
         return result.table()
     lines = [result.title]
     for r in result.rows:
-        lines.append(f"{r.claim} | {r.paper} | {r.measured} | {'yes' if r.ok else 'NO'}")
+        lines.append(f"{r.claim} | {r.paper} | {r.measured} | {r.status}")
     return "\n".join(lines)
 
 
@@ -65,7 +67,7 @@ def main(argv=None) -> int:
         print(f"reproduce.py: error: {exc}", file=sys.stderr)
         return 2
     summary = {"commit": git_commit(), "run_dir": str(run_dir), "reproductions": []}
-    failed = []
+    failed, findings = [], []
     for name in wanted:
         t0 = time.perf_counter()
         try:
@@ -78,21 +80,27 @@ def main(argv=None) -> int:
         elapsed = time.perf_counter() - t0
         png = run_dir / f"{name}.png"
         result.plot(png)
-        bad = [r.claim for r in result.rows if not r.ok]
+        bad = [r for r in result.rows if not r.ok]
+        n_found = sum(bool(r.finding) for r in bad)
         print(f"== {name} ({elapsed:.2f} s) -> {png}")
         print(_table(result))
-        print(f"-- {len(result.rows) - len(bad)}/{len(result.rows)} claims agree\n", flush=True)
-        if bad:
+        print(f"-- {len(result.rows) - len(bad)}/{len(result.rows)} claims agree"
+              + (f", {n_found} documented finding(s)" if n_found else "") + "\n", flush=True)
+        if any(r.failed for r in bad):
             failed.append(name)
+        if n_found:
+            findings.append(name)
         summary["reproductions"].append({
             "name": name, "title": result.title, "seconds": round(elapsed, 3), "figure": png.name,
-            "rows": [{"claim": r.claim, "paper": r.paper, "measured": r.measured, "ok": r.ok} for r in result.rows],
+            "rows": [{"claim": r.claim, "paper": r.paper, "measured": r.measured, "ok": r.ok,
+                      "finding": r.finding} for r in result.rows],
         })
     write_json_atomic(run_dir / "summary.json", summary)
     n_rows = sum(len(r.get("rows", [])) for r in summary["reproductions"])
     n_bad = sum(not row["ok"] for r in summary["reproductions"] for row in r.get("rows", []))
     print(f"{len(wanted)} reproduction(s), {n_rows - n_bad}/{n_rows} claims agree; "
-          + (f"disagreements in: {', '.join(failed)}" if failed else "all agree") + f"; figures in {run_dir}")
+          + (f"documented findings in: {', '.join(findings)}; " if findings else "")
+          + (f"FAILED: {', '.join(failed)}" if failed else "no failures") + f"; figures in {run_dir}")
     return 1 if failed else 0
 
 

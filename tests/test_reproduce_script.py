@@ -48,9 +48,11 @@ def test_one_reproduction_writes_a_fresh_folder_each_time(tmp_path):
 
 def test_all_runs_every_reproduction_and_reports_the_disagreements(tmp_path):
     out = _run("all", "--out", str(tmp_path))
-    # two documented disagreements with the papers (001 V-C, 002 Theorem 4's premise): exit 1
-    assert out.returncode == 1, out.stderr
-    assert "disagreements in: sugimoto_section5, wongsura_fig6" in out.stdout
+    # two documented findings against the papers (001 V-C, 002 Theorem 4's premise): they are
+    # reported as such and do not fail the run; any other disagreement would (exit 1)
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr
+    assert "documented findings in: sugimoto_section5, wongsura_fig6; no failures" in out.stdout
+    assert out.stdout.count("NO (finding)") == 2 and "| NO\n" not in out.stdout
     (folder,) = list(tmp_path.iterdir())
     summary = json.loads((folder / "summary.json").read_text())
     names = [r["name"] for r in summary["reproductions"]]
@@ -59,3 +61,15 @@ def test_all_runs_every_reproduction_and_reports_the_disagreements(tmp_path):
         assert (folder / r["figure"]).exists() and r["rows"]
     bad = {(r["name"], row["claim"]) for r in summary["reproductions"] for row in r["rows"] if not row["ok"]}
     assert {n for n, _ in bad} == {"sugimoto_section5", "wongsura_fig6"}
+    assert all(row["finding"] for r in summary["reproductions"] for row in r["rows"] if not row["ok"])
+
+
+def test_a_disagreement_without_a_finding_is_a_failure():
+    from fel_mj.lti.experiments._result import ClaimRow, ExperimentResult
+    found = ClaimRow("c", "p", "m", ok=False, finding="premise cannot hold")
+    plain = ClaimRow("c", "p", "m", ok=False)
+    assert found.status == "NO (finding)" and not found.failed
+    assert plain.status == "NO" and plain.failed
+    assert ExperimentResult("x", "t", [found]).reproduced
+    assert not ExperimentResult("x", "t", [found, plain]).reproduced
+    assert ClaimRow("c", "p", "m", ok=True, finding="ignored when it agrees").status == "yes"

@@ -17,15 +17,35 @@ __all__ = ["ClaimRow", "ExperimentResult", "save_figure"]
 
 @dataclass(frozen=True)
 class ClaimRow:
-    """One claim of a paper, the paper's value, ours, and whether they agree."""
+    """One claim of a paper, the paper's value, ours, and whether they agree.
+
+    ``finding`` is set on a row whose claim we found not to hold as the paper states it,
+    with the reason (e.g. a premise that no gain can satisfy). Such a row still shows
+    ``ok=False`` (the measurement decides ``ok``, never the note); ``scripts/reproduce.py``
+    reports it as a documented finding rather than as a failed reproduction. A row that
+    disagrees without a finding is a failure.
+    """
 
     claim: str
     paper: str
     measured: str
     ok: bool
+    finding: str = ""
+
+    @property
+    def status(self) -> str:
+        """``"yes"``, ``"NO (finding)"`` for a documented disagreement, or ``"NO"``."""
+        if self.ok:
+            return "yes"
+        return "NO (finding)" if self.finding else "NO"
+
+    @property
+    def failed(self) -> bool:
+        """A disagreement nobody explained: the reproduction itself failed."""
+        return not self.ok and not self.finding
 
     def __post_init__(self):
-        for name in ("claim", "paper", "measured"):
+        for name in ("claim", "paper", "measured", "finding"):
             if not isinstance(getattr(self, name), str):
                 raise ConfigError(f"ClaimRow.{name} must be a string")
         object.__setattr__(self, "ok", bool(self.ok))
@@ -41,7 +61,13 @@ class ExperimentResult:
 
     @property
     def ok(self) -> bool:
+        """Every claim agrees with the paper."""
         return all(r.ok for r in self.rows)
+
+    @property
+    def reproduced(self) -> bool:
+        """No row failed: every claim agrees, or disagrees with a documented finding."""
+        return not any(r.failed for r in self.rows)
 
     def table(self) -> str:
         """The rows as a plain-text table."""
@@ -50,7 +76,10 @@ class ExperimentResult:
         line = f"{'claim':<{w[0]}} | {'paper':<{w[1]}} | {'measured':<{w[2]}} | ok"
         out = [self.title, line, "-" * len(line)]
         for r in self.rows:
-            out.append(f"{r.claim:<{w[0]}} | {r.paper:<{w[1]}} | {r.measured:<{w[2]}} | {'yes' if r.ok else 'NO'}")
+            out.append(f"{r.claim:<{w[0]}} | {r.paper:<{w[1]}} | {r.measured:<{w[2]}} | {r.status}")
+        for r in self.rows:
+            if not r.ok and r.finding:
+                out.append(f"  finding: {r.claim}: {r.finding}")
         return "\n".join(out)
 
     def _draw(self):  # pragma: no cover - abstract

@@ -261,7 +261,10 @@ def sugimoto_section5(*, alpha: float = ALPHA, dt: float = 1e-3, tol: float = 1e
         measured=f"not against an exact lock-in: {e_fel:.2g} vs {e_con:.1g} noise-free, "
                  f"{e_fel_n.mean():.2g} vs {e_con_n.mean():.2g} with noise; only when K_fb is "
                  f"{100 * k_fb_model_error:.0f}% off ({err(con_wrong):.2g})",
-        ok=bool(e_fel < e_con and e_fel_n.mean() < e_con_n.mean())))
+        ok=bool(e_fel < e_con and e_fel_n.mean() < e_con_n.mean()),
+        finding="001's conventional estimate (error 2.51) is far worse than a least-squares lock-in over "
+                "whole periods of the same 20 s + 40 s budget gives; with an exact K_fb the 1DOF method "
+                "wins, FEL's advantage is that it needs no knowledge of K_fb (see the K_fb-off figure)"))
     settings = dict(alpha=alpha, dt=dt, tol=tol, noise_std=noise_std, seeds=seeds, k_fb=K_FB,
                     filter_poly=FILTER_POLY, frequencies=FREQUENCIES, budgets=BUDGETS, ff=ff,
                     coefficient_errors=dict(fel=e_fel, con=e_con, fel_noisy=e_fel_n.tolist(),

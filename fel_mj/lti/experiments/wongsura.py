@@ -168,7 +168,10 @@ def _tracking_rows(res, long_res, ff, plant, prefilter, target_name: str, spr):
             paper="such K1 always exists",
             measured=f"no: G has W^-1, so L1 is strictly proper for every K1 and Re L1(e^jw) averages to "
                      f"L1(inf) = 0 ({spr.spr.reason}); FEL converges anyway (rows above)",
-            ok=bool(spr.ok)))
+            ok=bool(spr.ok),
+            finding="with W of relative degree >= 1, G contains W^-1, so L1 is strictly proper for every "
+                    "K1; the mean of Re L1 over the unit circle is L1(inf) = 0, so no K1 makes it SPR: "
+                    "Theorem 4's sufficient condition is void here, yet the loop converges"))
     return rows
 
 
