@@ -235,12 +235,13 @@ def format_table(trials: Sequence[TrialMetrics], baselines: Mapping[str, TrialMe
     """A per-trial table (plain text) with PD and oracle rows for scale."""
     baselines = baselines or {}
     pd = baselines.get("pd")
-    head = f"{'trial':>12} {'rms [mm]':>10} {'max [mm]':>10} {'% of PD':>8} {'fb share':>9} {'|theta|':>9} {'peak [Nm]':>9}"
+    w = max(12, len(controller) + 4)
+    head = f"{'trial':>{w}} {'rms [mm]':>10} {'max [mm]':>10} {'% of PD':>8} {'fb share':>9} {'|theta|':>9} {'peak [Nm]':>9}"
     lines = [title, head, "-" * len(head)] if title else [head, "-" * len(head)]
 
     def row(label, m):
         pct = f"{100 * m.pen_error_rms_mm / pd.pen_error_rms_mm:8.2f}" if pd and pd.pen_error_rms_mm > 0 else f"{'':>8}"
-        return (f"{label:>12} {m.pen_error_rms_mm:10.4f} {m.pen_error_max_mm:10.4f} {pct} "
+        return (f"{label:>{w}} {m.pen_error_rms_mm:10.4f} {m.pen_error_max_mm:10.4f} {pct} "
                 f"{m.feedback_share:9.4f} {m.param_norm:9.4g} {m.torque_peak:9.3f}")
 
     for name in ("pd", "oracle"):
