@@ -37,9 +37,15 @@ __all__ = ["DEFAULT_MODEL", "HEAVY_MODEL", "ArmModel", "MODELS_DIR"]
 
 #: The folder of the shipped MJCF models (repository layout: ``<repo>/models``).
 #: ``FEL_MJ_MODELS`` in the environment overrides it (for an installed copy).
-MODELS_DIR: pathlib.Path = pathlib.Path(
-    os.environ.get("FEL_MJ_MODELS", pathlib.Path(__file__).resolve().parents[2] / "models")
-)
+def _default_models_dir() -> pathlib.Path:
+    """``<repo>/models`` in a checkout; the data package ``fel_mj/_models`` in an installed copy."""
+    repo = pathlib.Path(__file__).resolve().parents[2] / "models"
+    if (repo / "twolink.xml").is_file():
+        return repo
+    return pathlib.Path(__file__).resolve().parents[1] / "_models"
+
+
+MODELS_DIR: pathlib.Path = pathlib.Path(os.environ.get("FEL_MJ_MODELS", _default_models_dir()))
 #: The light desktop arm (links 0.25 m and 0.22 m, motors +-3 and +-1.5 N m).
 DEFAULT_MODEL: pathlib.Path = MODELS_DIR / "twolink.xml"
 #: The same geometry with a 60 % heavier forearm, a 0.2 kg tool and more damping.
