@@ -28,7 +28,7 @@ from typing import Any, Callable, Mapping, Sequence, TextIO
 import numpy as np
 
 from fel_mj.arm.controllers import (CONTROLLER_KINDS, DEFAULT_KD, DEFAULT_KP, Controller, check_gains,
-                                    make_controller)
+                                    make_controller, spr_margins)
 from fel_mj.arm.loop import SensorOptions, run_trials
 from fel_mj.arm.params import load_into, save_params
 from fel_mj.arm.types import Reference, RunInfo, RunListener, RunSummary, TrialData, TrialMetrics
@@ -283,6 +283,30 @@ def _one_trial(arm, kind: str, reference: Reference, config: RunConfig) -> Trial
     return run_trials(arm, ctrl, reference, trials=1, sensors=sens, rng=config.seed).trials[0]
 
 
+def stability_report(arm, reference: Reference, kp, kd) -> dict[str, Any]:
+    """The Nakanishi-Schaal guidance for the chosen gains on this task (a report, not a controller input).
+
+    H per joint is the largest diagonal entry of the joint-space inertia M(q) (with
+    armature) over the reference's configurations, sampled every 10 ms; the condition
+    K_D^2 > H K_P per joint (sufficient for the FEL error dynamics to be SPR,
+    Nakanishi & Schaal 2004) is evaluated with it. Reading the model is fine here:
+    this is guidance for the user, the controllers never see it.
+    """
+    step = max(1, int(round(0.01 / reference.dt)))
+    H = np.max([np.diag(arm.mass_matrix(q)) for q in reference.q[::step]], axis=0)
+    m = spr_margins(kp, kd, H)
+    m["inertia_estimate"] = H.tolist()
+    m["holds"] = [bool(r > 1.0) for r in m["ratio"]]
+    return m
+
+
+def format_stability(m: Mapping[str, Any]) -> str:
+    """One line: the Nakanishi-Schaal ratio per joint and whether it holds."""
+    parts = ", ".join(f"{name} {r:.2f}" for name, r in zip(("shoulder", "elbow"), m["ratio"]))
+    verdict = "holds" if all(m["holds"]) else "does NOT hold (a sufficient condition: learning may still converge)"
+    return f"stability guidance: K_D^2/(H K_P) = {parts} (> 1 needed per joint, Nakanishi-Schaal): {verdict}"
+
+
 def run_task(reference: Reference, *, task: str, config: RunConfig = RunConfig(),
              listeners: Callable[[pathlib.Path], Sequence[RunListener]] | None = None,
              progress: bool | TextIO = False) -> RunResult:
@@ -326,6 +350,7 @@ def run_task(reference: Reference, *, task: str, config: RunConfig = RunConfig()
                                      dt=reference.dt)
     sensors = SensorOptions(delay_ms=config.delay_ms, noise_std=config.noise_std)
 
+    stability = stability_report(arm, reference, config.kp, config.kd)
     baselines_: dict[str, TrialMetrics] = {}
     if config.baselines:  # one PD and one oracle trial for scale, in memory, before any file exists
         for kind in ("pd", "oracle"):
@@ -341,6 +366,7 @@ def run_task(reference: Reference, *, task: str, config: RunConfig = RunConfig()
         "run": resolved,
         "controller_structure": ctrl.structure(),
         "arm": arm.physical_summary(),
+        "stability": stability,
         "loaded_params": {"path": config.load_params, "meta": loaded_meta, "notes": notes} if config.load_params else None,
     }
     info = RunInfo(run_dir=str(run_dir), task=task, controller=ctrl.kind, config=resolved_full,
@@ -633,6 +659,7 @@ def cli_main(parser: argparse.ArgumentParser, build: Callable, recording, argv=N
         results = runner(config, factory, not args.quiet)
         for r in results:
             print(r.table())
+            print(format_stability(r.config["stability"]))
             print(f"run folder: {r.run_dir}")
             print(f"summary: {r.summary_path}" + (f"   params: {r.params_path}" if r.params_path else ""))
         return 0

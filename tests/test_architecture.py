@@ -1,0 +1,58 @@
+"""The rooms' import arrows (DESIGN.md): lti never imports mujoco/mcap/rerun; arm never imports mcap/rerun.
+
+Checked twice: statically (every import statement in the room's source files) and at run
+time (a fresh interpreter imports the room and every module in it, then lists what got loaded).
+"""
+
+import ast
+import pathlib
+import subprocess
+import sys
+
+import pytest
+
+PKG = pathlib.Path(__file__).resolve().parents[1] / "fel_mj"
+
+FORBIDDEN = {
+    "lti": {"mujoco", "mcap", "mcap_ros2", "mcap_protobuf", "rerun", "foxglove_schemas_protobuf",
+            "fel_mj.arm", "fel_mj.record"},
+    "arm": {"mcap", "mcap_ros2", "mcap_protobuf", "rerun", "foxglove_schemas_protobuf", "fel_mj.record"},
+}
+
+
+def _imports(path: pathlib.Path) -> set[str]:
+    names = set()
+    for node in ast.walk(ast.parse(path.read_text(), str(path))):
+        if isinstance(node, ast.Import):
+            names.update(a.name for a in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+            names.add(node.module)
+    return names
+
+
+def _hits(names: set[str], forbidden: set[str]) -> set[str]:
+    return {n for n in names for f in forbidden if n == f or n.startswith(f + ".")}
+
+
+@pytest.mark.parametrize("room", sorted(FORBIDDEN))
+def test_no_source_file_of_a_room_imports_upward(room):
+    files = sorted((PKG / room).rglob("*.py"))
+    assert files, f"no source files found for fel_mj/{room}"
+    bad = {str(f.relative_to(PKG)): sorted(_hits(_imports(f), FORBIDDEN[room])) for f in files}
+    assert {k: v for k, v in bad.items() if v} == {}
+
+
+@pytest.mark.parametrize("room", sorted(FORBIDDEN))
+def test_importing_a_room_loads_nothing_from_above(room):
+    code = (
+        "import importlib, pkgutil, sys\n"
+        f"import fel_mj.{room} as pkg\n"
+        "for m in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + '.'):\n"
+        "    importlib.import_module(m.name)\n"
+        "print('\\n'.join(sorted(sys.modules)))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    loaded = set(out.stdout.split())
+    assert f"fel_mj.{room}" in loaded
+    assert _hits(loaded, FORBIDDEN[room]) == set()
