@@ -143,6 +143,9 @@ def play(listeners, info: RunInfo, segments: list[TrialData], fail_at: int | Non
                 raise RuntimeError("simulated failure")
             for li in listeners:
                 li.on_segment(seg)
+            if seg.metrics is not None:  # the loop's trial-end event (fel_mj.arm.loop.run_trials)
+                for li in listeners:
+                    li.on_event(float(seg.t[-1]), "info", seg.metrics.describe(seg.index))
             if seg.metrics is not None and seg.metrics.feedback_share > 0.9:
                 for li in listeners:
                     li.on_event(float(seg.t[-1]), "warning", f"trial {seg.index}: feedback still dominates")
@@ -185,6 +188,8 @@ def main(argv: list[str] | None = None) -> int:
                 while True:
                     time.sleep(0.05)
             w.on_segment(seg)
+            if seg.metrics is not None:  # the loop's trial-end event
+                w.on_event(float(seg.t[-1]), "info", seg.metrics.describe(seg.index))
             print(f"SEGMENT {k}", flush=True)
     except BaseException as exc:
         w.on_run_end(None, exc)

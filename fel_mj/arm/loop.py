@@ -274,9 +274,7 @@ def run_trials(arm, controller: Controller, reference: Reference, *, trials: int
             m = seg.metrics
             results.append(m)
             _emit(started, "on_segment", seg)
-            _emit(started, "on_event", t_run, "info",
-                  f"trial {trial}: pen error rms {m.pen_error_rms_mm:.3f} mm, max {m.pen_error_max_mm:.3f} mm, "
-                  f"feedback share {m.feedback_share:.3f}")
+            _emit(started, "on_event", t_run, "info", m.describe(trial))
             if learn and trial > 0 and m.pen_error_rms_mm > 2.0 * results[trial - 1].pen_error_rms_mm \
                     and m.pen_error_rms_mm > results[0].pen_error_rms_mm:
                 _emit(started, "on_event", t_run, "warning",

@@ -126,6 +126,13 @@ class TrialMetrics:
     def as_dict(self) -> dict[str, float]:
         return {k: float(getattr(self, k)) for k in self.__dataclass_fields__}
 
+    def describe(self, index: int) -> str:
+        """The one-line trial-end event every listener receives (``"trial 3 done: ..."``)."""
+        return (f"trial {index} done: pen error rms {self.pen_error_rms_mm:.3f} mm, "
+                f"max {self.pen_error_max_mm:.3f} mm, joint error rms {self.joint_error_rms_rad:.2e} rad, "
+                f"feedback share {self.feedback_share:.3f}, param norm {self.param_norm:.4g}, "
+                f"torque peak {self.torque_peak:.3f} N m")
+
 
 @dataclass(frozen=True)
 class TrialData:

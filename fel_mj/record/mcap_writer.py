@@ -365,8 +365,8 @@ class McapRunWriter:
             add(self.ch["/pen/reference"], t_end,
                 schemas.pointcloud_bytes(t_end, "world", np.hstack([seg.pen_ref[idx], z])), t_end)
         if metrics is not None:
+            # the trial-end event itself comes from the loop through on_event (TrialMetrics.describe)
             self._trials.append({"trial": int(seg.index), **metrics})
-            self._log(t_end, "info", _trial_line(seg.index, metrics))
         self._last_params = {k: np.array(v_) for k, v_ in dict(seg.params).items()}
         self._last_ns = max(self._last_ns, t_end)
         w.flush()  # a chunk per segment at least: everything before it survives a SIGKILL
@@ -377,6 +377,9 @@ class McapRunWriter:
         t_ns = int(_ns(np.array([t]))[0])
         self._last_ns = max(self._last_ns, t_ns)
         self._log(t_ns, level, message)
+        # events are rare (run start, trial ends, warnings): close a chunk so that the
+        # trial-end event, which follows its segment, survives a SIGKILL with it
+        self._w.flush()
 
     def on_run_end(self, summary: RunSummary | None, error: BaseException | None) -> None:
         if self._w is None or self._finished:
@@ -416,8 +419,3 @@ class McapRunWriter:
         self._w.add_message(self.ch["/events"], int(t_ns), schemas.log_bytes(int(t_ns), level, message), int(t_ns))
 
 
-def _trial_line(index: int, metrics: dict[str, float]) -> str:
-    return (f"trial {index} done: pen error rms {metrics['pen_error_rms_mm']:.3f} mm, "
-            f"max {metrics['pen_error_max_mm']:.3f} mm, joint error rms {metrics['joint_error_rms_rad']:.2e} rad, "
-            f"feedback share {metrics['feedback_share']:.3f}, param norm {metrics['param_norm']:.4g}, "
-            f"torque peak {metrics['torque_peak']:.3f} N m")
