@@ -59,12 +59,17 @@ def main(argv=None) -> int:
               + ", ".join(experiments.names()), file=sys.stderr)
         return 2
 
-    from fel_mj.runs import git_commit, make_run_dir, write_json_atomic
+    from fel_mj.runs import check_writable_dir, git_commit, make_run_dir, write_json_atomic
 
     try:
+        check_writable_dir(args.out, what="--out")
         run_dir = make_run_dir("reproduce", args.out)
     except FelError as exc:
         print(f"reproduce.py: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # e.g. --out under /proc, or a read-only file system
+        print(f"reproduce.py: error: --out {args.out}: cannot create the run folder there "
+              f"({exc.strerror or exc}); give a writable folder", file=sys.stderr)
         return 2
     summary = {"commit": git_commit(), "run_dir": str(run_dir), "reproductions": []}
     failed, findings = [], []

@@ -73,3 +73,18 @@ def test_a_disagreement_without_a_finding_is_a_failure():
     assert ExperimentResult("x", "t", [found]).reproduced
     assert not ExperimentResult("x", "t", [found, plain]).reproduced
     assert ClaimRow("c", "p", "m", ok=True, finding="ignored when it agrees").status == "yes"
+
+
+@pytest.mark.parametrize("where", ["/proc/fel_mj_no_such_dir", "file"])
+def test_an_unusable_out_folder_is_one_line_exit_2(where, tmp_path):
+    # /proc refuses mkdir with an OSError (not a FelError); a file is not a folder
+    if where == "file":
+        where = tmp_path / "a_file"
+        where.write_text("keep me")
+    out = _run("wongsura_fig5", "--out", str(where))
+    assert out.returncode == 2
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1 and "--out" in lines[0] and "Traceback" not in out.stderr
+    assert out.stdout == ""
+    if isinstance(where, Path):
+        assert where.read_text() == "keep me"
