@@ -98,7 +98,10 @@ def test_determinism():
     (dict(k_fb=Plant.tf([1.0], [1.0, 0.1], dt=DT)), ConfigError, "static gain"),
     (dict(disturbance=np.zeros(7)), ConfigError, "disturbance samples"),
     (dict(ff=Feedforward([1.0, -0.5], dt=0.1)), ConfigError, "discrete Feedforward"),
-    (dict(t_final=0.01), ConfigError, "t_final"),
+    (dict(t_final=0.01), ConfigError, "t_final"),          # shorter than one sample (DT = 0.05)
+    (dict(t_final=1.02), ConfigError, "whole number of steps"),
+    (dict(af_start=float("nan")), ConfigError, "af_start"),
+    (dict(af_start="5 s"), ConfigError, "af_start"),
 ])
 def test_bad_inputs(change, error, match):
     plant, ff = _setup()

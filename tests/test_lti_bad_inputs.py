@@ -4,11 +4,13 @@ import numpy as np
 import pytest
 from scipy import signal
 
-from fel_mj.errors import ConfigError, ParameterError, PlantError, ReferenceError_
+from fel_mj.errors import ConfigError, FelValueError, ParameterError, PlantError, ReferenceError_
 from fel_mj.lti.laws import FelLaw
 from fel_mj.lti.parameterization import Feedforward
 from fel_mj.lti.plant import Plant, as_plant
 from fel_mj.lti.prefilter import prefilter_constraint
+from fel_mj.lti.anti_fluctuator import simulate_fel_af
+from fel_mj.lti.identification import identify_by_closed_loop_response, identify_by_fel
 from fel_mj.lti.simulate import simulate_fel
 from fel_mj.lti.spr import spr_test
 
@@ -45,6 +47,9 @@ CASES = [
     (lambda: Feedforward([1, -1, 2]), ParameterError, "Hurwitz"),
     (lambda: Feedforward([1, 1.5], dt=0.1), ParameterError, "Schur"),
     (lambda: Feedforward([1, 5, 5], m=0), ParameterError, "positive integer"),
+    (lambda: Feedforward("abc"), ParameterError, "real polynomial coefficients"),
+    (lambda: Feedforward([0, 1, 5]), ParameterError, "non-zero leading coefficient"),
+    (lambda: Feedforward([1, np.inf]), ParameterError, "finite"),
     (lambda: FF.check_theta(np.zeros(4)), ParameterError, r"shape \(m, l\)"),
     (lambda: Feedforward([1, 1]).ideal_theta(P), ParameterError, "not representable"),
     (lambda: FF.ideal_theta(Plant.tf([1], [1, 1])), PlantError, "not biproper"),
@@ -78,6 +83,20 @@ CASES = [
     (lambda: sim(plant=Plant.tf([1, 1], [1, 7, 12]), prefilter=Plant.tf([10], [1, 10]), theta0=np.ones(5)),
      ParameterError, "constraint"),
     (lambda: sim(disturbance=3.0), ConfigError, "disturbance"),
+    (lambda: sim(t_final=1.005), ConfigError, "whole number of steps"),   # dt = 0.01: not silently 1.0 or 1.01
+    (lambda: sim(t_final=0.004), ConfigError, "at least one step"),
+    # identification
+    (lambda: identify_by_fel(P, FF, k_fb=5.0, frequencies=[1.0], mu=2, alpha=1.0, budget=1.0, dt=1e-2, rng="x"),
+     ConfigError, "rng"),
+    (lambda: identify_by_closed_loop_response(P, FF, k_fb=5.0, frequencies=[1.0], mu=2, budget=1.0, dt=1e-2,
+                                              rng="x"), ConfigError, "rng"),
+    (lambda: identify_by_fel(P, FF, k_fb=5.0, frequencies=[1.0], mu=2, alpha=1.0, budget=1.0, dt=1e-2,
+                             criterion="time"), FelValueError, "criterion"),
+    # anti-fluctuator
+    (lambda: simulate_fel_af(PD, FFD, k_fb=0.5, reference=np.sin, t_final=1.0, alpha=0.2, af_start=np.nan),
+     ConfigError, "af_start"),
+    (lambda: simulate_fel_af(PD, FFD, k_fb=0.5, reference=np.sin, t_final=1.005, alpha=0.2),
+     ConfigError, "whole number of steps"),
     (lambda: sim(k_fb=-1.0, plant=Plant.tf([1, 0], [1, 0.5])), ConfigError, "ill-posed"),
 ]
 

@@ -94,7 +94,7 @@ def test_learning_reduces_error_and_mimo_shapes():
 
     def r2(t):
         return np.stack([ref(t), np.cos(0.5 * t) + 0.5 * np.sin(3 * t)], axis=-1)  # period 4 pi
-    T = 16 * np.pi
+    T = round(16 * np.pi / 2e-3) * 2e-3  # a whole number of steps (simulate_fel refuses others)
     resm = simulate_fel(Pm, ffm, k_fb=5.0 * np.eye(2), reference=r2, t_final=T, dt=2e-3, alpha=10.0,
                         record_eta=True)
     N = resm.t.size
@@ -155,3 +155,45 @@ def test_chunked_loop_is_seamless(monkeypatch, discrete):
     pieces = simulate_fel(P, ff, **kw)
     for name in ("y", "e", "u_ff", "u_fb", "theta", "eta"):
         np.testing.assert_array_equal(getattr(pieces, name), getattr(whole, name))
+
+
+@pytest.mark.parametrize("matrix_gain", [False, True])
+def test_law_step_allocates_no_array(matrix_gain):
+    # laws.py promises an allocation-free step with its buffers (the arm calls it at 1 kHz): a
+    # temporary of the (m, l) increment or of one (l,) row would show as >= 8 l bytes in tracemalloc
+    import tracemalloc
+    m, l = 3, 2000
+    law = FelLaw(np.eye(l) * 0.5 if matrix_gain else 0.3, m, l)
+    Th, u, eta = np.zeros((m, l)), np.array([1.0, -2.0, 0.5]), np.linspace(0, 1, l)
+    law.step(Th, u, eta)
+    tracemalloc.start()
+    try:
+        tracemalloc.reset_peak()
+        for _ in range(20):
+            law.step(Th, u, eta)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert peak < 8 * l
+    G = np.eye(l) * 0.5 if matrix_gain else 0.3 * np.eye(l)
+    np.testing.assert_allclose(Th, 21 * np.outer(u, G @ eta), rtol=1e-12)
+
+
+def test_results_are_read_only_and_do_not_alias_the_reference():
+    # a frozen result whose arrays could be edited would not be frozen (FelResult, AfResult)
+    from fel_mj.errors import ConfigError
+    from fel_mj.lti.anti_fluctuator import simulate_fel_af
+    Pd, ffd = Plant.tf([1, 0.2], [1, 0.3], dt=0.05), Feedforward([1, -0.5], dt=0.05)
+    r = np.sin(np.arange(21) * 0.05)
+    res = simulate_fel(Pd, ffd, k_fb=0.5, reference=r, t_final=1.0, dt=0.05, alpha=0.1, record_eta=True)
+    af = simulate_fel_af(Pd, ffd, k_fb=0.5, reference=r, t_final=1.0, alpha=0.1)
+    for obj, names in ((res, ("t", "r", "target", "y", "e", "u_ff", "u_fb", "theta", "eta")),
+                       (af, ("t", "r", "y", "e", "u_ff", "u_fb", "u", "a", "d", "theta", "af_on"))):
+        for name in names:
+            with pytest.raises(ValueError, match="read-only"):
+                getattr(obj, name)[0] = 1
+    r[0] = 99.0                              # the caller's array stays theirs, and writable
+    assert res.r[0, 0] == 0.0
+    with pytest.raises(ConfigError, match="FelResult.y must be"):
+        type(res)(t=res.t, r=res.r, target=res.target, y=res.y[:3], e=res.e, u_ff=res.u_ff, u_fb=res.u_fb,
+                  theta=res.theta, eta=None)

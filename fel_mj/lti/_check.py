@@ -12,7 +12,7 @@ import numpy as np
 
 from fel_mj.errors import ConfigError, ParameterError, PlantError
 
-__all__ = ["check_matrix", "check_dt", "check_gain", "check_positive", "check_poly", "check_rng"]
+__all__ = ["check_matrix", "check_dt", "check_gain", "check_positive", "check_poly", "check_rng", "read_only", "check_horizon"]
 
 
 def _short(x) -> str:
@@ -111,3 +111,28 @@ def check_rng(rng) -> np.random.Generator:
     if rng is None or (isinstance(rng, numbers.Integral) and not isinstance(rng, bool)):
         return np.random.default_rng(rng)
     raise ConfigError(f"rng must be a numpy Generator, an int seed or None, got {_short(rng)}")
+
+
+def read_only(a: np.ndarray) -> np.ndarray:
+    """A read-only view of ``a`` (``a`` itself keeps its flags): for the arrays of frozen results."""
+    v = a.view()
+    v.setflags(write=False)
+    return v
+
+
+def check_horizon(t_final: float, dt: float, error=ConfigError) -> int:
+    """The number of samples N of a fixed-step run on [0, t_final]: t_final must be a whole number of steps.
+
+    ``t_final`` and ``dt`` are positive finite floats already (see :func:`check_positive`);
+    t_final = (N - 1) dt to 1e-9 relative (a float like 0.3 / 0.1 passes), else the run would
+    end silently before or after t_final.
+    """
+    steps = t_final / dt
+    n = int(round(steps))
+    if n < 1:
+        raise error(f"t_final = {t_final:g} s must be at least one step dt = {dt:g} s")
+    if abs(steps - n) > 1e-9 * max(1.0, steps):
+        raise error(f"t_final = {t_final:g} s must be a whole number of steps dt = {dt:g} s "
+                    f"(nearest: {(n if n * dt <= t_final else n - 1) * dt:g} or "
+                    f"{(n + 1 if n * dt <= t_final else n) * dt:g} s)")
+    return n + 1

@@ -30,16 +30,18 @@ has the same algebraic loop). The loop is exact discrete time; the tuning law is
 
 from __future__ import annotations
 
+import numbers
 from dataclasses import dataclass
 
 import numpy as np
 
 from fel_mj.errors import ConfigError, FelValueError, PhysicsError, PlantError
+from fel_mj.lti._check import check_horizon, check_positive, read_only
 
 __all__ = ["AfResult", "simulate_fel_af", "disturbance_gain"]
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class AfResult:
     """Trajectories of a DTFEL run with (or without) the anti-fluctuator.
 
@@ -70,10 +72,20 @@ class AfResult:
     af_on: np.ndarray
 
     def __post_init__(self):
+        for name in ("t", "r", "y", "e", "u_ff", "u_fb", "u", "a", "d", "theta", "af_on"):
+            a = getattr(self, name)
+            if not isinstance(a, np.ndarray):
+                raise ConfigError(f"AfResult.{name} must be a numpy array, got {type(a).__name__}")
+            object.__setattr__(self, name, read_only(a))
         n = self.t.shape[0]
         for name in ("r", "y", "e", "u_ff", "u_fb", "u", "a", "d"):
-            if getattr(self, name).shape[0] != n:
-                raise FelValueError(f"AfResult.{name} must have {n} rows, got {getattr(self, name).shape}")
+            a = getattr(self, name)
+            if a.ndim != 2 or a.shape[0] != n:
+                raise ConfigError(f"AfResult.{name} must be (N, m) with N = {n}, got {a.shape}")
+        if self.theta.ndim != 3 or self.theta.shape[0] != n:
+            raise ConfigError(f"AfResult.theta must be (N, m, l) with N = {n}, got {self.theta.shape}")
+        if self.af_on.shape != (n,):
+            raise ConfigError(f"AfResult.af_on must be (N,) with N = {n}, got {self.af_on.shape}")
 
 
 def _sampled(x, n: int, m: int, dt: float, name: str) -> np.ndarray:
@@ -84,7 +96,7 @@ def _sampled(x, n: int, m: int, dt: float, name: str) -> np.ndarray:
         t = np.arange(n) * dt
         out = np.array([np.broadcast_to(np.asarray(x(tk), dtype=float), (m,)) for tk in t])
     else:
-        out = np.asarray(x, dtype=float)
+        out = np.array(x, dtype=float)  # a copy: the result must not alias the caller's samples
         if out.ndim == 1 and m == 1:
             out = out[:, None]
         if out.shape != (n, m):
@@ -118,8 +130,8 @@ def simulate_fel_af(plant, ff, *, k_fb, reference, t_final: float, alpha, theta0
         Static feedback gain K.
     reference : callable t -> float or (m,), or (N,) / (N, m) samples
     t_final : float [s]
-        The last sample time: N = round(t_final / dt) + 1 samples, as in
-        :func:`fel_mj.lti.simulate.simulate_fel`.
+        The last sample time, a whole number of samples dt (else ConfigError): N = t_final / dt + 1
+        samples, as in :func:`fel_mj.lti.simulate.simulate_fel`.
     alpha : float or (l, l) array_like
         Adaptation gain.
     theta0 : (m, l) array_like, optional
@@ -150,10 +162,13 @@ def simulate_fel_af(plant, ff, *, k_fb, reference, t_final: float, alpha, theta0
     if not getattr(ff, "is_discrete", False) or ff.dt != P.dt or ff.m != m:
         raise ConfigError(f"ff must be a discrete Feedforward with the plant's dt={P.dt} and m={m}, got {ff!r}")
     dt = P.dt
-    if not (np.isscalar(t_final) and np.isfinite(t_final) and t_final > dt):
-        raise ConfigError(f"t_final must be a time [s] longer than dt={dt}, got {t_final!r}")
-    if not (np.isscalar(af_gain) and np.isfinite(af_gain) and af_gain >= 0):
-        raise ConfigError(f"af_gain must be a non-negative number, got {af_gain!r}")
+    t_final = check_positive(t_final, "t_final")
+    n = check_horizon(t_final, dt)  # the same samples as simulate_fel: t_final a whole number of steps
+    if isinstance(af_gain, bool) or not isinstance(af_gain, numbers.Real) or not np.isfinite(af_gain) \
+            or af_gain < 0:
+        raise ConfigError(f"af_gain must be a finite number >= 0 (1 = 002 eqs. (67)-(68)), got {af_gain!r}")
+    if isinstance(af_start, bool) or not isinstance(af_start, numbers.Real) or not np.isfinite(af_start):
+        raise ConfigError(f"af_start must be a finite time [s] (the AF acts from then on), got {af_start!r}")
     try:
         K = np.asarray(k_fb, dtype=float)
     except (TypeError, ValueError):
@@ -162,7 +177,6 @@ def simulate_fel_af(plant, ff, *, k_fb, reference, t_final: float, alpha, theta0
     K = np.eye(m) * float(K) if K.ndim == 0 else K
     if K.shape != (m, m) or not np.all(np.isfinite(K)):
         raise ConfigError(f"k_fb must be a scalar or an ({m}, {m}) static gain for the AF loop, got shape {K.shape}")
-    n = int(round(t_final / dt)) + 1
     l = ff.n_params
     gain = check_gain(alpha, l)
     r = _sampled(reference, n, m, dt, "reference")

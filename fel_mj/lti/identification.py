@@ -53,6 +53,7 @@ from typing import Sequence
 import numpy as np
 
 from fel_mj.errors import ConfigError, FelValueError, ParameterError
+from fel_mj.lti._check import check_rng
 
 __all__ = [
     "FrequencyPoint",
@@ -674,7 +675,7 @@ def identify_by_fel(plant, ff, *, k_fb, frequencies, mu: int, alpha, budget, dt:
     w_all, b_all = _budgets(frequencies, budget)
     m = int(ff.m)
     G = _directions(m, directions)
-    gen = np.random.default_rng(rng)
+    gen = check_rng(rng)
     theta_start = None if theta0 is None else np.asarray(theta0, dtype=float)
     runs, points = [], []
     for wi, bi in zip(w_all, b_all):
@@ -797,7 +798,7 @@ def identify_by_closed_loop_response(plant, ff, *, k_fb, frequencies, mu: int, b
     w_all, b_all = _budgets(frequencies, budget)
     m = int(ff.m)
     G = _directions(m, directions)
-    gen = np.random.default_rng(rng)
+    gen = check_rng(rng)
     runs, pts = [], []
     zero = np.zeros((m, int(ff.n_params)))
     for wi, bi in zip(w_all, b_all):

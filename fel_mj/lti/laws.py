@@ -59,7 +59,7 @@ def fel_rate(u_fb, eta, gain, out=None, work=None) -> np.ndarray:
     return out
 
 
-def fel_step(Theta, u_fb, eta, gain, h: float = 1.0, work=None) -> np.ndarray:
+def fel_step(Theta, u_fb, eta, gain, h: float = 1.0, work=None, row=None) -> np.ndarray:
     r"""In-place update Theta += h * gain * u_fb eta^T.
 
     With h = 1 this is the discrete law (002 eq. (23)/(27), generalised to u_fb); with
@@ -72,22 +72,31 @@ def fel_step(Theta, u_fb, eta, gain, h: float = 1.0, work=None) -> np.ndarray:
     eta : (l,) ndarray
     gain : float or (l, l) ndarray
     h : float [s] step (1 for the discrete law)
-    work : dict-free buffer (l,) ndarray for Gamma eta, optional
+    work : (l,) ndarray, optional
+        Buffer for Gamma eta (matrix gain only).
+    row : (l,) ndarray, optional
+        Buffer for one row of the increment. Given both buffers (as :class:`FelLaw` does)
+        the step allocates no array: the update goes row by row with scalar multiplies, since
+        a broadcasting ufunc with ``out=`` (``np.outer(..., out=)``) still allocates an
+        iterator buffer (measured with tracemalloc on numpy 2: 96 kB for m = 3, l = 2000).
 
     Returns
     -------
     Theta
     """
+    if row is None:
+        row = np.empty(Theta.shape[1])
     if isinstance(gain, float):
-        # Theta += (h*alpha*u_fb) eta^T, without temporaries for m <= a few
-        for i in range(Theta.shape[0]):
-            Theta[i] += (h * gain * float(u_fb[i])) * eta
+        v, c = eta, h * gain
     else:
         if work is None:
             work = np.empty(Theta.shape[1])
-        np.dot(gain, eta, out=work)
-        for i in range(Theta.shape[0]):
-            Theta[i] += (h * float(u_fb[i])) * work
+        np.dot(gain, eta, out=work)          # 000 Section 3.3: Gamma eta
+        v, c = work, h
+    for i in range(Theta.shape[0]):
+        np.multiply(v, c * float(u_fb[i]), out=row)   # 001 eq. (7) / 002 eq. (23): alpha u_fb,i eta^T
+        th = Theta[i]
+        th += row
     return Theta
 
 
@@ -107,6 +116,7 @@ class FelLaw:
         self.m, self.l, self.dt = int(m), int(l), dt
         self._work = np.empty(self.l)
         self._out = np.empty((self.m, self.l))
+        self._row = np.empty(self.l)
 
     def rate(self, u_fb, eta) -> np.ndarray:
         """dTheta/dt into an internal (m, l) buffer (overwritten on the next call)."""
@@ -116,4 +126,4 @@ class FelLaw:
         """Theta(k+1) in place; h defaults to 1 (discrete law) or must be given (continuous)."""
         if h is None:
             h = 1.0
-        return fel_step(Theta, u_fb, eta, self.gain, h=h, work=self._work)
+        return fel_step(Theta, u_fb, eta, self.gain, h=h, work=self._work, row=self._row)

@@ -19,19 +19,18 @@ from __future__ import annotations
 import numpy as np
 
 from fel_mj.errors import ParameterError, PlantError
+from fel_mj.lti._check import check_poly
 
 __all__ = ["companion", "mimo_filter", "Feedforward", "Regressor"]
 
 
 def _monic_poly(poly, name: str = "poly") -> np.ndarray:
-    p = np.atleast_1d(np.asarray(poly, dtype=float))
-    if p.ndim != 1 or p.size < 2:
+    p = check_poly(poly, name, error=ParameterError)  # real, finite, 1-D, not zero; leading zeros trimmed
+    if p.size != np.size(poly):
+        raise ParameterError(f"{name} must have a non-zero leading coefficient, got {poly!r}")
+    if p.size < 2:
         raise ParameterError(f"{name} must be polynomial coefficients [1, a1, ..., an] "
                              f"(highest power first, degree >= 1), got {poly!r}")
-    if not np.all(np.isfinite(p)):
-        raise ParameterError(f"{name} must have finite coefficients, got {poly!r}")
-    if p[0] == 0:
-        raise ParameterError(f"{name} must have a non-zero leading coefficient, got {poly!r}")
     return p / p[0]
 
 

@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from fel_mj.errors import ConfigError, ParameterError, PhysicsError, PlantError, ReferenceError_
-from fel_mj.lti._check import check_gain, check_positive, check_rng
+from fel_mj.lti._check import check_gain, check_horizon, check_positive, check_rng, read_only
 from fel_mj.lti.parameterization import Feedforward
 from fel_mj.lti.plant import Plant, as_plant
 from fel_mj.lti.prefilter import Constraint, default_theta, prefilter_constraint
@@ -74,13 +74,24 @@ class FelResult:
     constraint: Constraint | None = field(default=None, repr=False)
 
     def __post_init__(self):
+        for name in ("t", "r", "target", "y", "e", "u_ff", "u_fb", "theta", "eta"):
+            a = getattr(self, name)
+            if a is None and name == "eta":
+                continue
+            if not isinstance(a, np.ndarray):
+                raise ConfigError(f"FelResult.{name} must be a numpy array, got {type(a).__name__}")
+            object.__setattr__(self, name, read_only(a))
         N = self.t.shape[0]
+        if self.t.ndim != 1:
+            raise ConfigError(f"FelResult.t must be (N,), got {self.t.shape}")
         for name in ("r", "target", "y", "e", "u_ff", "u_fb"):
             a = getattr(self, name)
             if a.ndim != 2 or a.shape[0] != N:
-                raise ValueError(f"FelResult.{name} must be (N, m) with N = {N}, got {a.shape}")
+                raise ConfigError(f"FelResult.{name} must be (N, m) with N = {N}, got {a.shape}")
         if self.theta.ndim != 3 or self.theta.shape[0] != N:
-            raise ValueError(f"FelResult.theta must be (N, m, l), got {self.theta.shape}")
+            raise ConfigError(f"FelResult.theta must be (N, m, l) with N = {N}, got {self.theta.shape}")
+        if self.eta is not None and (self.eta.ndim != 2 or self.eta.shape[0] != N):
+            raise ConfigError(f"FelResult.eta must be (N, l) with N = {N}, got {self.eta.shape}")
 
     @property
     def theta_final(self) -> np.ndarray:
@@ -136,7 +147,7 @@ def _reference(reference, t: np.ndarray, dt: float, m: int, ct: bool):
         RH = _signal(reference, t + 0.5 * dt, m, "reference") if ct else None
         return R0, RH
     try:
-        a = np.asarray(reference, dtype=float)
+        a = np.array(reference, dtype=float)  # a copy: the result's r must not alias the caller's array
     except (TypeError, ValueError):
         raise ReferenceError_("reference must be a callable t -> float/(m,) or an array (N,)/(N, m) "
                               "sampled at dt") from None
@@ -440,7 +451,8 @@ def simulate_fel(plant, ff: Feedforward, *, k_fb, reference, t_final: float, dt:
     k_fb : float, (m, m) array_like, or Plant  the fixed feedback K_fb (dynamic: input the
         measured error, output u_fb; same time domain).
     reference : callable t [s] -> float or (m,), or array (N,)/(N, m) sampled at dt.
-    t_final : float [s]  the last sample time; N = round(t_final/dt) + 1 samples.
+    t_final : float [s]  the last sample time, a whole number of steps dt (else ConfigError);
+        N = t_final/dt + 1 samples.
     dt : float [s]  the step (must equal plant.dt for a discrete plant).
     alpha : float > 0 or (l_hat, l_hat) SPD Gamma  (l_hat = l, or the constrained count with W).
     theta0 : (m, l) initial Theta (default zeros; with W, :func:`~fel_mj.lti.prefilter.default_theta`:
@@ -483,9 +495,7 @@ def simulate_fel(plant, ff: Feedforward, *, k_fb, reference, t_final: float, dt:
             or not np.isfinite(output_noise_std) or output_noise_std < 0:
         raise ConfigError(f"output_noise_std must be a finite number >= 0, got {output_noise_std!r}")
     K = _gain_plant(k_fb, m, P.dt)
-    N = int(round(t_final / dt)) + 1
-    if N < 2:
-        raise ConfigError(f"t_final = {t_final} must be at least one step dt = {dt}")
+    N = check_horizon(t_final, dt)  # t_final a whole number of steps: the run ends exactly there
     t = np.arange(N) * dt
 
     con = None
