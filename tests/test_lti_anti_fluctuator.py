@@ -148,3 +148,28 @@ def test_divergence_is_a_physics_error_without_warnings():
         warnings.simplefilter("error")
         with pytest.raises(PhysicsError, match="diverged"):
             simulate_fel_af(plant, ff, k_fb=0.5, reference=ref, t_final=100.0, alpha=500.0)
+
+
+@pytest.mark.parametrize("matrix_gain", [False, True])
+def test_generated_siso_loop_is_the_numpy_loop(matrix_gain):
+    # m = 1 runs generated plain-float code; the numpy loop (any m) is the reference. A biproper
+    # second-order plant (D != 0: the algebraic loop of y), a second-order filter, the AF on
+    # from 2 s with beta = 2, a disturbance and learning: every trajectory agrees to rounding
+    import fel_mj.lti.anti_fluctuator as af_mod
+    plant = Plant.tf([1.0, 0.1, -0.2], [1.0, -0.5, 0.06], dt=DT)
+    ff = Feedforward([1.0, -0.6, 0.08], dt=DT)
+    gain = np.diag([0.02, 0.03, 0.01, 0.02, 0.05]) if matrix_gain else 0.03
+    kw = dict(k_fb=0.4, reference=ref, t_final=10.0, alpha=gain, disturbance=dist, af_start=2.0, af_gain=2.0)
+    fast = simulate_fel_af(plant, ff, **kw)
+    calls = []
+    real = af_mod._simulate_siso
+    try:
+        af_mod._simulate_siso = lambda P, ff_, K, *a: calls.append(1) or af_mod._simulate_numpy(
+            P, ff_, np.array([[K]]), *a)
+        slow = simulate_fel_af(plant, ff, **kw)
+    finally:
+        af_mod._simulate_siso = real
+    assert calls == [1]
+    assert np.abs(fast.a).max() > 0.01 and np.ptp(fast.theta[:, 0, 0]) > 0.01   # the AF and learning acted
+    for name in ("y", "e", "u_ff", "u_fb", "u", "a", "theta"):
+        np.testing.assert_allclose(getattr(fast, name), getattr(slow, name), rtol=0, atol=1e-12, err_msg=name)

@@ -24,8 +24,15 @@ As in 002 Fig. 4, the AF's plant inverse is the DTFEL feedforward itself:
 with the *same*, still learning, Theta. Both relations hold at the same sample, as the
 paper writes them; with a biproper plant y(k) depends on the plant input at k, so each
 step solves the small linear system of u, y, a (the feedback loop u = u_ff + K(r - y)
-has the same algebraic loop). The loop is exact discrete time; the tuning law is H1's
-:func:`fel_mj.lti.laws` step (no second copy of it here).
+has the same algebraic loop). The loop is exact discrete time; the tuning law is
+001 eq. (7) / 002 eq. (23) as in :mod:`fel_mj.lti.laws`.
+
+Speed: for m = 1 the per-sample arithmetic is generated once per call as straight-line
+plain-float Python (the approach of :func:`fel_mj.lti.simulate.simulate_fel`), with no numpy
+call in the loop; m > 1 runs a numpy loop (a small m x m solve per sample). Measured on the
+002 plant over 10 001 samples (CPU time, shared machine, ratios only): the numpy loop took
+29 us/sample, 40x simulate_fel; the generated one takes about as long as simulate_fel
+(0.7-1.7 us/sample on either, run to run).
 """
 
 from __future__ import annotations
@@ -93,8 +100,12 @@ def _sampled(x, n: int, m: int, dt: float, name: str) -> np.ndarray:
     if x is None:
         return np.zeros((n, m))
     if callable(x):
-        t = np.arange(n) * dt
-        out = np.array([np.broadcast_to(np.asarray(x(tk), dtype=float), (m,)) for tk in t])
+        from fel_mj.lti.simulate import _signal
+
+        try:  # vectorized when the callable takes an array of times, else one call per sample
+            return _signal(x, np.arange(n) * dt, m, name)
+        except FelValueError as exc:
+            raise ConfigError(str(exc)) from None
     else:
         out = np.array(x, dtype=float)  # a copy: the result must not alias the caller's samples
         if out.ndim == 1 and m == 1:
@@ -104,6 +115,66 @@ def _sampled(x, n: int, m: int, dt: float, name: str) -> np.ndarray:
     if not np.all(np.isfinite(out)):
         raise ConfigError(f"{name} must be finite")
     return out
+
+
+def _siso_source(A, B, C, D: float, K: float, Af, Bf, gain, learn: bool) -> str:
+    """Straight-line plain-float code of one SISO AF loop (as :mod:`fel_mj.lti.simulate` does).
+
+    The loop body is the numpy loop of the MIMO case below with m = 1, unrolled: plant
+    states ``x*``, the four regressor filters ``s*`` (xi_1 of r), ``p*`` (xi_2 of u_ff),
+    ``z*`` (of y), ``w*`` (of v = Q_Theta y), Theta ``t*``; constants folded in, zero terms
+    dropped, every update a simultaneous tuple assignment from the old values.
+    """
+    from fel_mj.lti.simulate import _lin, _num
+
+    n, k = A.shape[0], Af.shape[0]
+    l = 2 * k + 1
+    X = [f"x{i}" for i in range(n)]
+    S1, S2, Z1, Z2 = ([f"{c}{i}" for i in range(k)] for c in "spzw")
+    T = [f"t{q}" for q in range(l)]
+    state = X + S1 + S2 + Z1 + Z2 + T
+    I, J = "    ", "        "
+    L = ["def _run(nn, R, DD, BETA, Y, E, UF, UB, U, AA, TH, state):",
+         I + (", ".join(state) + ("," if len(state) == 1 else "")) + " = state"]
+    for q in range(l):
+        L.append(I + f"TH{q} = TH[{q}]")
+    L.append(I + "for i in range(nn):")
+    L.append(J + "r = R[i]; d = DD[i]; beta = BETA[i]")
+    eta = S1 + S2 + ["r"]
+    L.append(J + "uff = " + " + ".join(f"{T[q]}*{eta[q]}" for q in range(l)))         # 001 eq. (6)
+    L.append(J + "sv = " + " + ".join(f"{T[q]}*{(Z1 + Z2)[q]}" for q in range(2 * k)))  # Q_Theta y, state part
+    L.append(J + f"H = {T[2 * k]}")
+    L.append(J + f"b = uff + {_num(K)}*r")
+    L.append(J + f"cx = {_lin(C[0], X)}")
+    # (1 + D ((1 + beta) K + beta H)) y = C x + D ((1 + beta) b + d - beta sv): 002 eqs. (67)-(68)
+    if D == 0.0:
+        L.append(J + "y = cx")
+    else:
+        L.append(J + f"y = (cx + {_num(D)}*((1.0 + beta)*b + d - beta*sv)) / "
+                     f"(1.0 + {_num(D)}*((1.0 + beta)*{_num(K)} + beta*H))")
+    L.append(J + "Hy = H*y")
+    L.append(J + f"u = b - {_num(K)}*y")
+    L.append(J + "a = beta*(u - sv - Hy)")                                        # 002 eq. (68)
+    L.append(J + "v = sv + Hy")
+    L.append(J + "ufb = u - uff")
+    L.append(J + "Y[i] = y; E[i] = r - y; UF[i] = uff; UB[i] = ufb; U[i] = u; AA[i] = a")
+    L.append(J + "; ".join(f"TH{q}[i] = {T[q]}" for q in range(l)))
+    L.append(J + "ui = u + d + a")                                                # 002 eq. (67)
+    new = [_lin(list(A[j]) + [B[j, 0]], X + ["ui"]) for j in range(n)]
+    for V, src in ((S1, "r"), (S2, "uff"), (Z1, "y"), (Z2, "v")):
+        new += [_lin(list(Af[j]) + [Bf[j, 0]], V + [src]) for j in range(k)]
+    lhs = X + S1 + S2 + Z1 + Z2
+    if learn:
+        if isinstance(gain, float):
+            L.append(J + f"g = {_num(gain)}*ufb")
+            new += [f"{T[q]} + g*{eta[q]}" for q in range(l)]                      # 001 eq. (7) / 002 eq. (23)
+        else:
+            new += [f"{T[q]} + ufb*({_lin(gain[q], eta)})" for q in range(l)]     # 000 Section 3.3: Gamma eta
+        lhs = lhs + T
+    if lhs:
+        L.append(J + ", ".join(lhs) + ("," if len(lhs) == 1 else "") + " = " + ", ".join(new))
+    L.append(I + "return [" + ", ".join(state) + "]")
+    return "\n".join(L) + "\n"
 
 
 def simulate_fel_af(plant, ff, *, k_fb, reference, t_final: float, alpha, theta0=None, disturbance=None,
@@ -151,7 +222,6 @@ def simulate_fel_af(plant, ff, *, k_fb, reference, t_final: float, alpha, theta0
     AfResult
     """
     from fel_mj.lti._check import check_gain
-    from fel_mj.lti.laws import fel_step
     from fel_mj.lti.plant import as_plant
 
     P = as_plant(plant)
@@ -187,8 +257,20 @@ def simulate_fel_af(plant, ff, *, k_fb, reference, t_final: float, alpha, theta0
     if af:
         af_on[t >= af_start - 1e-12] = True
 
+    if m == 1:  # generated plain-float code, ~30x faster than the numpy loop below (see the module doc)
+        return _simulate_siso(P, ff, float(K[0, 0]), gain, learn, theta, r, d, t, af_on, float(af_gain))
+    return _simulate_numpy(P, ff, K, gain, learn, theta, r, d, t, af_on, float(af_gain))
+
+
+def _simulate_numpy(P, ff, K, gain, learn: bool, theta, r, d, t, af_on, af_gain: float) -> AfResult:
+    """The loop with numpy arrays, any m (used for m > 1; for m = 1 a cross-check of the generated code)."""
+    from fel_mj.lti.laws import FelLaw
+
+    n, m, l = t.size, P.n_inputs, ff.n_params
+    theta = theta.copy()
     A, B, C, Dp = P.A, P.B, P.C, P.D
     k = ff.A_f.shape[0]
+    law = FelLaw(gain if isinstance(gain, float) else np.asarray(gain), m, l)
     # the four regressor filters [xi_1 (of r), xi_2 (of u_ff, 001 footnote 3), z_1 (of y), z_2 (of
     # the AF inverse's own output)] advance together: S <- A4 S + B4 [r; u_ff; y; v]
     A4 = np.kron(np.eye(4), ff.A_f)
@@ -233,13 +315,38 @@ def simulate_fel_af(plant, ff, *, k_fb, reference, t_final: float, alpha, theta0
             S_in[:m], S_in[m:2 * m], S_in[2 * m:3 * m], S_in[3 * m:] = r[i], u_ff, y, v
             S = A4 @ S + B4 @ S_in
             if learn:
-                fel_step(theta, u_fb, eta, gain)  # 001 eq. (7) / 002 eq. (23), in place
-    # one check after the loop (NaN and inf propagate), not one per sample
+                law.step(theta, u_fb, eta)  # 001 eq. (7) / 002 eq. (23), in place, buffers preallocated
+    _check_finite(Y, theta_hist, t)
+    return AfResult(t=t, r=r, d=d, theta=theta_hist, af_on=af_on, **out)
+
+
+def _simulate_siso(P, ff, K: float, gain, learn: bool, theta, r, d, t, af_on, af_gain: float) -> AfResult:
+    """The m = 1 loop as generated plain-float code: no numpy call per sample."""
+    n, l = t.size, ff.n_params
+    src = _siso_source(P.A, P.B, P.C, float(P.D[0, 0]), K, ff.A_f, ff.B_f, gain, learn)
+    ns_ = {}
+    exec(compile(src, "<fel_mj.simulate_fel_af>", "exec"), ns_)  # noqa: S102 - generated from our own matrices
+    lists = [[0.0] * n for _ in range(6)]
+    TH = [[0.0] * n for _ in range(l)]
+    beta = np.where(af_on, af_gain, 0.0).tolist()
+    state = [0.0] * (P.n_states + 4 * ff.A_f.shape[0]) + theta[0].tolist()
+    try:
+        ns_["_run"](n, r[:, 0].tolist(), d[:, 0].tolist(), beta, *lists, TH, state)
+    except ZeroDivisionError:
+        raise PhysicsError("the AF loop's algebraic equation for y became singular "
+                           "(1 + D ((1 + beta) K + beta H) = 0): change k_fb or af_gain") from None
+    out = {name: np.array(v, dtype=float)[:, None] for name, v in zip(("y", "e", "u_ff", "u_fb", "u", "a"), lists)}
+    theta_hist = np.array(TH, dtype=float).T[:, None, :]
+    _check_finite(out["y"], theta_hist, t)
+    return AfResult(t=t, r=r, d=d, theta=theta_hist, af_on=af_on, **out)
+
+
+def _check_finite(Y, theta_hist, t) -> None:
+    """One check after the loop (NaN and inf propagate), not one per sample."""
     bad = ~(np.isfinite(Y).all(axis=1) & np.isfinite(theta_hist).all(axis=(1, 2)))
     if bad.any():
         raise PhysicsError(f"the AF loop diverged at t = {t[np.argmax(bad)]:.4g} s (non-finite output or "
                            "Theta): lower alpha or check the feedback gain")
-    return AfResult(t=t, r=r, d=d, theta=theta_hist, af_on=af_on, **out)
 
 
 def disturbance_gain(y_disturbed, y_clean, d, mask=None) -> float:
