@@ -208,22 +208,47 @@ def test_dynamic_feedback_with_sensor_noise_is_refused_not_faked():
     np.testing.assert_allclose(ident.estimate.num, NUM, atol=1e-5)
 
 
-def test_q_stationarity_stop_is_more_accurate_than_the_error_stop():
-    # 001's plant at w = 1 rad/s, alpha = 3.5: the error amplitude falls below 1e-3 of the
-    # reference while Theta still drifts, so Q(jw) taken then is worse than when Q stops changing
-    from fel_mj.lti.identification import identify_by_fel
+def test_default_stop_uses_the_error_and_is_as_accurate_as_the_q_stop():
+    # 001's plant at w = 1, 2 rad/s, alpha = 3.5, tol = 1e-3, 60 s budget. Measured: the error test
+    # alone stops at 18.8, 31.4 s (coefficient error 1.11: the error falls below 1e-3 of the
+    # reference while Theta still drifts); Q stationarity at 31.4, 34.6 s (0.020); the default
+    # (error vanished AND Q still) at 31.4, 34.6 s (0.020)
+    from fel_mj.lti.identification import detect_convergence, identify_by_fel
     from fel_mj.lti.parameterization import Feedforward
     from fel_mj.lti.plant import Plant
 
     plant = Plant.tf(NUM, DEN)
     kw = dict(k_fb=5.0, frequencies=(1.0, 2.0), mu=2, alpha=3.5, budget=60.0, dt=1e-3, tol=1e-3, n0=1.0)
+    by_default = identify_by_fel(plant, Feedforward([1, 5, 5]), **kw)
     by_q = identify_by_fel(plant, Feedforward([1, 5, 5]), criterion="q_change", **kw)
     by_e = identify_by_fel(plant, Feedforward([1, 5, 5]), criterion="error", **kw)
-    for rq, re_ in zip(by_q.runs, by_e.runs):
-        assert rq.converged and re_.converged
+    for rd, rq, re_ in zip(by_default.runs, by_q.runs, by_e.runs):
+        assert rd.converged and rq.converged and re_.converged
         assert re_.t_converged < rq.t_converged
+        assert rd.t_converged >= max(re_.t_converged, rq.t_converged) - 1e-9   # both tests hold at its stop
         assert abs(rq.xi[0] * P(rq.w) - 1) < abs(re_.xi[0] * P(re_.w) - 1)
-    assert siso_coefficient_errors(by_q.estimate, NUM, DEN)["max_abs"] < 0.05
+        res = rd.result                                                        # the error test holds there
+        ok, _ = detect_convergence(res.t, res.e, res.r, rd.w, tol=1e-3, t_end=rd.t_converged + 1e-9)
+        assert ok
+    err = {k: siso_coefficient_errors(v.estimate, NUM, DEN)["max_abs"]
+           for k, v in (("default", by_default), ("q", by_q), ("error", by_e))}
+    assert err["default"] < 0.05 and err["q"] < 0.05 and err["error"] > 0.5
+
+
+def test_q_stationarity_alone_stops_a_stalled_learner_the_default_does_not():
+    # alpha = 0.01 learns so slowly that Q(j2) changes by < 20 % per period after ~5 periods while
+    # |P Q - 1| is still 0.97 (measured): the Q test alone calls that converged, the default
+    # (which also asks the error at w to have vanished) does not
+    from fel_mj.lti.identification import identify_by_fel
+    from fel_mj.lti.parameterization import Feedforward
+    from fel_mj.lti.plant import Plant
+
+    plant = Plant.tf(NUM, DEN)
+    kw = dict(k_fb=5.0, frequencies=(2.0,), mu=1, n0=1.0, alpha=0.01, budget=30.0, dt=2e-3, tol=0.2)
+    q_only = identify_by_fel(plant, Feedforward([1, 5, 5]), criterion="q_change", **kw).runs[0]
+    default = identify_by_fel(plant, Feedforward([1, 5, 5]), **kw).runs[0]
+    assert q_only.converged and q_only.t_converged < 20.0 and abs(q_only.xi[0] * P(2.0) - 1) > 0.5
+    assert not default.converged and default.t_converged == pytest.approx(30.0)
 
 
 def test_warm_start_starts_each_run_from_the_previous_theta():

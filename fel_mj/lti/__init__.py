@@ -34,6 +34,7 @@ from fel_mj.lti.identification import (
     LeftFactorization,
     detect_convergence,
     detect_q_convergence,
+    detect_fel_convergence,
     fit_left_factorization,
     identify_by_closed_loop_response,
     identify_by_fel,
@@ -61,7 +62,8 @@ __all__ = [
     "DEFAULT_RANK_RTOL", "Excitation", "correlation_matrix", "excitation", "pe_level",
     "FrequencyPoint", "LeftFactorization", "fit_left_factorization", "points_from_inverse",
     "points_from_response", "phasor", "whole_period_window", "plant_from_closed_loop",
-    "detect_convergence", "detect_q_convergence", "identify_by_fel", "identify_by_closed_loop_response",
+    "detect_convergence", "detect_q_convergence", "detect_fel_convergence",
+    "identify_by_fel", "identify_by_closed_loop_response",
     "FelIdentification", "ConventionalIdentification", "siso_coefficient_errors",
     "AfResult", "simulate_fel_af", "disturbance_gain",
 ]

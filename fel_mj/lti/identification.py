@@ -8,9 +8,10 @@ sinusoidal references, both ending in the same linear least-squares fit:
   \\gamma_i^k = \\gamma_i^k` (eq. (36)): the learned feedforward is the plant inverse *at
   that frequency*, although :math:`\\Theta` need not reach :math:`\\Theta_0`. No knowledge of
   :math:`K_{fb}` is used. :func:`identify_by_fel` runs the 6-step algorithm of
-  Section IV and stops each run when it has converged: by default when the learned
-  Q(j omega_i) stops changing from one period to the next (:func:`detect_q_convergence`),
-  or when the error at omega_i has vanished (:func:`detect_convergence`).
+  Section IV and stops each run when it has converged: by default when the error at
+  omega_i has vanished and the learned Q(j omega_i) has stopped changing from one period
+  to the next (:func:`detect_fel_convergence`), or on either test alone
+  (:func:`detect_convergence`, :func:`detect_q_convergence`).
 * **Conventional, one degree of freedom** (001 Section V-B). No feedforward: measure the
   closed-loop response :math:`T(j\\omega) = Y/R` by correlation over whole periods after
   the transients, recover :math:`P = T (I - T)^{-1} K^{-1}` (SISO :math:`T / (K(1-T))`)
@@ -41,7 +42,7 @@ general eq. (37) instead and the tests check it reproduces that special case.
 
 Conditioning: for 001's example the 4x4 system has condition number ~400, so an error of
 1e-4 in Q(j omega_i) moves the coefficients by up to ~0.05. This is why the stopping
-test watches Q itself, and why 001's printed Q_Theta1, Q_Theta2 (four digits) do not give
+test also watches Q itself, not the error alone, and why 001's printed Q_Theta1, Q_Theta2 (four digits) do not give
 back its printed P_FEL (see :mod:`fel_mj.lti.experiments.sugimoto`).
 """
 
@@ -66,6 +67,7 @@ __all__ = [
     "plant_from_closed_loop",
     "detect_convergence",
     "detect_q_convergence",
+    "detect_fel_convergence",
     "FelRun",
     "FelIdentification",
     "ConventionalRun",
@@ -537,6 +539,81 @@ def detect_q_convergence(t, theta, ff, w: float, gamma=None, *, tol: float,
     return False, float(hi)
 
 
+def detect_fel_convergence(t, e, r, theta, ff, w: float, gamma=None, *, tol: float, tol_q: float | None = None,
+                           periods: int = 1, t_end: float | None = None) -> tuple[bool, float]:
+    """First period boundary where the error at w has vanished *and* Q_Theta(j w) is stationary.
+
+    The two tests of :func:`detect_convergence` (error signal) and :func:`detect_q_convergence`
+    (learned response), evaluated at the same period boundaries t_k = t_0 + k 2 pi / w:
+
+    .. math::
+
+        |E(j\\omega)| \\le tol\\,|R(j\\omega)| \\ \\text{(last ``periods`` periods)}
+        \\quad\\text{and}\\quad |\\xi_k - \\xi_{k-1}| \\le tol_q\\,|\\xi_k|,\\ \\xi_k = Q_{\\Theta(t_k)}(j\\omega)\\gamma.
+
+    Why both. Convergence *is* the error at w vanishing (001 eq. (36): P Q_Theta(j w) gamma =
+    gamma exactly when it does), so the error test is the criterion the method states. But the
+    error measures the remaining mismatch only through the loop: with Theta frozen,
+    e = (1 - P Q)(1 + P K)^{-1} r at w, so |P Q - 1| = |1 + P K| |E|/|R| in steady state, and
+    while Theta still moves the ratio is larger (measured on 001's example, alpha = 3.5:
+    |P Q - 1| / (|E|/|R|) = 7-11 at omega = 1, 1.7 at omega = 2, against |1 + P K| = 2.1 and
+    2.7). A small error can therefore coexist with a Q(j w) still drifting by 10 times as
+    much, and 001's eq. (37) fit has condition ~400. Requiring Q(j w) to be still as well
+    removes the early stop without a K_fb-dependent tolerance.
+
+    Parameters
+    ----------
+    t : (N,) ndarray [s]
+    e, r : (N, m) ndarray
+        The measured error and the reference.
+    theta : (N, m, l) ndarray
+    ff : Feedforward
+    w : float [rad/s]
+    gamma : (m,) array_like, optional
+    tol : float
+        Relative error amplitude at w.
+    tol_q : float, optional
+        Relative change of Q_Theta(j w) gamma per period (default ``tol``).
+    periods : int
+        Periods of the error's lock-in window.
+
+    Returns
+    -------
+    converged : bool
+    t_c : float [s]
+        The first boundary where both hold, or ``t_end`` (default the record's end).
+    """
+    tt = np.asarray(t, dtype=float)
+    th = np.asarray(theta, dtype=float)
+    tol_q = tol if tol_q is None else tol_q
+    for name, v in (("tol", tol), ("tol_q", tol_q)):
+        if isinstance(v, bool) or not (np.isscalar(v) and np.isfinite(v) and v > 0):
+            raise FelValueError(f"{name} must be a positive relative tolerance, got {v!r}")
+    if isinstance(periods, bool) or not isinstance(periods, (int, np.integer)) or periods < 1:
+        raise FelValueError(f"periods must be a positive integer, got {periods!r}")
+    m = th.shape[1]
+    g = np.eye(m)[:, 0] if gamma is None else np.asarray(gamma, dtype=float).reshape(m)
+    ea, ra = np.asarray(e, dtype=float), np.asarray(r, dtype=float)
+    period = 2 * np.pi / w
+    hi = tt[-1] if t_end is None else float(t_end)
+    nb = int(np.floor((hi - tt[0]) / period + 1e-9))
+    prev = None
+    for kb in range(1, nb + 1):
+        tc = tt[0] + kb * period
+        i = min(int(np.searchsorted(tt, tc - 1e-9)), tt.size - 1)
+        xi = np.asarray(ff.freqresp(th[i], np.array([w]))).reshape(m, m) @ g
+        still = prev is not None and np.linalg.norm(xi - prev) <= tol_q * np.linalg.norm(xi)
+        prev = xi
+        if not still or kb < periods:
+            continue
+        mask = (tt >= tc - periods * period - 1e-12) & (tt <= tc + 1e-12)
+        E = np.linalg.norm(np.atleast_1d(phasor(ea, tt, w, mask)))
+        R = np.linalg.norm(np.atleast_1d(phasor(ra, tt, w, mask)))
+        if R > 0 and E <= tol * R:
+            return True, float(tt[i])
+    return False, float(hi)
+
+
 # --------------------------------------------------------------------------- experiments
 
 def _directions(m: int, directions) -> np.ndarray:
@@ -609,15 +686,16 @@ class FelIdentification:
 def identify_by_fel(plant, ff, *, k_fb, frequencies, mu: int, alpha, budget, dt: float, tol: float = 1e-3,
                     directions=None, n0=None, theta0=None, warm_start: bool = False,
                     theta_window: str = "instant", output_noise_std: float = 0.0, rng=None,
-                    periods: int = 1, criterion: str = "q_change") -> FelIdentification:
+                    periods: int = 1, criterion: str = "error_and_q") -> FelIdentification:
     """Closed-loop identification by FEL frequency response, the 6-step algorithm of 001 Section IV.
 
     For every frequency omega_i and direction gamma^k: run FEL with
     r = gamma^k sin(omega_i t) (001 eq. (35)) under the learning law (7) for at most
-    ``budget`` seconds; stop at the first period boundary where the learned Q(j omega_i)
-    has stopped changing (``criterion="q_change"``, :func:`detect_q_convergence`) or where
-    the error at omega_i has vanished (``criterion="error"``, :func:`detect_convergence`),
-    both with ``tol``; take Theta there (at the budget's end if never); compute
+    ``budget`` seconds; stop at the first period boundary where the error at omega_i has
+    vanished and the learned Q(j omega_i) has stopped changing (``criterion="error_and_q"``,
+    the default, :func:`detect_fel_convergence`), or on one of the two alone (``"error"``,
+    :func:`detect_convergence`; ``"q_change"``, :func:`detect_q_convergence`), all with
+    ``tol``; take Theta there (at the budget's end if never: ``FelRun.converged`` says which); compute
     xi_i^k = Q_Theta(j omega_i) gamma^k. Then solve eq. (37) (:func:`fit_left_factorization`).
     K_fb is used only to run the loop, never in the estimate.
 
@@ -639,13 +717,26 @@ def identify_by_fel(plant, ff, *, k_fb, frequencies, mu: int, alpha, budget, dt:
     dt : float [s]
         Simulation step.
     tol : float
-        Relative change of Q(j omega_i) per period (``"q_change"``) or relative error
-        amplitude at omega_i (``"error"``) that counts as converged.
-    criterion : {"q_change", "error"}
-        The stopping test. The error test alone stops too early for identification. Measured
-        on 001's example (alpha = 3.5, tol = 1e-3, 60 s budget): the error test stops the
-        omega_1 run at 18.8 s with |P Q - 1| = 2.2e-3 at omega_1 and a coefficient error of
-        1.1; the Q test stops it at 31.4 s with 2.1e-4 and 0.020.
+        Relative error amplitude |E(j omega_i)| / |R| and relative change of Q(j omega_i)
+        per period that count as converged.
+    criterion : {"error_and_q", "error", "q_change"}
+        The stopping test. The default stops on the error signal (the error at omega_i has
+        vanished, which is what 001 eq. (36) needs) once Q(j omega_i) is also stationary: see
+        :func:`detect_fel_convergence` for why the error alone is not enough. Measured on
+        001's example (alpha = 3.5, tol = 1e-3, 60 s budget, dt = 1 ms), stop times
+        (omega = 1, 2 rad/s) and max |coefficient error| of the estimate:
+
+        ===============  ===========  =====================
+        criterion        stops [s]    coefficient error
+        ===============  ===========  =====================
+        ``error``        18.8, 31.4   1.11
+        ``q_change``     31.4, 34.6   0.020
+        ``error_and_q``  31.4, 34.6   0.020
+        ===============  ===========  =====================
+
+        The error test alone would need tol ~ 3e-5 to get near (0.11, stopping at 31.4 and
+        44.0 s): the tolerance that gives a wanted |P Q - 1| depends on |1 + P K_fb| and on
+        how fast Theta still moves, which the combined test does not need to know.
     directions : (m, m) array_like, optional
         Columns gamma^k (default the unit vectors).
     n0 : optional
@@ -668,8 +759,8 @@ def identify_by_fel(plant, ff, *, k_fb, frequencies, mu: int, alpha, budget, dt:
     """
     from fel_mj.lti.simulate import simulate_fel
 
-    if criterion not in ("q_change", "error"):
-        raise FelValueError(f"criterion must be 'q_change' or 'error', got {criterion!r}")
+    if criterion not in ("error_and_q", "q_change", "error"):
+        raise FelValueError(f"criterion must be 'error_and_q', 'q_change' or 'error', got {criterion!r}")
     if theta_window not in ("instant", "period"):
         raise FelValueError(f"theta_window must be 'instant' or 'period', got {theta_window!r}")
     w_all, b_all = _budgets(frequencies, budget)
@@ -688,7 +779,10 @@ def identify_by_fel(plant, ff, *, k_fb, frequencies, mu: int, alpha, budget, dt:
                                rng=gen if output_noise_std > 0 else None)
             t = np.asarray(res.t)
             e_meas = _measured_error(res, k_fb, m, output_noise_std > 0)  # r - y_measured
-            if criterion == "error":
+            if criterion == "error_and_q":
+                ok, tc = detect_fel_convergence(t, e_meas, res.r, res.theta, ff, wi, gamma, tol=tol,
+                                                periods=periods)
+            elif criterion == "error":
                 ok, tc = detect_convergence(t, e_meas, res.r, wi, tol=tol, periods=periods)
             else:
                 ok, tc = detect_q_convergence(t, res.theta, ff, wi, gamma, tol=tol)
