@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from fel_mj.lti.experiments.sugimoto import PAPER_M, PAPER_P_CON, PAPER_P_FEL, sugimoto_section5
+from fel_mj.lti.experiments.sugimoto import PAPER_M, sugimoto_section5
 
 
 @pytest.fixture(scope="module")
@@ -45,16 +45,33 @@ def test_alpha_3_5_reproduces_the_printed_q(result):
     assert _row(result, "Q_Theta1").ok and _row(result, "Q_Theta2").ok
 
 
-def test_correlation_matrix_rank_four_and_close_to_the_printed_one(result):
+def test_correlation_matrix_spectrum_two_steady_directions_and_finite_transients(result):
+    # The shape of M's spectrum (eta at w = 1, alpha = 3.5), not a rank count alone: one sinusoid in
+    # steady state excites 2 directions, whose eigenvalues grow with the window; the other 3 carry
+    # transient energy only, constant in the window. Measured lambda/lambda_1 over [0, 100] s:
+    # 1, 0.30, 3.1e-3, 1.4e-4, 2.9e-6; from 50 to 200 s lambda_1,2 grow x4.1, lambda_3..5 x1.03-1.07.
+    spec = result.settings["m_spectrum"]
+    lam = spec[100.0]
+    assert lam[:2].sum() / lam.sum() > 0.99
+    assert lam[1] / lam[0] > 0.1                      # both steady-state directions are strong
+    assert lam[2] / lam[1] < 0.05                     # the gap after them
+    growth = spec[200.0] / spec[50.0]
+    np.testing.assert_allclose(growth[:2], 4.0, rtol=0.1)      # energy of a sinusoid: proportional to the window
+    np.testing.assert_allclose(growth[2:], 1.0, rtol=0.15)     # transients: finite energy
+    # hence a relative-threshold rank depends on the window: at rtol 1e-4 it is 4 over 50 and 100 s, 3 over 200 s
+    assert [int(np.sum(spec[tw] > 1e-4 * spec[tw][0])) for tw in (50.0, 100.0, 200.0)] == [4, 4, 3]
+
+
+def test_correlation_matrix_reproduces_the_printed_m_and_its_rank(result):
+    # 001 Section V-A prints M over [0, 100] s and rank 4: our M matches the printed one within
+    # 0.073 (measured) on entries up to 50.2, and its rank at DEFAULT_RANK_RTOL = 1e-4 is 4
     ex = result.excitation
-    assert ex.size == 5 and ex.rank == 4
-    # printed M vs ours over [0, 100] s: max |difference| 0.073 measured, on entries up to 50.2
+    assert ex.size == 5 and ex.rank == 4 and ex.rtol == 1e-4
     assert np.max(np.abs(ex.M - PAPER_M)) < 0.1
     # the r-only entries do not depend on the learning: they agree to the printed digits
     for i, j in ((0, 0), (0, 1), (1, 1), (0, 4), (1, 4), (4, 4)):
         assert ex.M[i, j] == pytest.approx(PAPER_M[i, j], abs=2e-3)
-    # two directions carry almost everything: steady state of one sinusoid is rank 2
-    assert ex.eigenvalues[:2].sum() / ex.eigenvalues.sum() > 0.99
+    assert _row(result, "eq. (22)").ok
 
 
 def test_fel_estimate_beats_the_papers_in_the_same_budget(result):
@@ -63,7 +80,23 @@ def test_fel_estimate_beats_the_papers_in_the_same_budget(result):
     assert errs["paper_fel"] == pytest.approx(12 - 11.1334, abs=1e-9)
     assert errs["fel"] < 0.1
     assert errs["fel"] < errs["paper_fel"]
-    assert _row(result, "P_FEL").ok
+    assert _row(result, "P_FEL (no K_fb").ok
+    # the w1 run has 3 periods in t_1 = 20 s and never meets the stop test: the row must say so
+    assert result.settings["converged"] == [False, True]
+    assert "w=1: stop not met, Theta at 20 s" in _row(result, "P_FEL (no K_fb").measured
+
+
+def test_beating_the_paper_holds_only_in_a_band_of_alpha(result):
+    # 001 prints no alpha. Measured coefficient errors in the paper's budgets (paper 0.867):
+    # 2: 6.7, 2.5: 1.5, 3: 0.22, 3.5: 0.053, 4: 0.18, 5: 0.48, 6: 0.87, 8: 2.1 -> band ~[2.6, 6.0]
+    sweep = result.settings["alpha_sweep"]
+    paper = result.settings["coefficient_errors"]["paper_fel"]
+    assert sweep[3.5] == result.settings["coefficient_errors"]["fel"]
+    assert sweep[2.0] > paper and sweep[8.0] > paper               # outside the band it does not
+    assert all(sweep[a] < paper for a in (3.0, 3.5, 4.0, 5.0))
+    assert min(sweep, key=sweep.get) == 3.5
+    row = _row(result, "P_FEL vs alpha")
+    assert row.ok and "beats the paper for alpha in about [2.6, 6.0]" in row.measured
 
 
 def test_conventional_estimate_is_exact_noise_free_and_needs_k_fb(result):
@@ -94,14 +127,9 @@ def test_plot_writes_a_png(result, tmp_path):
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_printed_estimates_are_the_papers():
-    assert PAPER_P_FEL == ((1.0, 2.8387, 1.8611), (1.0, 6.8567, 11.1334))
-    assert PAPER_P_CON == ((1.0, 3.405, 2.5697), (1.0, 7.15, 14.51))
-
-
 def test_more_time_gives_a_better_estimate(result):
     # 001 V-A: "if we take more time than t_1 and t_2 ... the result of estimation becomes better";
-    # measured 0.053 -> 1.3e-4 with the Q-change stop at 1e-5 per period (about 55 s per run)
+    # measured 0.053 -> 1.3e-4 with the default stop (error and Q change) at 1e-5: 56.5 s and 50.3 s
     errs = result.settings["coefficient_errors"]
     assert errs["fel_long"] < 1e-3 < errs["fel"]
     assert _row(result, "more time").ok

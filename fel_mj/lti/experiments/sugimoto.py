@@ -25,7 +25,8 @@ from fel_mj.lti.identification import (
     whole_period_window,
 )
 
-__all__ = ["SugimotoResult", "sugimoto_section5", "PAPER_P_FEL", "PAPER_P_CON", "PAPER_Q1", "PAPER_Q2", "PAPER_M"]
+__all__ = ["SugimotoResult", "sugimoto_section5", "PAPER_P_FEL", "PAPER_P_CON", "PAPER_Q1", "PAPER_Q2", "PAPER_M",
+           "ALPHA_SWEEP", "M_WINDOWS"]
 
 # 001 Section V, as printed: (num, den), highest power first
 PLANT_NUM, PLANT_DEN = (1.0, 3.0, 2.0), (1.0, 7.0, 12.0)
@@ -40,7 +41,9 @@ BUDGETS = (20.0, 40.0)          # t_1, t_2 [s]
 M_WINDOW = 100.0                # [s]: 001's printed M has M_55 = int_0^100 sin^2 = 50.2183
 ALPHA = 3.5                     # not printed in 001; reproduces the printed Q_Theta1, Q_Theta2
 LONG_BUDGET = 80.0              # [s] per frequency, for the "more time" claim
-LONG_TOL = 1e-5                 # Q change per period that stops those longer runs
+LONG_TOL = 1e-5                 # error and Q change per period that stop those longer runs
+ALPHA_SWEEP = (2.0, 2.5, 3.0, 3.5, 4.0, 5.0, 6.0, 8.0)  # alphas of the "beats the paper" sweep
+M_WINDOWS = (50.0, 100.0, 200.0)  # [s]: M's spectrum over these windows shows which directions grow
 PAPER_M = np.array([[1.2161, 0.012, 3.8782, 3.0599, 4.9343],
                     [0.012, 1.2022, -2.9742, 3.8524, 6.0719],
                     [3.8782, -2.9742, 20.1335, 0.1532, 0.6543],
@@ -52,6 +55,28 @@ def _max_abs_error(num_den) -> float:
     num, den = num_den
     errs = [abs(a - b) for a, b in zip(num[1:], PLANT_NUM[1:])] + [abs(a - b) for a, b in zip(den[1:], PLANT_DEN[1:])]
     return float(max(errs))
+
+
+def _band_below(a, e, level: float):
+    """[a_lo, a_hi] where e(a) < level, the edges by interpolating log e linearly in a (None if nowhere).
+
+    The first contiguous band around the best grid point.
+    """
+    below = e < level
+    if not below.any():
+        return None
+    i = j = int(np.argmin(e))
+    while i > 0 and below[i - 1]:
+        i -= 1
+    while j < a.size - 1 and below[j + 1]:
+        j += 1
+
+    def cross(k0, k1):
+        l0, l1 = np.log(e[k0]), np.log(e[k1])
+        return float(a[k0] + (np.log(level) - l0) / (l1 - l0) * (a[k1] - a[k0]))
+    lo = cross(i - 1, i) if i > 0 else float(a[i])
+    hi = cross(j, j + 1) if j < a.size - 1 else float(a[j])
+    return lo, hi
 
 
 def _tf_str(num, den, var: str = "s") -> str:
@@ -144,7 +169,8 @@ class SugimotoResult(ExperimentResult):
 
 
 def sugimoto_section5(*, alpha: float = ALPHA, dt: float = 1e-3, tol: float = 1e-3, noise_std: float = 0.01,
-                      seeds: int = 4, k_fb_model_error: float = 0.1) -> SugimotoResult:
+                      seeds: int = 4, k_fb_model_error: float = 0.1,
+                      alpha_sweep=ALPHA_SWEEP) -> SugimotoResult:
     """001 Section V (Figs. 4-7): FEL with one sinusoid at a time, then plant estimation.
 
     Plant, controller and filter as printed: :math:`P(s) = (s^2+3s+2)/(s^2+7s+12)`,
@@ -157,14 +183,26 @@ def sugimoto_section5(*, alpha: float = ALPHA, dt: float = 1e-3, tol: float = 1e
     * Fig. 4: the errors vanish; rows give |E(j w)| / |R| over the last period of each budget.
     * Eq. (22): M over [0, 100] s at omega_1 (the window the printed M implies:
       M_55 = int_0^100 sin^2 t dt = 50.2183), its eigenvalues and rank at
-      :data:`~fel_mj.lti.excitation.DEFAULT_RANK_RTOL`.
+      :data:`~fel_mj.lti.excitation.DEFAULT_RANK_RTOL`. The printed "rank 4" is a property of
+      that window, not of the signal: lambda_1, lambda_2 (the steady-state sinusoid, two
+      directions) grow in proportion to the window, lambda_3..5 (transients of finite
+      energy) do not, so the count above any relative threshold falls with a longer window.
+      Measured lambda / lambda_1 over [0, 100] s: 1, 0.30, 3.1e-3, 1.4e-4, 2.9e-6, i.e.
+      rank 4 at rtol 1e-4 (and over 50 s), rank 3 over 200 s. The spectrum over
+      :data:`M_WINDOWS` is in ``settings["m_spectrum"]``.
     * Printed-number disagreement: 001's own Q_Theta1, Q_Theta2 fed to eq. (37) give
       (s^2+2.954s+1.960)/(s^2+6.958s+11.756), not the printed P_FEL (the 4x4 system has
       condition ~400 and the printed Q's have four digits), so the paper's 0.867 error is
       not what its printed data imply (0.24).
     * Section IV / Fig. 5-7: the FEL estimate (eqs. (35)-(39), N_0 = 1 known as in eq. (38)),
-      each run stopped when Q(j omega_i) changes by less than ``tol`` per period, at the
-      latest at t_1, t_2; the conventional estimate (Section V-B) from the same budgets:
+      each run stopped when the error at omega_i is below ``tol`` of the reference and
+      Q(j omega_i) changes by less than ``tol`` per period (the default of
+      :func:`~fel_mj.lti.identification.identify_by_fel`), at the latest at t_1, t_2; the
+      omega_1 run has only 3 periods in t_1 = 20 s and never meets that test, so its Theta is
+      the one at 20 s (the rows show each run's converged flag). The result depends on
+      alpha, which 001 does not print: the sweep over ``alpha_sweep`` (same budgets) gives the
+      band of alpha in which the estimate beats the paper's; set ``alpha_sweep=()`` to skip
+      it. The conventional estimate (Section V-B) from the same budgets:
       no feedforward, T = Y/R by lock-in over the whole periods of each run's second half,
       P = T / (K (1 - T)), the same fit. Both noise-free and with seeded sensor noise
       (std ``noise_std`` on y, ``seeds`` seeds 0, 1, ...), and the conventional one again
@@ -194,8 +232,16 @@ def sugimoto_section5(*, alpha: float = ALPHA, dt: float = 1e-3, tol: float = 1e
         pts_wrong += points_from_response([run.w], plant_from_closed_loop(run.T, k_wrong)[None])
     con_wrong = fit_left_factorization(pts_wrong, 2, n0=1.0)
     long = simulate_fel(plant, ff, k_fb=K_FB, reference=lambda t: np.sin(FREQUENCIES[0] * t),
-                        t_final=M_WINDOW, dt=dt, alpha=alpha, record_eta=True)
-    ex = excitation(long.eta, long.t, rtol=DEFAULT_RANK_RTOL)
+                        t_final=max(M_WINDOWS), dt=dt, alpha=alpha, record_eta=True)
+    ex_by_window = {}
+    for tw in M_WINDOWS:
+        sel = long.t <= tw + 1e-9
+        ex_by_window[tw] = excitation(long.eta[sel], long.t[sel], rtol=DEFAULT_RANK_RTOL)
+    ex = ex_by_window[M_WINDOW]
+    sweep = {}
+    for a in alpha_sweep:
+        est = fel.estimate if a == alpha else identify_by_fel(plant, ff, alpha=a, tol=tol, **kw).estimate
+        sweep[float(a)] = siso_coefficient_errors(est, PLANT_NUM, PLANT_DEN)["max_abs"]
 
     def err(est):
         return siso_coefficient_errors(est, PLANT_NUM, PLANT_DEN)["max_abs"]
@@ -225,29 +271,54 @@ def sugimoto_section5(*, alpha: float = ALPHA, dt: float = 1e-3, tol: float = 1e
                      f"|Theta-Theta_0|/|Theta_0| = {gap:.2f}",
             ok=bool(q_err < 1e-2 and gap > 0.05 and diff < 0.05)))
     m_diff = float(np.max(np.abs(ex.M - PAPER_M)))
+    lam = ex.eigenvalues
+    grow = [ex_by_window[M_WINDOWS[-1]].eigenvalues[i] / ex_by_window[M_WINDOWS[0]].eigenvalues[i]
+            for i in range(lam.size)]
+    top2 = float(lam[:2].sum() / lam.sum())
+    others = ", ".join(f"{ex_by_window[tw].rank} over {tw:g} s" for tw in M_WINDOWS if tw != M_WINDOW)
+    shape_ok = top2 > 0.99 and min(grow[:2]) > 3.0 and max(grow[2:]) < 1.2   # 2 growing, 3 of finite energy
     rows.append(ClaimRow(
         claim="eq. (22)-(23): M of eta (w = 1, [0, 100] s) is rank deficient",
         paper="rank M = 4 (of 5)",
-        measured=f"rank {ex.rank} at lambda > {ex.rtol:g} lambda_1; lambda = "
-                 + ", ".join(f"{v:.2g}" for v in ex.eigenvalues) + f"; max |M - M_paper| = {m_diff:.2g}",
-        ok=bool(ex.rank == 4 and m_diff < 0.5)))
+        measured=f"2 steady-state directions ({100 * top2:.2f}% of the trace) + 3 finite-energy transients; "
+                 "lambda/lambda_1 = " + ", ".join(f"{v:.2g}" for v in lam / lam[0])
+                 + f": rank {ex.rank} at rtol {ex.rtol:g} on the paper's [0, 100] s window ({others}); "
+                 f"{M_WINDOWS[0]:g} -> {M_WINDOWS[-1]:g} s: lambda_1,2 x{min(grow[:2]):.1f}, lambda_3..5 "
+                 f"x{min(grow[2:]):.2f}-{max(grow[2:]):.2f}; max |M - M_paper| = {m_diff:.2g}",
+        ok=bool(ex.rank == 4 and m_diff < 0.1 and shape_ok)))
     paper_fel, paper_con = _max_abs_error(PAPER_P_FEL), _max_abs_error(PAPER_P_CON)
     e_fel, e_con = err(fel.estimate), err(con.estimate)
     e_fel_n = np.array([err(f.estimate) for f in fel_n])
     e_con_n = np.array([err(c.estimate) for c in con_n])
-    ran = f"{[round(r.t_converged, 1) for r in fel.runs]} s"
+
+    def stops(runs):
+        return ", ".join(f"w={r.w:g}: " + (f"stop met at {r.t_converged:.1f} s" if r.converged
+                                           else f"stop not met, Theta at {r.t_converged:.0f} s") for r in runs)
+    n_conv = [sum(f.converged for f in fn.runs) for fn in fel_n]
     rows.append(ClaimRow(
-        claim="P_FEL (no K_fb knowledge), max |coefficient error|, same budget",
+        claim=f"P_FEL (no K_fb knowledge), max |coefficient error|, same budget, alpha = {alpha:g}",
         paper=f"{_tf_str(*PAPER_P_FEL)}: {paper_fel:.3g}",
-        measured=f"{_tf_str(fel.estimate.num, fel.estimate.den)}: {e_fel:.2g} (runs used {ran}); "
-                 f"noise {noise_std:g}: mean {e_fel_n.mean():.2g} over {seeds} seeds",
+        measured=f"{_tf_str(fel.estimate.num, fel.estimate.den)}: {e_fel:.2g} ({stops(fel.runs)}); "
+                 f"noise {noise_std:g}: mean {e_fel_n.mean():.2g} over {seeds} seeds "
+                 f"({sum(n_conv)}/{2 * seeds} runs met the stop)",
         ok=bool(e_fel < paper_fel)))
+    if sweep:
+        a_s = np.array(sorted(sweep))
+        e_s = np.array([sweep[a] for a in a_s])
+        band = _band_below(a_s, e_s, paper_fel)
+        rows.append(ClaimRow(
+            claim="P_FEL vs alpha (001 prints no alpha), same budgets and stop",
+            paper=f"{paper_fel:.3g} (alpha unknown)",
+            measured="coefficient error " + ", ".join(f"{a:g}: {e:.2g}" for a, e in zip(a_s, e_s))
+                     + (f"; beats the paper for alpha in about [{band[0]:.1f}, {band[1]:.1f}]" if band
+                        else "; never beats the paper"),
+            ok=bool(band is not None and band[0] <= alpha <= band[1])))
     e_long = err(fel_long.estimate)
     rows.append(ClaimRow(
         claim="more time gives a better FEL estimate",
         paper="better if we take more time than t_1, t_2",
-        measured=f"{e_fel:.2g} with ({BUDGETS[0]:g}, {BUDGETS[1]:g}) s; {e_long:.2g} stopping at a Q change "
-                 f"< {LONG_TOL:g}/period ({', '.join(f'{r.t_converged:.1f}' for r in fel_long.runs)} s used)",
+        measured=f"{e_fel:.2g} with ({BUDGETS[0]:g}, {BUDGETS[1]:g}) s; {e_long:.2g} stopping at an error and "
+                 f"a Q change < {LONG_TOL:g} ({stops(fel_long.runs)})",
         ok=bool(e_long < e_fel)))
     rows.append(ClaimRow(
         claim="P_con (1DOF, lock-in, K_fb known), max |coefficient error|, same budget",
@@ -270,7 +341,10 @@ def sugimoto_section5(*, alpha: float = ALPHA, dt: float = 1e-3, tol: float = 1e
                     coefficient_errors=dict(fel=e_fel, con=e_con, fel_noisy=e_fel_n.tolist(),
                                             con_noisy=e_con_n.tolist(), con_k_wrong=err(con_wrong),
                                             fel_long=e_long,
-                                            paper_fel=paper_fel, paper_con=paper_con))
+                                            paper_fel=paper_fel, paper_con=paper_con),
+                    alpha_sweep=sweep, converged=[r.converged for r in fel.runs],
+                    m_spectrum={tw: e.eigenvalues.copy() for tw, e in ex_by_window.items()},
+                    m_windows=M_WINDOWS)
     return SugimotoResult(
         name="sugimoto_section5",
         title="001 Section V: FEL with insufficient excitation, plant estimation by frequency response",
