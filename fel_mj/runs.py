@@ -34,13 +34,28 @@ def task_slug(task: str) -> str:
 
 
 def check_writable_dir(path: str | os.PathLike[str], what: str = "out-dir") -> pathlib.Path:
-    """The folder runs go into: created if missing, must be a writable folder."""
+    """The folder runs go into (created later if missing): it must be possible to make a folder in it.
+
+    The check makes and removes an empty probe folder in ``path`` or its nearest
+    existing ancestor (``os.access`` alone says yes to root everywhere, even in
+    ``/proc``), so nothing is left behind.
+
+    Raises
+    ------
+    ConfigError
+        ``"<what> <path>: <reason>"``.
+    """
     p = pathlib.Path(path).expanduser()
     if p.exists() and not p.is_dir():
         raise ConfigError(f"{what} {p} exists and is not a folder")
     parent = p if p.exists() else next((a for a in p.parents if a.exists()), pathlib.Path("."))
-    if not os.access(parent, os.W_OK | os.X_OK):
-        raise ConfigError(f"{what} {p} is not writable")
+    if not parent.is_dir():
+        raise ConfigError(f"{what} {p}: {parent} is not a folder")
+    try:
+        probe = tempfile.mkdtemp(prefix=".fel_mj-probe-", dir=parent)
+        os.rmdir(probe)
+    except OSError as e:
+        raise ConfigError(f"{what} {p}: {e.strerror or e}") from None
     return p
 
 
@@ -54,11 +69,19 @@ def make_run_dir(task: str, out_dir: str | os.PathLike[str] = "logs", *,
         Short task name (made folder-safe by :func:`task_slug`).
     out_dir : path-like
         Parent folder (``logs`` by default); created if missing.
+
+    Raises
+    ------
+    ConfigError
+        The folder cannot be made (``"out-dir <path>: <reason>"``).
     now : datetime, optional
         The time stamp (UTC now by default).
     """
     root = check_writable_dir(out_dir)
-    root.mkdir(parents=True, exist_ok=True)
+    try:
+        root.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise ConfigError(f"out-dir {root}: {e.strerror or e}") from None
     stamp = (now or _dt.datetime.now(_dt.timezone.utc)).strftime("%Y%m%d-%H%M%S")
     base = f"{stamp}-{task_slug(task)}"
     for n in range(1, 1000):
@@ -68,6 +91,8 @@ def make_run_dir(task: str, out_dir: str | os.PathLike[str] = "logs", *,
             return p
         except FileExistsError:
             continue
+        except OSError as e:
+            raise ConfigError(f"out-dir {root}: {e.strerror or e}") from None
     raise ConfigError(f"cannot create a run folder {base} in {root}: 999 names taken")
 
 

@@ -18,12 +18,10 @@ import os
 # thread). Set before numpy loads; export OPENBLAS_NUM_THREADS to override.
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import dataclasses
-import pathlib
 import sys
 
 import fel_mj.arm.references as refs
-from fel_mj.arm.api import character_task, cli_main, cli_parser, pair, run_task
+from fel_mj.arm.api import character_task, cli_main, cli_parser, pair, write_character
 
 
 def main(argv=None) -> int:
@@ -49,16 +47,9 @@ def main(argv=None) -> int:
                                elbow=args.elbow, config=config) for c in chars]
 
         def runner(config, listeners, progress):
-            results = []
-            for c, r in zip(chars, refs):
-                cfg = config
-                if config.save_params and len(chars) > 1:  # one file per character: p.npz -> p-8.npz
-                    stem = pathlib.Path(config.save_params)
-                    cfg = dataclasses.replace(config, save_params=str(stem.with_name(
-                        f"{stem.name[:-4] if stem.name.endswith('.npz') else stem.name}-{c}.npz")))
-                results.append(run_task(r, task=f"digit-{c}" if c.isdigit() else f"char-{c}", config=cfg,
-                                        listeners=listeners, progress=progress))
-            return results
+            # write_character names one parameter / summary file per character (p.npz -> p-8.npz)
+            return write_character(chars, height=args.height, center=args.center, duration=args.duration,
+                                   elbow=args.elbow, config=config, listeners=listeners, progress=progress)
 
         return refs, runner
 

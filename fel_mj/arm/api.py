@@ -22,30 +22,60 @@ import os
 import pathlib
 import sys
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any, Callable, Mapping, Sequence, TextIO
 
 import numpy as np
 
-from fel_mj.arm.controllers import (CONTROLLER_KINDS, DEFAULT_KD, DEFAULT_KP, Controller, check_gains,
-                                    make_controller, spr_margins)
-from fel_mj.arm.loop import SensorOptions, run_trials
+from fel_mj.arm.controllers import (CONTROLLER_KINDS, DEFAULT_KD, DEFAULT_KP, MIMO_VARIANTS, Controller,
+                                    check_gains, make_controller, spr_margins)
+from fel_mj.arm.loop import SensorOptions, check_delay, run_trials
 from fel_mj.arm.params import load_into, save_params
 from fel_mj.arm.types import Reference, RunInfo, RunListener, RunSummary, TrialData, TrialMetrics
 from fel_mj.errors import ConfigError
 
 __all__ = ["RunConfig", "RunResult", "ProgressBar", "write_character", "draw_ellipse", "run_task",
-           "compare_controllers", "format_table", "cli_parser", "cli_main", "config_from_args", "pair"]
+           "compare_controllers", "format_table", "cli_parser", "cli_main", "config_from_args", "pair",
+           "controller_option", "COMPARE_ROWS", "stability_report", "format_stability"]
 
 
-def _nonneg(name: str, v) -> float:
+def _number(name: str, v, *, strict: bool) -> float:
+    """The one checker of a scalar setting: a finite number, > 0 (strict) or >= 0."""
+    bound = "> 0" if strict else ">= 0"
     try:
         x = float(v)
     except (TypeError, ValueError):
-        raise ConfigError(f"{name} must be a number >= 0, got {v!r}") from None
-    if not (math.isfinite(x) and x >= 0):
-        raise ConfigError(f"{name} must be a finite number >= 0, got {v!r}")
+        raise ConfigError(f"{name} must be a finite number {bound}, got {v!r}") from None
+    if isinstance(v, bool) or not (math.isfinite(x) and (x > 0 if strict else x >= 0)):
+        raise ConfigError(f"{name} must be a finite number {bound}, got {v!r}")
     return x
+
+
+def _nonneg(name: str, v) -> float:
+    return _number(name, v, strict=False)
+
+
+def _parse_option_value(text: str):
+    """``KEY=VALUE`` values: true/false, none, an int, a float, else the string."""
+    low = text.strip().lower()
+    if low in ("true", "false"):
+        return low == "true"
+    if low == "none":
+        return None
+    for conv in (int, float):
+        try:
+            return conv(text)
+        except ValueError:
+            pass
+    return text
+
+
+def controller_option(text: str) -> tuple[str, Any]:
+    """argparse type: ``KEY=VALUE`` -> (key, parsed value)."""
+    key, sep, value = text.partition("=")
+    if not sep or not key.strip().isidentifier():
+        raise argparse.ArgumentTypeError(f"expected KEY=VALUE (e.g. u_filter=true), got {text!r}")
+    return key.strip(), _parse_option_value(value)
 
 
 @dataclass(frozen=True)
@@ -60,15 +90,18 @@ class RunConfig:
     kp, kd : (2,) tuple [N m/rad], [N m s/rad]
         PD gains of the feedback K_fb (shoulder, elbow).
     alpha : float or None
-        Adaptation gain of the learning controller (None: its default).
+        Adaptation gain of the learning controller (None: its default, lowered
+        for a sensor delay by :func:`~fel_mj.arm.controllers.delay_safe_alpha`);
+        an error for pd and oracle.
     delay_ms : float [ms]
-        Sensor delay in the feedback path.
+        Sensor delay in the feedback path: 0 <= delay < the trial, a whole number
+        of control steps (checked against the task before any file is written).
     delay_compensation : bool
         Tell the controllers the sensor delay (default True): they compare the
         measurement with the reference of the same instant, and the learners
         pair u_fb with the regressor of that instant. Without it a learner
         converges to a biased fixed point (u_fb = K (r(t) - r(t - d)) != 0 at
-        perfect tracking) or diverges. With a delay, lower alpha too (see README).
+        perfect tracking) or diverges. The default alpha is lowered for a delay.
     noise_std : float [rad]
         Sensor noise on the angles (velocities get ten times that per second).
     seed : int or None
@@ -78,7 +111,8 @@ class RunConfig:
     freeze : bool
         Replay loaded parameters without learning.
     load_params, save_params : str or None
-        Parameter file to start from / to write besides ``run_dir/params.npz``.
+        Parameter file to start from / to write besides ``run_dir/params.npz``
+        (:func:`write_character` with several characters writes ``p-0.npz``, ``p-8.npz``, ...).
     return_duration : float [s]
         Time of the unscored return path between trials.
     baselines : bool
@@ -86,9 +120,11 @@ class RunConfig:
     out_dir : str
         Parent folder of the run folders.
     summary : str or None
-        Also write the summary JSON to this path.
+        Also write the summary JSON to this path (one per character, as ``save_params``).
     controller_options : mapping
-        Extra keyword arguments of the controller (e.g. ``{"u_filter": True}``).
+        Extra keyword arguments of the controller, e.g. ``{"variant": "001"}``
+        (001 eqs. (4), (6), (7) as printed, :data:`~fel_mj.arm.controllers.MIMO_VARIANTS`)
+        or ``{"u_filter": True}``; none for pd and oracle.
     """
 
     controller: str = "mimo-fel"
@@ -119,9 +155,10 @@ class RunConfig:
         object.__setattr__(self, "kp", tuple(kp.tolist()))
         object.__setattr__(self, "kd", tuple(kd.tolist()))
         if self.alpha is not None:
-            a = _nonneg("alpha", self.alpha)
-            if a == 0:
-                raise ConfigError(f"alpha must be positive, got {self.alpha!r} (use freeze to stop learning)")
+            if self.controller in ("pd", "oracle"):
+                raise ConfigError(f"alpha applies to a learning controller (mimo-fel, regressor-fel), "
+                                  f"not {self.controller}")
+            _number("alpha", self.alpha, strict=True)
         _nonneg("delay_ms", self.delay_ms)
         _nonneg("noise_std", self.noise_std)
         rd = _nonneg("return_duration", self.return_duration)
@@ -136,7 +173,18 @@ class RunConfig:
             raise ConfigError("freeze replays loaded parameters: give load_params too")
         if (self.load_params or self.save_params) and self.controller in ("pd", "oracle"):
             raise ConfigError(f"{self.controller} has no parameters to load or save")
-        object.__setattr__(self, "controller_options", dict(self.controller_options))
+        opts = dict(self.controller_options)
+        if opts and self.controller in ("pd", "oracle"):
+            raise ConfigError(f"{self.controller} takes no controller options, got {', '.join(sorted(opts))}")
+        if "variant" in opts:
+            from fel_mj.arm.controllers import MIMO_VARIANTS
+
+            if self.controller != "mimo-fel":
+                raise ConfigError(f"variant is an option of mimo-fel, not {self.controller}")
+            if opts["variant"] not in MIMO_VARIANTS:
+                raise ConfigError(f"MIMO-FEL variant must be one of {', '.join(MIMO_VARIANTS)}, "
+                                  f"got {opts['variant']!r}")
+        object.__setattr__(self, "controller_options", opts)
 
     def resolved(self) -> dict[str, Any]:
         """JSON-serializable copy (written into every log)."""
@@ -283,20 +331,23 @@ def _one_trial(arm, kind: str, reference: Reference, config: RunConfig) -> Trial
     return run_trials(arm, ctrl, reference, trials=1, sensors=sens, rng=config.seed).trials[0]
 
 
-def stability_report(arm, reference: Reference, kp, kd) -> dict[str, Any]:
+def stability_report(arm, reference: Reference, kp, kd, *, delay_ms: float = 0.0) -> dict[str, Any]:
     """The Nakanishi-Schaal guidance for the chosen gains on this task (a report, not a controller input).
 
     H per joint is the largest diagonal entry of the joint-space inertia M(q) (with
     armature) over the reference's configurations, sampled every 10 ms; the condition
     K_D^2 > H K_P per joint (sufficient for the FEL error dynamics to be SPR,
     Nakanishi & Schaal 2004) is evaluated with it. Reading the model is fine here:
-    this is guidance for the user, the controllers never see it.
+    this is guidance for the user, the controllers never see it. The condition is
+    for the loop without delay: a sensor delay (``delay_ms`` > 0) is not in it, and
+    the report says so (``ignores_delay_ms``).
     """
     step = max(1, int(round(0.01 / reference.dt)))
     H = np.max([np.diag(arm.mass_matrix(q)) for q in reference.q[::step]], axis=0)
     m = spr_margins(kp, kd, H)
     m["inertia_estimate"] = H.tolist()
     m["holds"] = [bool(r > 1.0) for r in m["ratio"]]
+    m["ignores_delay_ms"] = float(delay_ms)
     return m
 
 
@@ -304,7 +355,12 @@ def format_stability(m: Mapping[str, Any]) -> str:
     """One line: the Nakanishi-Schaal ratio per joint and whether it holds."""
     parts = ", ".join(f"{name} {r:.2f}" for name, r in zip(("shoulder", "elbow"), m["ratio"]))
     verdict = "holds" if all(m["holds"]) else "does NOT hold (a sufficient condition: learning may still converge)"
-    return f"stability guidance: K_D^2/(H K_P) = {parts} (> 1 needed per joint, Nakanishi-Schaal): {verdict}"
+    line = f"stability guidance: K_D^2/(H K_P) = {parts} (> 1 needed per joint, Nakanishi-Schaal): {verdict}"
+    d = float(m.get("ignores_delay_ms", 0.0))
+    if d > 0:
+        line += (f"; the check ignores the {d:g} ms sensor delay (no guarantee with it; the default alpha "
+                 f"is lowered for it)")
+    return line
 
 
 def run_task(reference: Reference, *, task: str, config: RunConfig = RunConfig(),
@@ -338,6 +394,7 @@ def run_task(reference: Reference, *, task: str, config: RunConfig = RunConfig()
     arm = ArmModel(config.model or DEFAULT_MODEL)
     if abs(reference.dt - arm.timestep) > 1e-12:
         raise ConfigError(f"reference dt {reference.dt} s must equal the model timestep {arm.timestep} s")
+    check_delay(config.delay_ms, reference)
     ctrl = _build_controller(config, arm)
     notes: list[str] = []
     loaded_meta: dict[str, Any] = {}
@@ -350,7 +407,7 @@ def run_task(reference: Reference, *, task: str, config: RunConfig = RunConfig()
                                      dt=reference.dt)
     sensors = SensorOptions(delay_ms=config.delay_ms, noise_std=config.noise_std)
 
-    stability = stability_report(arm, reference, config.kp, config.kd)
+    stability = stability_report(arm, reference, config.kp, config.kd, delay_ms=config.delay_ms)
     baselines_: dict[str, TrialMetrics] = {}
     if config.baselines:  # one PD and one oracle trial for scale, in memory, before any file exists
         for kind in ("pd", "oracle"):
@@ -476,7 +533,9 @@ def write_character(chars: str | Sequence[str] = "8", *, height=None, center=Non
 
     Every character's reference is built (and its reach checked) before the
     first run folder is created. Each character starts from the same initial
-    parameters (zero, or ``config.load_params``).
+    parameters (zero, or ``config.load_params``). With several characters,
+    ``config.save_params`` and ``config.summary`` name one file per character:
+    ``p.npz`` -> ``p-0.npz``, ``p-8.npz`` (so no run overwrites another's).
 
     Parameters
     ----------
@@ -497,8 +556,26 @@ def write_character(chars: str | Sequence[str] = "8", *, height=None, center=Non
         raise ConfigError("give at least one character")
     refs = [character_task(c, height=height, center=center, duration=duration, elbow=elbow, config=config)
             for c in chars]
-    return [run_task(r, task=f"digit-{c}" if c.isdigit() else f"char-{c}", config=config,
-                     listeners=listeners, progress=progress) for c, r in zip(chars, refs)]
+    for r in refs:  # every character's delay before the first run folder
+        check_delay(config.delay_ms, r)
+    results = []
+    for c, r in zip(chars, refs):
+        cfg = config
+        if len(chars) > 1:  # one file per character: p.npz -> p-8.npz, s.json -> s-8.json
+            cfg = replace(config, save_params=_per_char(config.save_params, c, ".npz"),
+                          summary=_per_char(config.summary, c, ".json"))
+        results.append(run_task(r, task=f"digit-{c}" if c.isdigit() else f"char-{c}", config=cfg,
+                                listeners=listeners, progress=progress))
+    return results
+
+
+def _per_char(path: str | None, char: str, ext: str) -> str | None:
+    """``p.npz`` -> ``p-8.npz`` (the extension kept or added)."""
+    if path is None:
+        return None
+    p = pathlib.Path(path)
+    stem = p.name[: -len(ext)] if p.name.endswith(ext) else p.name
+    return str(p.with_name(f"{stem}-{char}{ext}"))
 
 
 def draw_ellipse(*, center=None, semi_axes=None, rotation=None, period=None, loops=None, elbow=None,
@@ -511,30 +588,53 @@ def draw_ellipse(*, center=None, semi_axes=None, rotation=None, period=None, loo
     return run_task(ref, task="ellipse", config=config, listeners=listeners, progress=progress)
 
 
+#: The rows of :func:`compare_controllers`: a controller kind, or ``"mimo-fel <variant>"``.
+COMPARE_ROWS: tuple[str, ...] = ("pd", "oracle", "regressor-fel", "mimo-fel", "mimo-fel 001")
+
+
 def compare_controllers(reference: Reference, *, trials: int = 10, config: RunConfig = RunConfig(),
-                        kinds: Sequence[str] = ("pd", "oracle", "regressor-fel", "mimo-fel")) -> dict[str, Any]:
+                        kinds: Sequence[str] = COMPARE_ROWS) -> dict[str, Any]:
     """Every controller on one task, in memory (no files): the target table.
+
+    The row of ``config.controller`` (with its variant) uses ``config.alpha``
+    and ``config.controller_options``; the others their defaults.
+
+    Parameters
+    ----------
+    reference : Reference
+    trials : int
+        Trials of each learner (pd and oracle run one).
+    config : RunConfig
+    kinds : sequence of str
+        Controller kinds, or ``"mimo-fel <variant>"`` (:data:`COMPARE_ROWS` by default).
 
     Returns
     -------
     dict
-        ``{kind: [TrialMetrics, ...]}`` (one trial for pd and oracle), plus
-        ``"x_real_time"``: {kind: simulated time / wall time}.
+        ``{row: [TrialMetrics, ...]}`` (one trial for pd and oracle), plus
+        ``"x_real_time"``: {row: simulated time / wall time}.
     """
     from fel_mj.arm.model import ArmModel, DEFAULT_MODEL
 
     arm = ArmModel(config.model or DEFAULT_MODEL)
+    check_delay(config.delay_ms, reference)
     sens = SensorOptions(delay_ms=config.delay_ms, noise_std=config.noise_std)
+    own_variant = config.controller_options.get("variant", "default")
     out: dict[str, Any] = {"x_real_time": {}}
-    for kind in kinds:
+    for label in kinds:
+        kind, _, variant = label.partition(" ")
+        opts: dict[str, Any] = {"variant": variant} if variant else {}
+        alpha = None
+        if kind == config.controller and (variant or "default") == own_variant:
+            opts = dict(config.controller_options)
+            alpha = config.alpha
         ctrl = make_controller(kind, arm=arm, kp=config.kp, kd=config.kd, sensor_delay=_sensor_delay(config),
-                               alpha=config.alpha if kind == config.controller and kind not in ("pd", "oracle")
-                               else None)
+                               alpha=alpha, **opts)
         n = 1 if kind in ("pd", "oracle") else trials
         s = run_trials(arm, ctrl, reference, trials=n, sensors=sens, rng=config.seed,
                        return_duration=config.return_duration)
-        out[kind] = list(s.trials)
-        out["x_real_time"][kind] = s.sim_time_s / s.wall_time_s
+        out[label] = list(s.trials)
+        out["x_real_time"][label] = s.sim_time_s / s.wall_time_s
     return out
 
 
@@ -577,8 +677,15 @@ def cli_parser(description: str, prog: str | None = None) -> argparse.ArgumentPa
     g.add_argument("--trials", type=int, default=10, help="scored trials")
     g.add_argument("--kp", type=pair, default=DEFAULT_KP, metavar="KP1,KP2", help="PD gains [N m/rad]")
     g.add_argument("--kd", type=pair, default=DEFAULT_KD, metavar="KD1,KD2", help="PD gains [N m s/rad]")
-    g.add_argument("--alpha", type=float, default=None, help="adaptation gain (the controller's own by default)")
-    g.add_argument("--delay-ms", type=float, default=0.0, help="sensor delay in the feedback path [ms]")
+    g.add_argument("--alpha", type=float, default=None,
+                   help="adaptation gain of a learning controller (its own by default, lowered for a sensor delay)")
+    g.add_argument("--mimo-variant", choices=tuple(MIMO_VARIANTS), default=None,
+                   help="MIMO-FEL preset: 'default' (eta = s W r, s^2 W r, excitation preconditioner) or '001' "
+                        "(001 eqs. (4), (6), (7) as printed); the same as --controller-option variant=...")
+    g.add_argument("--controller-option", type=controller_option, action="append", default=[], metavar="KEY=VALUE",
+                   help="a keyword argument of the controller (repeatable), e.g. u_filter=true, time_scale=0.05")
+    g.add_argument("--delay-ms", type=float, default=0.0,
+                   help="sensor delay in the feedback path [ms]: whole control steps, shorter than a trial")
     g.add_argument("--no-delay-compensation", action="store_true",
                    help="do not tell the controllers the sensor delay (shows what it costs)")
     g.add_argument("--noise-std", type=float, default=0.0, help="sensor noise on the angles [rad]")
@@ -600,12 +707,26 @@ def cli_parser(description: str, prog: str | None = None) -> argparse.ArgumentPa
 
 def config_from_args(args: argparse.Namespace) -> RunConfig:
     """The RunConfig of parsed :func:`cli_parser` options."""
+    opts = dict(getattr(args, "controller_option", None) or [])
+    variant = getattr(args, "mimo_variant", None)
+    if variant is not None:
+        if args.controller != "mimo-fel":
+            raise ConfigError(f"--mimo-variant is an option of --controller mimo-fel, not {args.controller}")
+        if opts.get("variant", variant) != variant:
+            raise ConfigError(f"--mimo-variant {variant} contradicts --controller-option variant={opts['variant']}")
+        opts["variant"] = variant
+    if args.compare:
+        given = [flag for flag, v in (("--load-params", args.load_params), ("--save-params", args.save_params),
+                                      ("--freeze", args.freeze), ("--summary", args.summary)) if v]
+        if given:
+            raise ConfigError(f"--compare runs every controller from zero parameters in memory and writes no "
+                              f"file: it does not take {', '.join(given)}")
     return RunConfig(controller=args.controller, trials=args.trials, kp=args.kp, kd=args.kd, alpha=args.alpha,
                      delay_ms=args.delay_ms, delay_compensation=not args.no_delay_compensation,
                      noise_std=args.noise_std, seed=args.seed, model=args.model,
                      freeze=args.freeze, load_params=args.load_params, save_params=args.save_params,
                      return_duration=args.return_duration, baselines=not args.no_baselines,
-                     out_dir=args.out_dir, summary=args.summary)
+                     out_dir=args.out_dir, summary=args.summary, controller_options=opts)
 
 
 def _compare_table(reference, config, trials: int) -> str:
@@ -614,7 +735,7 @@ def _compare_table(reference, config, trials: int) -> str:
     lines = [f"{reference.name}: every controller, {trials} trials of the learners",
              f"{'controller':>14} {'first [mm]':>11} {'last [mm]':>10} {'last % PD':>10} {'best % PD':>10} "
              f"{'fb share':>9} {'x real time':>12}"]
-    for kind in ("pd", "oracle", "regressor-fel", "mimo-fel"):
+    for kind in (k for k in res if k != "x_real_time"):
         ms = res[kind]
         best = min(m.pen_error_rms_mm for m in ms)
         lines.append(f"{kind:>14} {ms[0].pen_error_rms_mm:11.4f} {ms[-1].pen_error_rms_mm:10.4f} "

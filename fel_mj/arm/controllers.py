@@ -46,11 +46,15 @@ __all__ = [
     "PDController",
     "Prefilter",
     "MimoFelController",
+    "MIMO_VARIANTS",
+    "DELAY_ALPHA_PRODUCT",
+    "delay_safe_alpha",
     "RegressorFelController",
     "OracleFeedforward",
     "CONTROLLER_KINDS",
     "make_controller",
     "check_gains",
+    "delay_steps",
     "two_link_regressor",
     "REGRESSOR_PARAM_NAMES",
     "spr_margins",
@@ -88,6 +92,30 @@ def check_gains(kp, kd) -> tuple[np.ndarray, np.ndarray]:
             raise ConfigError(f"{name} must be finite and {bound} per joint, got {a.tolist()}")
         out.append(a)
     return out[0], out[1]
+
+
+def delay_steps(delay: float, dt: float, *, what: str = "delay") -> int:
+    """The one checker of a sensor delay: a whole number of control steps >= 0.
+
+    Parameters
+    ----------
+    delay : float [s]
+    dt : float [s]
+        The control period.
+    what : str
+        Name in the error message.
+
+    Returns
+    -------
+    int
+        delay / dt.
+    """
+    n = delay / dt
+    steps = int(round(n))
+    if not (math.isfinite(n) and n >= 0) or abs(n - steps) > 1e-6 * max(1.0, n):
+        raise ConfigError(f"{what} must be a whole number of {1e3 * dt:g} ms control steps >= 0, "
+                          f"got {1e3 * delay:g} ms")
+    return steps
 
 
 def _check_positive(name: str, x, cls=ConfigError) -> float:
@@ -139,7 +167,7 @@ class Controller:
     def reset(self, dt: float) -> None:
         """Start a run with control period ``dt`` [s]. Learned parameters are kept."""
         self.dt = _check_positive("dt", dt)
-        self._delay_steps = int(round(self.sensor_delay / self.dt))
+        self._delay_steps = delay_steps(self.sensor_delay, self.dt, what="sensor_delay")
 
     def _delayed(self, a: np.ndarray, fill_first: bool = False) -> np.ndarray:
         """Rows of ``a`` delayed by the known sensor delay (the first row, or zeros, before)."""
@@ -290,7 +318,8 @@ class Prefilter:
         -----
         The states are those of 001 eq. (3) with d(s) = (s + omega)^k and
         nu = k: xi = (sI - A_f)^{-1} B_f r, discretised with a first-order hold
-        of the sampled input (002 eqs. (10)-(11)); since W = omega^k / d(s),
+        of the sampled input (this project's choice: 002 eqs. (10)-(11) are
+        discrete filters and prescribe no hold); since W = omega^k / d(s),
         s^i W r = omega^k xi_{i+1} for i < k and s^k W r = omega^k (r - f^T xi).
         So [W r, ..., s^k W r] = T [xi; r] with a fixed invertible T: the same
         span as 001 eq. (4)'s r-part, better conditioned.
@@ -336,17 +365,74 @@ def _component_filters(omega: float, k: int, dt: float) -> tuple[tuple[np.ndarra
     return tuple(out)
 
 
-class _FelBase(Controller):
-    """What the learning controllers share: the adaptation gain alpha."""
+#: The product alpha * d (adaptation rate [1/s] times sensor delay [s]) that the
+#: delay-safe default alpha stays below (:func:`delay_safe_alpha`). Measured on the
+#: default 8 with the controller told the delay (10 trials, alpha halved per step):
+#: both preconditioned learners stayed stable at alpha d = 0.05 and diverged at
+#: alpha d = 0.1, at 5 ms (MIMO), 10 ms (MIMO) and 20 ms (MIMO and regressor).
+DELAY_ALPHA_PRODUCT = 0.05
 
-    def __init__(self, kp, kd, *, alpha: float, sensor_delay: float = 0.0) -> None:
-        self.alpha = _check_positive("alpha", alpha)
+
+def delay_safe_alpha(alpha: float, delay: float, product: float = DELAY_ALPHA_PRODUCT) -> float:
+    """A default adaptation gain lowered for a sensor delay: alpha / (1 + alpha d / c).
+
+    The learning loop closes through the delay: an integrator of rate alpha
+    [1/s] behind a delay d loses its phase margin as alpha d grows, so a safe
+    rate scales as 1/d for large d and is alpha itself at d = 0. With c =
+    :data:`DELAY_ALPHA_PRODUCT` the product alpha' d stays below c for every d.
+
+    Parameters
+    ----------
+    alpha : float
+        The gain at zero delay (the controller's default).
+    delay : float [s]
+        The sensor delay, >= 0.
+    product : float
+        c, the alpha d the result stays below.
+
+    Returns
+    -------
+    float
+    """
+    return float(alpha) / (1.0 + float(alpha) * float(delay) / float(product))
+
+
+class _FelBase(Controller):
+    """What the learning controllers share: the adaptation gain alpha.
+
+    ``alpha=None`` takes ``default_alpha``, lowered for the sensor delay by
+    :func:`delay_safe_alpha`; a given alpha is used as given.
+    """
+
+    def __init__(self, kp, kd, *, alpha: float | None, default_alpha: float, sensor_delay: float = 0.0) -> None:
         super().__init__(kp, kd, sensor_delay=sensor_delay)
+        if alpha is None:
+            self.alpha = delay_safe_alpha(default_alpha, self.sensor_delay)
+            self.alpha_source = ("default" if self.sensor_delay == 0 else
+                                 f"default {default_alpha:g} lowered for the {1e3 * self.sensor_delay:g} ms delay: "
+                                 f"alpha / (1 + alpha d / {DELAY_ALPHA_PRODUCT:g})")
+        else:
+            self.alpha = _check_positive("alpha", alpha)
+            self.alpha_source = "given"
 
     def structure(self):
         s = super().structure()
         s["alpha"] = self.alpha
+        s["alpha_source"] = self.alpha_source
         return s
+
+
+#: The MIMO-FEL presets (``variant=``): what eta holds, the gain matrix, and the default
+#: alpha at zero sensor delay. Measured comparison (40 trials, % of PD) in the class docstring.
+MIMO_VARIANTS: dict[str, dict[str, Any]] = {
+    # eta = [tau_c s W r, (tau_c s)^2 W r] per joint, Gamma = alpha (R + eps I)^-1; alpha [1/s]
+    "default": {"u_filter": False, "position_term": False, "bias": False, "preconditioner": "excitation",
+                "alpha": 20.0},
+    # 001 eqs. (4), (6), (7) as printed: the full eta (W r, its derivatives, the u0-hat block
+    # of footnote 3), Gamma = alpha I; alpha [1/(N m s)] in the scaled eta
+    "001": {"u_filter": True, "position_term": True, "bias": False, "preconditioner": "none",
+            "alpha": 800.0},
+}
 
 
 class MimoFelController(_FelBase):
@@ -372,44 +458,82 @@ class MimoFelController(_FelBase):
     with ``tau_c`` a fixed time scale that brings the derivatives to comparable
     size. The r-part depends only on the reference and is precomputed per
     segment; the u-part is the filter of 001 eq. (3) run on the applied
-    feedforward, one step per control step (002 eq. (16)).
+    feedforward u0-hat = u_ff (not the total u: 001 footnote 3), one step per
+    control step (002 eq. (16)), discretised exactly for the piecewise-constant
+    torque (zero-order hold).
 
-    What eta holds by default, and why (measured on the default 8 and ellipse,
-    10 trials; numbers in the README):
+    Two presets (``variant``, :data:`MIMO_VARIANTS`):
 
-    - ``i0 = 1``: the horizontal arm has no position-dependent torque (no
-      gravity, no springs), so P^{-1} W = (M s^2 + D s) W needs only s W r and
-      s^2 W r (000 Section 4.2: "since W is known, the number of unknown
-      parameters can be reduced"). Keeping W r itself (``position_term``) or a
-      bias makes the law an integral action on u_fb (dTheta_bias/dt = alpha
-      u_fb): trial 0 looks good, but the parameters then chase the
-      configuration within each trial, drift across trials and burst.
-    - no u0-hat block (``u_filter``): it closes a loop inside Q, whose poles
-      (the roots of 1 - G (sI - A_f)^{-1} B_f) the law does not keep stable;
-      without the position term the learning diverged on the default 8 in the
-      first trial at alpha 1, 2 and 5 (preconditioned) and within 1-14 s at
-      alpha 20, 50 and 150 (plain law); with the position term and bias it ran
-      at about 2% of PD, with the drift and bursts above.
-    - ``preconditioner="excitation"``: Gamma = alpha (R + eps I)^{-1},
-      R = mean(eta eta^T) over the segment (reference only), so every excited
-      direction adapts at the same rate alpha [1/s]; on an ellipse R is
-      rank-deficient (001 Theorem 1) and eps keeps Gamma finite.
+    ``"default"``: eta = [tau_c s W r, (tau_c s)^2 W r] per joint, with the
+    excitation preconditioner Gamma = alpha (R + eps I)^{-1}, R = mean(eta
+    eta^T) over the segment (reference only), so every excited direction
+    adapts at the same rate alpha [1/s]; on an ellipse R is rank-deficient
+    (001 Theorem 1) and eps keeps Gamma finite. The two blocks it leaves out
+    carry no unknown for this arm:
+
+    - the u0-hat block: 000 eqs. (31)-(35) with n = k (the arm is of order 2
+      and relative degree 2 per joint) leave no free d-hat; d-bar = m = f - w
+      is known, and it is 0 when F is built from W's own denominator d(s), as
+      here, so the true G_0 = 0;
+    - the W r term: P^{-1} W = (M s^2 + D s) W has no s^0 term because the
+      arm has no stiffness (horizontal plane, no gravity, no springs), so the
+      true coefficient of W r is 0 (000 Section 4.2: "since W is known, the
+      number of unknown parameters can be reduced").
+
+    ``"001"``: 001 eqs. (4), (6), (7) as printed: W r, its derivatives and the
+    u0-hat block, Gamma = alpha I (alpha = 800 in the scaled eta, measured:
+    3200 diverged on the 8 after 158 s). It tracks, and better in the mean,
+    but its parameters drift along directions the task does not pin down.
+    Measured with ``variant="001"`` against the default, 40 trials, RMS pen
+    error in % of PD (trial 9 / trial 39 / worst of trials 10-39), |Theta| at
+    trial 0 -> 39 (/tmp study scripts, numbers in the README):
+
+    ==============  =====================  =====================
+    task            default                001 (alpha 800)
+    ==============  =====================  =====================
+    8               2.60 / 2.60 / 2.60     2.14 / 1.97 / 2.14
+    0               3.21 / 3.21 / 3.21     2.89 / 2.83 / 2.89
+    ellipse, 2 lps  3.50 / 3.48 / 3.50     2.54 / 2.67 / 3.23
+    8, heavy arm    2.07 / 2.06 / 2.07     1.14 / 1.18 / 1.18
+    |Theta|, 8      5.66 -> 7.03           0.21 -> 4.77
+    ==============  =====================  =====================
+
+    The default is flat to three digits from trial 5 on; the printed law is
+    lower but keeps moving (|Theta| still grows at trial 39), and at alpha 400
+    it burst on the ellipse to 5.8-8.9% at trials 24-34 (without diverging).
+    What diverges is the u0-hat block *without* the W r term: on the default
+    8 in the first trial at alpha 1, 2 and 5 (preconditioned) and within
+    1-14 s at alpha 20, 50 and 150 (plain law).
+
+    With a sensor delay d the default alpha is lowered to
+    ``alpha / (1 + alpha d / c)`` (:func:`delay_safe_alpha`); a given alpha is
+    used as given. Measured on the default 8, 10 trials, the controller told
+    the delay, last trial in % of PD: 3.2 (5 ms, alpha 6.7), 3.8 (10 ms, 4.0),
+    4.9 (20 ms, 2.2); twice the rule's alpha diverged at 20 ms. The ``"001"``
+    preset has no safe default with a delay (it drifted up at 1 and 2 ms,
+    5.0 -> 9.0% and 8.9 -> 16.8% of PD over 20 trials, and diverged at 3-20 ms
+    for every alpha tried, 2.5-400): it refuses ``alpha=None`` with a delay.
 
     Parameters
     ----------
     kp, kd : float or (2,) array_like
         PD gains of the fixed feedback K_fb.
-    alpha : float
+    alpha : float, optional
         Adaptation rate [1/s] (preconditioned), or 001's alpha [1/(N m s)] in
-        the scaled eta with ``preconditioner="none"``.
+        the scaled eta with ``preconditioner="none"``. None: the variant's,
+        lowered for the sensor delay.
+    variant : {"default", "001"}
+        The preset of the options below; an option given explicitly wins.
     prefilter : Prefilter
-    u_filter, bias, position_term : bool
-        Optional entries of eta (all off by default, see above).
-    preconditioner : {"excitation", "none"}
+    u_filter, bias, position_term : bool, optional
+        Optional entries of eta (None: the variant's).
+    preconditioner : {"excitation", "none"}, optional
     regularization : float
         eps of the preconditioner, relative to the mean eigenvalue of R.
     time_scale : float [s]
         tau_c above (default 0.1 s).
+    sensor_delay : float [s]
+        The known delay of the measurement (a whole number of control steps).
 
     Notes
     -----
@@ -421,16 +545,21 @@ class MimoFelController(_FelBase):
 
     kind = "mimo-fel"
 
-    def __init__(self, kp=DEFAULT_KP, kd=DEFAULT_KD, *, alpha: float = 20.0,
-                 prefilter: Prefilter | None = None, u_filter: bool = False, bias: bool = False,
-                 position_term: bool = False, preconditioner: str = "excitation", regularization: float = 1e-3,
-                 time_scale: float = 0.1, sensor_delay: float = 0.0) -> None:
+    def __init__(self, kp=DEFAULT_KP, kd=DEFAULT_KD, *, alpha: float | None = None, variant: str = "default",
+                 prefilter: Prefilter | None = None, u_filter: bool | None = None, bias: bool | None = None,
+                 position_term: bool | None = None, preconditioner: str | None = None,
+                 regularization: float = 1e-3, time_scale: float = 0.1, sensor_delay: float = 0.0) -> None:
+        if variant not in MIMO_VARIANTS:
+            raise ConfigError(f"MIMO-FEL variant must be one of {', '.join(MIMO_VARIANTS)}, got {variant!r}")
+        self.variant = variant
+        preset = MIMO_VARIANTS[variant]
         self.prefilter = prefilter if prefilter is not None else Prefilter()
         if not isinstance(self.prefilter, Prefilter):
             raise ConfigError(f"prefilter must be a Prefilter, got {type(prefilter).__name__}")
-        self.u_filter = bool(u_filter)
-        self.bias = bool(bias)
-        self.position_term = bool(position_term)
+        self.u_filter = bool(preset["u_filter"] if u_filter is None else u_filter)
+        self.bias = bool(preset["bias"] if bias is None else bias)
+        self.position_term = bool(preset["position_term"] if position_term is None else position_term)
+        preconditioner = preset["preconditioner"] if preconditioner is None else preconditioner
         if preconditioner not in ("excitation", "none"):
             raise ConfigError(f"preconditioner must be 'excitation' or 'none', got {preconditioner!r}")
         self.preconditioner = preconditioner
@@ -442,14 +571,39 @@ class MimoFelController(_FelBase):
         self._n_u = 2 * k if self.u_filter else 0
         self.n_eta = self._n_r + self._n_u + (1 if self.bias else 0)
         self.Theta = np.zeros((2, self.n_eta))
-        super().__init__(kp, kd, alpha=alpha, sensor_delay=sensor_delay)
-        self._xu = [0.0] * (2 * k)
+        super().__init__(kp, kd, alpha=alpha, default_alpha=preset["alpha"], sensor_delay=sensor_delay)
+        if alpha is None and self.sensor_delay > 0 and self.u_filter and self.preconditioner == "none":
+            # measured on the default 8, controller told the delay: 1 and 2 ms drift up over 20
+            # trials (5.0 -> 9.0%, 8.9 -> 16.8% of PD), 3-20 ms diverge at every alpha tried (2.5-400)
+            raise ConfigError(f"MIMO-FEL variant {variant!r} (the u0-hat block, Gamma = alpha I) has no safe "
+                              f"default alpha with a {1e3 * self.sensor_delay:g} ms sensor delay: use the "
+                              f"default variant, or give alpha explicitly")
+        # one buffer [r-part | u-part | bias | u_ff]: eta is its head, the u-filter's input
+        # vector [u-part, bias, u_ff] its tail, so a step copies nothing but the r-part
+        self._buf = np.zeros(self.n_eta + 2)
+        self._eta_buf = self._buf[: self.n_eta]
+        self._xu = self._buf[self._n_r: self._n_r + self._n_u]
+        self._z = self._buf[self._n_r:]
+        self._ffv = self._buf[self.n_eta:]
+        self._xnew = np.zeros(self._n_u)
+        if self.bias:
+            self._buf[self.n_eta - 1] = 1.0
+
+    @classmethod
+    def as_printed(cls, kp=DEFAULT_KP, kd=DEFAULT_KD, **options) -> "MimoFelController":
+        """001 eqs. (4), (6), (7) as printed: ``MimoFelController(variant="001", ...)``."""
+        return cls(kp, kd, variant="001", **options)
+
+    @property
+    def u_filter_state(self) -> np.ndarray:
+        """The u0-hat filter state, (2k,) joint-major: [W u_ff, tau_c s W u_ff, ...] per joint [N m] (a copy)."""
+        return self._xu.copy()
 
     def structure(self):
         s = super().structure()
-        s.update(alpha=self.alpha, prefilter={"omega": self.prefilter.omega, "order": int(self.prefilter.order),
-                                              "preview": self.prefilter.preview,
-                                              "poly": self.prefilter.poly.tolist()},
+        s.update(variant=self.variant,
+                 prefilter={"omega": self.prefilter.omega, "order": int(self.prefilter.order),
+                            "preview": self.prefilter.preview, "poly": self.prefilter.poly.tolist()},
                  u_filter=self.u_filter, bias=self.bias, position_term=self.position_term,
                  preconditioner=self.preconditioner, regularization=self.regularization,
                  time_scale=self.time_scale, n_eta=self.n_eta)
@@ -462,13 +616,21 @@ class MimoFelController(_FelBase):
         aug = np.zeros((k + 1, k + 1))
         aug[:k, :k] = F * self.dt
         aug[:k, k] = g * self.dt
-        E = expm(aug)
+        E = expm(aug)  # exact discretisation of 001 eq. (3) for a piecewise-constant input
         gain = float(self.prefilter.omega) ** k
         # scaled states z_i = gain * tau_c^i * xi_i (so z_0 = W u, z_1 = tau_c s W u, ...)
         S = np.array([gain * self.time_scale ** i for i in range(k)])
-        self._Ad_u = (S[:, None] * E[:k, :k] / S[None, :]).tolist()
-        self._Bd_u = (S * E[:k, k]).tolist()
-        self._xu = [0.0] * (2 * k)
+        Ad = S[:, None] * E[:k, :k] / S[None, :]
+        Bd = S * E[:k, k]
+        # x(k+1) = M [x(k); bias; u_ff(k)], block-diagonal per joint (002 eq. (16))
+        nb = 1 if self.bias else 0
+        M = np.zeros((self._n_u, self._n_u + nb + 2))
+        if self.u_filter:
+            for j in range(2):
+                M[j * k:(j + 1) * k, j * k:(j + 1) * k] = Ad
+                M[j * k:(j + 1) * k, self._n_u + nb + j] = Bd
+        self._M_u = M
+        self._xu[:] = 0.0
 
     def _prepare_target(self, reference):
         k = int(self.prefilter.order)
@@ -483,15 +645,11 @@ class MimoFelController(_FelBase):
         if self.bias:
             eta[:, -1] = 1.0
         self._eta = eta
-        self._eta_buf = np.zeros(self.n_eta)
-        if self.bias:
-            self._eta_buf[-1] = 1.0
-        self._ff = np.zeros(2)
+        self._r_part = np.ascontiguousarray(r_part)
         self._fb = np.zeros((2, 1))
         self._dTheta = np.zeros_like(self.Theta)
         self._adt = self.alpha * self.dt
         self._etap = eta
-        self._etap_buf = self._eta_buf
         self._u_gain = 1.0
         if self.preconditioner == "excitation" and self.learning:
             # Gamma = (R + eps I)^-1 on the reference-only entries of eta (r-part, bias),
@@ -505,12 +663,17 @@ class MimoFelController(_FelBase):
             etap = np.zeros_like(eta)
             etap[:, idx] = E @ P
             self._etap = etap
-            self._etap_buf = np.zeros(self.n_eta)
             self._u_gain = 1.0 / tr if tr > 0 else 0.0
-        if self.learning and self._delay_steps > 0:
-            self._etap = self._delayed(self._etap if self._etap is not eta else eta.copy())
-            if self._etap_buf is self._eta_buf:
-                self._etap_buf = np.zeros(self.n_eta)
+        d = self._delay_steps
+        if self.learning and d > 0:
+            # u_fb(k) answers the feedforward of step k - d: pair it with eta(k - d) (zeros before)
+            self._etap = self._delayed(self._etap)
+        # the learning row of each step: precomputed (no u-part), or built in this buffer
+        self._etap_buf = np.zeros(self.n_eta)
+        self._etap_u = self._etap_buf[self._n_r: self._n_r + self._n_u]
+        self._plain = self._etap is eta  # the learning row is eta itself (Gamma = alpha I, no delay)
+        # the u-part of eta along the segment, for the delayed pairing (row k - d at step k)
+        self._xu_hist = np.zeros((n, self._n_u)) if (self.u_filter and self.learning and d > 0) else None
 
     def step(self, k, q0, q1, qd0, qd1):
         w0, w1 = self._w[k]
@@ -521,50 +684,44 @@ class MimoFelController(_FelBase):
         fb1 = self._kp1 * e1 + self._kd1 * (v1 - qd1)
         if self.u_filter:
             eta = self._eta_buf
-            eta[: self._n_r] = self._eta[k, : self._n_r]
-            eta[self._n_r: self._n_r + self._n_u] = self._xu
+            eta[: self._n_r] = self._r_part[k]
         else:
             eta = self._eta[k]
-        ff = self._ff
-        np.dot(self.Theta, eta, out=ff)  # 001 eq. (6): u_ff = Theta eta
+        ff = self._ffv
+        np.dot(self.Theta, eta, out=ff)  # 001 eq. (6): u_ff = u0-hat = Theta eta
         ff0, ff1 = ff.tolist()
         if self.learning:
             fb = self._fb  # (2, 1)
             fb[0, 0] = self._adt * fb0
             fb[1, 0] = self._adt * fb1
-            if self._etap is self._eta:
+            if self._plain:
                 etap = eta
             elif self.u_filter:
                 etap = self._etap_buf
-                etap[:] = self._etap[k]
-                g = self._u_gain
-                etap[self._n_r: self._n_r + self._n_u] = [g * x for x in self._xu]
+                etap[:] = self._etap[k]  # r-part (and bias) of Gamma eta(k - d); u-part below
+                hist = self._xu_hist
+                if hist is None:
+                    np.multiply(self._xu, self._u_gain, out=self._etap_u)
+                else:
+                    hist[k] = self._xu
+                    d = self._delay_steps
+                    if k >= d:
+                        np.multiply(hist[k - d], self._u_gain, out=self._etap_u)
+                    else:
+                        self._etap_u[:] = 0.0
             else:
                 etap = self._etap[k]
             np.multiply(fb, etap, out=self._dTheta)  # u_fb (Gamma eta)^T, no allocation
             self.Theta += self._dTheta  # 001 eq. (7), Euler step; 002 eq. (23)
             self.param_trace[k] = math.sqrt(float(np.vdot(self.Theta, self.Theta)))
         if self.u_filter:
-            self._advance_u_filter(ff0, ff1)
+            # 002 eq. (16): xi_2(k+1) = F xi_2(k) + g u0-hat(k), per joint, in scaled coordinates
+            np.dot(self._M_u, self._z, out=self._xnew)
+            self._xu[:] = self._xnew
         self.e[k] = (e0, e1)
         self.tau_fb[k] = (fb0, fb1)
         self.tau_ff[k] = (ff0, ff1)
         return ff0 + fb0, ff1 + fb1
-
-    def _advance_u_filter(self, u0: float, u1: float) -> None:
-        # 002 eq. (16): xi_2(k+1) = F xi_2(k) + g u(k), per joint, in scaled coordinates
-        A, B, x = self._Ad_u, self._Bd_u, self._xu
-        k = len(B)
-        new = [0.0] * (2 * k)
-        for j, u in ((0, u0), (1, u1)):
-            o = j * k
-            for i in range(k):
-                acc = B[i] * u
-                Ai = A[i]
-                for c in range(k):
-                    acc += Ai[c] * x[o + c]
-                new[o + i] = acc
-        self._xu = new
 
     def prepare(self, reference, *, learn=True):
         # the u-filter state carries over from the previous segment: the filter of
@@ -577,6 +734,7 @@ class MimoFelController(_FelBase):
 
     def load_params(self, params):
         self.Theta = _take(params, "Theta", (2, self.n_eta), self.kind).copy()
+        self._dTheta = np.zeros_like(self.Theta)
 
     def param_norm(self):
         return float(np.linalg.norm(self.Theta))
@@ -662,8 +820,11 @@ class RegressorFelController(_FelBase):
     Parameters
     ----------
     kp, kd : float or (2,) array_like
-    alpha : float
-        Overall adaptation gain; Gamma = alpha diag(1 / scale_i^2).
+    alpha : float, optional
+        Overall adaptation gain: the rate [1/s] of every excited direction with the
+        excitation preconditioner, or Gamma = alpha diag(1 / scale_i^2) with
+        ``preconditioner="scales"``. None: 5, lowered for the sensor delay by
+        :func:`delay_safe_alpha`.
     accel_scale, vel_scale : float [rad/s^2], [rad/s]
         Typical sizes of the acceleration and velocity columns: they make the
         adaptation rate of every parameter comparable (defaults 20 and 2).
@@ -675,7 +836,7 @@ class RegressorFelController(_FelBase):
 
     kind = "regressor-fel"
 
-    def __init__(self, kp=DEFAULT_KP, kd=DEFAULT_KD, *, alpha: float = 5.0, accel_scale: float = 20.0,
+    def __init__(self, kp=DEFAULT_KP, kd=DEFAULT_KD, *, alpha: float | None = None, accel_scale: float = 20.0,
                  vel_scale: float = 2.0, coulomb: bool = False, friction_v0: float = 0.05,
                  preconditioner: str = "excitation", regularization: float = 1e-3,
                  sensor_delay: float = 0.0) -> None:
@@ -691,7 +852,7 @@ class RegressorFelController(_FelBase):
         self.theta = np.zeros(p)
         scales = np.array([accel_scale] * 4 + [vel_scale] * 2 + [1.0] * (p - 6))
         self.gamma = 1.0 / scales ** 2
-        super().__init__(kp, kd, alpha=alpha, sensor_delay=sensor_delay)
+        super().__init__(kp, kd, alpha=alpha, default_alpha=5.0, sensor_delay=sensor_delay)
 
     def structure(self):
         s = super().structure()
@@ -833,15 +994,23 @@ def make_controller(kind: str, *, arm=None, kp=DEFAULT_KP, kd=DEFAULT_KD, alpha:
         Needed by the oracle only.
     kp, kd : PD gains.
     alpha : float, optional
-        Adaptation gain of a learning controller (its default if None).
+        Adaptation gain of a learning controller (its default if None; an
+        error for pd and oracle).
     **options
-        Passed to the controller's constructor.
+        Passed to the controller's constructor (``variant="001"`` for the
+        printed MIMO-FEL, see :data:`MIMO_VARIANTS`).
     """
     if kind not in CONTROLLER_KINDS:
         raise ConfigError(f"controller must be one of {', '.join(CONTROLLER_KINDS)}, got {kind!r}")
     extra = dict(options)
     if alpha is not None:
+        if kind in ("pd", "oracle"):
+            raise ConfigError(f"alpha applies to a learning controller (mimo-fel, regressor-fel), not {kind}")
         extra["alpha"] = alpha
+    if kind in ("pd", "oracle"):
+        bad = sorted(set(extra) - {"sensor_delay"})
+        if bad:
+            raise ConfigError(f"{kind} takes no option {', '.join(bad)} (only sensor_delay)")
     if kind == "pd":
         return PDController(kp, kd, **{k: v for k, v in extra.items() if k == "sensor_delay"})
     if kind == "mimo-fel":

@@ -27,13 +27,13 @@ from typing import Sequence
 
 import numpy as np
 
-from fel_mj.arm.controllers import Controller
+from fel_mj.arm.controllers import Controller, delay_steps
 from fel_mj.arm.kinematics import forward
 from fel_mj.arm.metrics import trial_metrics
 from fel_mj.arm.types import Reference, RunInfo, RunListener, RunSummary, TrialData, TrialMetrics
 from fel_mj.errors import ConfigError, PhysicsError
 
-__all__ = ["SensorOptions", "run_trials", "run_segment", "Sensors"]
+__all__ = ["SensorOptions", "run_trials", "run_segment", "Sensors", "check_delay"]
 
 
 @dataclass(frozen=True)
@@ -43,7 +43,9 @@ class SensorOptions:
     Attributes
     ----------
     delay_ms : float
-        Sensor delay in the feedback path [ms] (rounded to whole control steps).
+        Sensor delay in the feedback path [ms]: a whole number of control
+        steps, shorter than the trial (checked by :func:`check_delay` when the
+        control period is known).
     noise_std : float
         Standard deviation of white noise on the measured angles [rad].
     noise_std_qd : float or None
@@ -57,38 +59,66 @@ class SensorOptions:
     def __post_init__(self) -> None:
         for name in ("delay_ms", "noise_std"):
             v = getattr(self, name)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
+            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ConfigError(f"{name} must be a finite number >= 0, got {v!r}")
         v = self.noise_std_qd
         if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
             raise ConfigError(f"noise_std_qd must be a finite number >= 0 or None, got {v!r}")
 
     def delay_steps(self, dt: float) -> int:
-        return int(round(self.delay_ms * 1e-3 / dt))
+        """The delay in control steps of ``dt`` [s] (ConfigError if not a whole number)."""
+        return delay_steps(self.delay_ms * 1e-3, dt, what="delay_ms")
 
     @property
     def velocity_noise(self) -> float:
         return 10.0 * self.noise_std if self.noise_std_qd is None else float(self.noise_std_qd)
 
 
+def check_delay(delay_ms: float, reference: Reference) -> int:
+    """The one checker of a run's sensor delay against its task: 0 <= delay < trial, whole steps.
+
+    Parameters
+    ----------
+    delay_ms : float [ms]
+    reference : Reference
+        The task (its control period and length).
+
+    Returns
+    -------
+    int
+        The delay in control steps.
+    """
+    dt = reference.dt
+    span = f"0 <= delay < {1e3 * reference.duration:g} ms (the trial) in whole {1e3 * dt:g} ms control steps"
+    try:
+        v = float(delay_ms)
+    except (TypeError, ValueError):
+        raise ConfigError(f"delay_ms must be a number, {span}; got {delay_ms!r}") from None
+    if not (math.isfinite(v) and 0 <= v < 1e3 * reference.duration):
+        raise ConfigError(f"delay_ms must be {span}, got {delay_ms!r}")
+    try:
+        return delay_steps(v * 1e-3, dt, what="delay_ms")
+    except ConfigError:
+        raise ConfigError(f"delay_ms must be {span}, got {delay_ms!r}") from None
+
+
 class Sensors:
     """A preallocated ring buffer of the true state: delay and noise in the feedback path.
 
-    The ring holds ``d + 1`` rows (q0, q1, qd0, qd1) as tuples of floats; at
-    step k the controller reads the row written at step k - d. Before the first
-    d steps of the run it reads the initial state.
+    The ring is a flat list of ``4 (d + 1)`` floats, rows (q0, q1, qd0, qd1);
+    at step k the controller reads the row written at step k - d. Before the
+    first d steps of the run it reads the initial state.
     """
 
-    def __init__(self, options: SensorOptions, dt: float, rng: np.random.Generator) -> None:
+    def __init__(self, options: SensorOptions, dt: float, rng: np.random.Generator | None) -> None:
         self.options = options
         self.d = options.delay_steps(dt)
-        self.ring: list[tuple[float, float, float, float]] = [(0.0, 0.0, 0.0, 0.0)] * (self.d + 1)
+        self.ring: list[float] = [0.0] * (4 * (self.d + 1))
         self._rng = rng
         self._i = 0
 
     def start(self, q, qd) -> None:
-        row = (float(q[0]), float(q[1]), float(qd[0]), float(qd[1]))
-        self.ring = [row] * (self.d + 1)
+        self.ring[:] = [float(q[0]), float(q[1]), float(qd[0]), float(qd[1])] * (self.d + 1)
         self._i = 0
 
     def noise(self, n: int) -> list | None:
@@ -127,49 +157,59 @@ def run_segment(arm, controller: Controller, reference: Reference, sensors: Sens
     """
     controller.prepare(reference, learn=learn)
     n = reference.n_steps
-    # per-step storage in Python lists of tuples (cheaper than numpy row writes), arrays at the end
-    Q: list = []     # what the controller saw
-    QD: list = []
-    QT: list = []    # the true angles (for the pen and the joint error)
-    TAU: list = []   # the applied (clipped) torque
-    q_app, qd_app, qt_app, tau_app = Q.append, QD.append, QT.append, TAU.append
+    # per step: Python floats appended to one flat list (no tuple, list or array per step;
+    # cheaper than numpy row writes), reshaped at the end into rows of
+    # (seen q0, q1, seen qd0, qd1, true q0, q1, applied tau0, tau1)
+    rows: list = []
+    put = rows.append
     ring = sensors.ring
     d = sensors.d
-    size = d + 1
+    size = 4 * (d + 1)
     i = sensors._i
     noise = sensors.noise(n)
-    qv, qdv, ctrl = arm.q, arm.qd, arm.data.ctrl
+    q_at, qd_at, tau_at = arm.q.item, arm.qd.item, arm.data.ctrl.item
     step = controller.step
     apply = arm.apply
     phys = arm.step
     for k in range(n):
-        q0, q1 = qt = qv.tolist()
-        qd0, qd1 = qdv.tolist()
-        qt_app(qt)
+        qt0 = q_at(0)
+        qt1 = q_at(1)
+        qd0 = qd_at(0)
+        qd1 = qd_at(1)
+        q0 = qt0
+        q1 = qt1
         if d:
             # sensors: the true state into the ring, the controller reads the row d steps old
-            ring[i] = (q0, q1, qd0, qd1)
-            i += 1
+            ring[i] = q0
+            ring[i + 1] = q1
+            ring[i + 2] = qd0
+            ring[i + 3] = qd1
+            i += 4
             if i == size:
                 i = 0
-            q0, q1, qd0, qd1 = ring[i]
+            q0 = ring[i]
+            q1 = ring[i + 1]
+            qd0 = ring[i + 2]
+            qd1 = ring[i + 3]
         if noise is not None:
             z = noise[k]
             q0 += z[0]
             q1 += z[1]
             qd0 += z[2]
             qd1 += z[3]
-        q_app((q0, q1))
-        qd_app((qd0, qd1))
-        tau = step(k, q0, q1, qd0, qd1)
-        apply(tau)
-        tau_app(ctrl.tolist())
+        put(q0)
+        put(q1)
+        put(qd0)
+        put(qd1)
+        put(qt0)
+        put(qt1)
+        apply(step(k, q0, q1, qd0, qd1))
+        put(tau_at(0))
+        put(tau_at(1))
         phys()
     sensors._i = i
-    Q = np.array(Q, dtype=float)
-    QD = np.array(QD, dtype=float)
-    QT = np.array(QT, dtype=float)
-    TAU = np.array(TAU, dtype=float)
+    block = np.array(rows, dtype=float).reshape(n, 4, 2)
+    Q, QD, QT, TAU = (np.ascontiguousarray(block[:, j]) for j in range(4))
     pen = forward(QT, arm.link_lengths)
     metrics = None
     if phase == "write":
@@ -244,6 +284,7 @@ def run_trials(arm, controller: Controller, reference: Reference, *, trials: int
     if abs(dt - arm.timestep) > 1e-12:
         raise ConfigError(f"reference dt {dt} s must equal the model timestep {arm.timestep} s")
     sensors = sensors or SensorOptions()
+    check_delay(sensors.delay_ms, reference)
     gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
     if return_path is None and trials > 1:
         from fel_mj.arm.references import transfer_reference

@@ -48,9 +48,10 @@ FORMAT = "fel_mj.params"
 FORMAT_VERSION = 1
 
 #: Structure entries that may differ between the file and the controller that
-#: loads it (they do not change what the parameters mean): the adaptation
-#: gain, the PD gains of K_fb and the known sensor delay.
-STRUCTURE_KEYS_FREE = frozenset({"alpha", "kp", "kd", "sensor_delay"})
+#: loads it (they do not change what the parameters mean): the adaptation gain
+#: and how it was chosen, the PD gains of K_fb, the known sensor delay, and the
+#: MIMO-FEL preset's name (the layout entries it sets are compared one by one).
+STRUCTURE_KEYS_FREE = frozenset({"alpha", "alpha_source", "kp", "kd", "sensor_delay", "variant"})
 
 
 def file_sha256(path: str | os.PathLike[str]) -> str:
