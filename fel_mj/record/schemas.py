@@ -402,6 +402,9 @@ def pointcloud_bytes(t_ns: int, frame_id: str, xyz: np.ndarray) -> bytes:
 
     msg = PointCloud(frame_id=frame_id, point_stride=12)
     _timestamp(msg.timestamp, t_ns)
+    # both pose fields present (Rerun's importer reads a missing position as a null translation,
+    # which `rerun rrd verify` rejects as non-nullable)
+    msg.pose.position.SetInParent()
     msg.pose.orientation.w = 1.0
     for k, name in enumerate("xyz"):
         msg.fields.add(name=name, offset=4 * k, type=PackedElementField.FLOAT32)
