@@ -42,7 +42,36 @@ def test_fig6_reports_that_theorem_4s_premise_cannot_hold(fig6):
     # 002 Theorem 4 needs L1 = (G + K1)^-1 alpha/K1 SPR; with W^-1 in G, L1 is strictly proper for
     # every K1, and a strictly proper discrete L has mean Re L(e^jw) = L(inf) = 0: never SPR.
     row = fig6.rows[2]
-    assert not row.ok and "strictly proper" in row.measured
+    assert not row.ok and row.finding and "strictly proper" in row.measured
+    # the row's L1 is 002 eq. (66)'s: xi_2 filters u (002 eq. (16)); the simulated loop filters u_ff
+    # (001 footnote 3). Both error systems are strictly proper, so the finding holds for either.
+    l1, l0 = fig6.settings["spr_l1_002"].L0, fig6.settings["spr_l0_simulated"].L0
+    np.testing.assert_allclose(l1.D, 0.0, atol=1e-12)
+    np.testing.assert_allclose(l0.D, 0.0, atol=1e-12)
+    assert l0.is_stable()
+    # 002's own error system at K1 = 0.5 is not even stable (measured poles -1.163, 0.163) ...
+    assert max(abs(l1.poles())) == pytest.approx(1.1633, abs=1e-3)
+
+
+def test_fig6_unstable_l1_is_real_in_the_loop():
+    # ... and the simulator agrees: Theta frozen 0.05 off Theta_0 under the constraint, xi_2 of u
+    # (002 eq. (16)) diverges, xi_2 of u_ff keeps a bounded error (measured max |e| 1.5e24 vs 0.058)
+    from fel_mj.lti.parameterization import Feedforward
+    from fel_mj.lti.plant import Plant
+    from fel_mj.lti.prefilter import prefilter_constraint
+    from fel_mj.lti.simulate import simulate_fel
+    from fel_mj.lti.experiments.wongsura import DT, K1, reference
+
+    P, W = Plant.tf([1.0], [1.0, 0.3], dt=DT), Plant.tf([1.0], [1.0, 0.2], dt=DT)
+    ff = Feedforward((1.0, -0.5), dt=DT)
+    con = prefilter_constraint(W, ff)
+    theta = con.expand(con.reduce(ff.ideal_theta(P, prefilter=W)) + 0.05)
+    e_max = {}
+    for x in ("u", "u_ff"):
+        res = simulate_fel(P, ff, k_fb=K1, reference=reference, t_final=20.0, dt=DT, alpha=0.2, prefilter=W,
+                           xi2_input=x, theta0=theta, learn=False)
+        e_max[x] = res.error_max(15.0, 20.0)
+    assert e_max["u"] > 1e6 and e_max["u_ff"] < 0.1
 
 
 def test_fig7_disturbance_spoils_tracking_with_the_predicted_gain():

@@ -163,12 +163,24 @@ def _tracking_rows(res, long_res, ff, plant, prefilter, target_name: str, spr):
     else:
         # A strictly proper L(z) analytic in |z| >= 1 has mean of Re L(e^{j theta}) over the
         # circle equal to L(inf) = 0, so it cannot be positive everywhere: no K1 makes it SPR.
+        spr_002, spr_sim = spr
+
+        def proper(rep):
+            return "strictly proper" if np.allclose(rep.L0.D, 0.0) else "biproper"
+
+        def poles(rep):
+            return ", ".join(f"{p.real:.3g}" if abs(p.imag) < 1e-12 else f"{p:.3g}" for p in rep.L0.poles())
+        unstable = not spr_002.L0.is_stable()
         rows.append(ClaimRow(
-            claim="Theorem 4's premise: L1 = (G + K1)^-1 alpha/K1 is SPR for some K1",
+            claim="Theorem 4's premise: L1 = (G + K1)^-1 alpha/K1 (002 eq. (66), xi_2 of u, eq. (16)) is SPR "
+                  "for some K1",
             paper="such K1 always exists",
-            measured=f"no: G has W^-1, so L1 is strictly proper for every K1 and Re L1(e^jw) averages to "
-                     f"L1(inf) = 0 ({spr.spr.reason}); FEL converges anyway (rows above)",
-            ok=bool(spr.ok),
+            measured=f"no: G has W^-1, so L1 is {proper(spr_002)} for every K1 and Re L1(e^jw) averages to "
+                     f"L1(inf) = 0" + (f"; at K1 = {K1:g} it is not even stable (poles {poles(spr_002)})"
+                                       if unstable else "")
+                     + f". The loop simulated here (xi_2 of u_ff, 001 footnote 3): L0 {proper(spr_sim)}, poles "
+                     f"{poles(spr_sim)}, SPR {spr_sim.ok}; FEL converges anyway (rows above)",
+            ok=bool(spr_002.ok or spr_sim.ok),
             finding="with W of relative degree >= 1, G contains W^-1, so L1 is strictly proper for every "
                     "K1; the mean of Re L1 over the unit circle is L1(inf) = 0, so no K1 makes it SPR: "
                     "Theorem 4's sufficient condition is void here, yet the loop converges"))
@@ -213,13 +225,17 @@ def wongsura_fig6() -> WongsuraResult:
     W = Plant.tf([1.0], [1.0, 0.2], dt=DT)
     res = simulate_fel(plant, ff, k_fb=K1, reference=reference, t_final=T_FINAL, dt=DT, alpha=ALPHA,
                        prefilter=W, record_eta=True)
-    spr = fel_spr_check(plant, K1, ff, prefilter=W)
+    # 002 eq. (66)'s L1 is the error system of 002's loop, where xi_2 filters u (eq. (16)); the loop
+    # simulated here filters u_ff (001 footnote 3), whose error system is the other L0: check both
+    spr_002 = fel_spr_check(plant, K1, ff, prefilter=W, xi2_input="u")
+    spr_sim = fel_spr_check(plant, K1, ff, prefilter=W, xi2_input="u_ff")
     long_res = simulate_fel(plant, ff, k_fb=K1, reference=reference, t_final=T_LONG, dt=DT, alpha=ALPHA,
                             prefilter=W)
-    rows = _tracking_rows(res, long_res, ff, plant, W, "P^-1 W", spr)
+    rows = _tracking_rows(res, long_res, ff, plant, W, "P^-1 W", (spr_002, spr_sim))
     return WongsuraResult(name="wongsura_fig6", title="002 Fig. 6: DTFEL, P(z) = 1/(z+0.3), W(z) = 1/(z+0.2)",
                           rows=rows, runs={"fel": res},
-                          settings=_settings(plant="1/(z+0.3)", prefilter="1/(z+0.2)"), figure="6")
+                          settings=_settings(plant="1/(z+0.3)", prefilter="1/(z+0.2)",
+                                             spr_l1_002=spr_002, spr_l0_simulated=spr_sim), figure="6")
 
 
 def _disturbance(seed: int) -> np.ndarray:
