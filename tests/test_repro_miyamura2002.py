@@ -40,9 +40,28 @@ def test_fig4_claims(fig4, tmp_path):
     assert out.stat().st_size > 10_000
 
 
-def test_fig4_tracks_worse_than_fig3(fig3, fig4):
-    # "relatively poor tracking performance than Fig. 3" (000 Section 5): y follows W r, not r
-    w3 = fig3.after.window(50, 100)
-    rel3 = np.sqrt(np.mean((fig3.after.r - fig3.after.y)[w3] ** 2))
-    rel4 = np.sqrt(np.mean((fig4.after.r - fig4.after.y)[w3] ** 2))
-    assert rel4 > 100 * rel3
+def test_fig4_tracks_worse_than_fig3_by_the_prefilters_lag(fig3, fig4):
+    # "relatively poor tracking performance than Fig. 3" (000 Section 5). y follows W r, so
+    # r - y = (r - W r) + (W r - y): the part W fixes, |1 - W(jw)| at the reference's three
+    # frequencies, and the learning error. Over the last reference period (4 pi s), measured:
+    # RMS(r - W r) 0.311 = the prediction 0.311; RMS(W r - y) 0.021; RMS(r - y) 0.306 (Fig. 3: 0.0012).
+    # Fails if the prefilter is not applied (target != W r), or if learning does not track W r.
+    from fel_mj.lti.experiments.miyamura2002 import PERIOD, REF_FREQS
+    from fel_mj.lti.plant import Plant
+
+    L = fig4.learning
+    w = L.window(L.t[-1] - PERIOD, L.t[-1])
+    W = Plant.tf([10], [1, 10])
+    pred = np.sqrt(np.sum(np.abs(1 - W.freqresp(np.array(REF_FREQS))) ** 2) / 2)
+    assert pred == pytest.approx(0.311, abs=1e-3)
+    lag = np.sqrt(np.mean((L.r - L.target)[w] ** 2))
+    assert lag == pytest.approx(pred, rel=0.02)                       # the target is W r
+    learn_err = L.error_rms(L.t[-1] - PERIOD, L.t[-1])
+    assert learn_err < 0.1 * pred                                      # y follows W r
+    tr4 = np.sqrt(np.mean((L.r - L.y)[w] ** 2))
+    assert tr4 == pytest.approx(pred, rel=0.1)
+    # Fig. 3 on the same window, with its scalar-alpha run: no prefilter, so no lag term
+    w3 = fig3.learning.window(L.t[-1] - PERIOD, L.t[-1])
+    tr3 = np.sqrt(np.mean((fig3.learning.r - fig3.learning.y)[w3] ** 2))
+    assert tr4 > 3 * tr3
+    assert fig4.rows[-1].claim.startswith("Fig. 4: tracking of r poorer") and fig4.rows[-1].ok

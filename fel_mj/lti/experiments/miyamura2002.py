@@ -49,6 +49,9 @@ DT = 2e-3
 GAMMA_SCALE = 2.0
 
 
+REF_FREQS = (0.5, 1.5, 4.5)  # [rad/s] of reference_000, unit amplitudes
+
+
 def reference_000(t):
     """The persistently exciting reference used for Figs. 3 and 4 [same units as y]."""
     return np.sin(0.5 * t) + np.sin(1.5 * t) + np.sin(4.5 * t)
@@ -204,7 +207,8 @@ def miyamura2002_fig4(*, alpha: float = ALPHA, t_final: float = T_FINAL, dt: flo
     (with f1 = 2 the constraint would read d1 = 52 + 10 d2, contradicting (47)): "2k" is the typo.
 
     Claims: L1 of 000 eq. (41) is SPR for K_1 = 5; the constraint (47); e = W r - y converges;
-    tracking of r is poorer than in Fig. 3 (y follows W r, not r).
+    tracking of r is poorer than in Fig. 3, by the amount W's lag predicts (y follows W r, not r:
+    r - y = (r - W r) + (W r - y), the first part fixed by W, the second the learning error).
     """
     P = Plant.tf([1, 1], [1, 7, 12])
     W = Plant.tf([10], [1, 10])
@@ -229,18 +233,28 @@ def miyamura2002_fig4(*, alpha: float = ALPHA, t_final: float = T_FINAL, dt: flo
                          f"Q(theta_w) = {np.round(num_w, 6).tolist()}/{np.round(den_w, 6).tolist()}",
                          bool(np.allclose(num_w, [10, 70, 120]) and np.allclose(den_w, [1, 11, 10]))))
     rows += _common_rows("Fig. 4", learning, whitened, before, after, theta_w, t_final)
-    # poorer tracking than Fig. 3: same reference, gains and learning; compare r - y after adaptation
+    # poorer tracking than Fig. 3: same reference, gains and learning. r - y = (r - W r) + (W r - y):
+    # the first part is the prefilter's lag and attenuation, fixed by W and r alone; the second is
+    # what learning leaves. Over one whole period of r = sum_k sin(w_k t) the first has
+    # RMS^2 = sum_k |1 - W(j w_k)|^2 / 2, so the poorer tracking is predicted before any run.
     P3 = Plant.tf([1, 2, 1], [1, 7, 12])
     fig3_learning = simulate_fel(P3, ff, k_fb=K1, reference=reference_000, t_final=t_final, dt=dt,
                                  alpha=alpha, xi2_input="u")
-    w = learning.window(0.9 * t_final, t_final)
+    w = learning.window(t_final - PERIOD, t_final)
     tr4 = _rms((learning.r - learning.y)[w])
     tr3 = _rms((fig3_learning.r - fig3_learning.y)[w])
-    e4 = learning.error_rms(0.9 * t_final, t_final)
-    rows.append(ClaimRow("Fig. 4: tracking poorer than Fig. 3 (same r, K1, alpha; last 10% of the run)",
+    lag = _rms((learning.r - learning.target)[w])
+    Wjw = W.freqresp(np.asarray(REF_FREQS)).reshape(-1)
+    lag_pred = float(np.sqrt(np.sum(np.abs(1 - Wjw) ** 2) / 2))
+    e4 = learning.error_rms(t_final - PERIOD, t_final)
+    rows.append(ClaimRow("Fig. 4: tracking of r poorer than Fig. 3 (same r, K1, alpha; last reference period), "
+                         "because y follows W r",
                          "relatively poor tracking",
-                         f"RMS(r - y): Fig. 4 {tr4:.3g} vs Fig. 3 {tr3:.3g}; Fig. 4 RMS(Wr - y) {e4:.3g}",
-                         tr4 > 3 * tr3))
+                         f"RMS(r - y): Fig. 4 {tr4:.3g} vs Fig. 3 {tr3:.2g}; of it, W's lag RMS(r - W r) = "
+                         f"{lag:.3g} (predicted from |1 - W(jw)| at {', '.join(f'{x:g}' for x in REF_FREQS)} "
+                         f"rad/s: {lag_pred:.3g}), the learning error RMS(W r - y) = {e4:.2g}",
+                         bool(tr4 > 3 * tr3 and abs(lag / lag_pred - 1) < 0.02 and abs(tr4 / lag_pred - 1) < 0.1
+                              and e4 < 0.1 * lag_pred)))
     return Miyamura2002Result(
         name="miyamura2002_fig4",
         title="000 Fig. 4: FEL on P = (s+1)/(s^2+7s+12) with W = 10/(s+10), K1 = 5",
