@@ -123,5 +123,10 @@ def test_mimo_theta_tf_roundtrip():
     num, den = ff.theta_to_tf(th)          # per element over a common denominator
     assert num.shape[:2] == (2, 2)
     nested = [[num[i, j] for j in range(2)] for i in range(2)]
-    th2 = ff.tf_to_theta(nested, den)
+    import warnings
+    with warnings.catch_warnings():
+        # ss2tf leaves round-off leading coefficients (~1e-17) on lower-degree elements: dropping
+        # them is scipy's own normalize rule, so no BadCoefficients warning is due
+        warnings.simplefilter("error")
+        th2 = ff.tf_to_theta(nested, den)
     np.testing.assert_allclose(ff.freqresp(th2, W), ff.freqresp(th, W), atol=1e-9)

@@ -392,6 +392,13 @@ def _siso_ss(num, den, what: str):
                          f"{den.size - 1}); only proper plants are accepted")
     if den.size == 1:
         return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.array([[num[0] / den[0]]])
+    # leading numerator coefficients at round-off level (|num_k / den_0| <= 1e-14, e.g. from ss2tf of
+    # a lower-degree element) are dropped: the rule scipy.signal.normalize applies, with the same
+    # result, but without its BadCoefficients warning for what is only round-off
+    k = 0
+    while k < num.size - 1 and abs(num[k] / den[0]) <= 1e-14:
+        k += 1
+    num = num[k:]
     a, b, c, d = signal.tf2ss(num, den)
     return a, b, c, d
 
