@@ -12,7 +12,8 @@ import numpy as np
 
 from fel_mj.errors import ConfigError, ParameterError, PlantError
 
-__all__ = ["check_matrix", "check_dt", "check_gain", "check_positive", "check_poly", "check_rng", "read_only", "check_horizon"]
+__all__ = ["check_matrix", "check_dt", "check_gain", "check_positive", "check_poly", "check_rng", "read_only",
+           "check_horizon"]
 
 
 def _short(x) -> str:

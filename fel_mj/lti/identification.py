@@ -549,16 +549,17 @@ def detect_fel_convergence(t, e, r, theta, ff, w: float, gamma=None, *, tol: flo
     .. math::
 
         |E(j\\omega)| \\le tol\\,|R(j\\omega)| \\ \\text{(last ``periods`` periods)}
-        \\quad\\text{and}\\quad |\\xi_k - \\xi_{k-1}| \\le tol_q\\,|\\xi_k|,\\ \\xi_k = Q_{\\Theta(t_k)}(j\\omega)\\gamma.
+        \\quad\\text{and}\\quad |\\xi_k - \\xi_{k-1}| \\le tol_q\\,|\\xi_k|,
+        \\quad \\xi_k = Q_{\\Theta(t_k)}(j\\omega)\\gamma.
 
     Why both. Convergence *is* the error at w vanishing (001 eq. (36): P Q_Theta(j w) gamma =
     gamma exactly when it does), so the error test is the criterion the method states. But the
     error measures the remaining mismatch only through the loop: with Theta frozen,
-    e = (1 - P Q)(1 + P K)^{-1} r at w, so |P Q - 1| = |1 + P K| |E|/|R| in steady state, and
-    while Theta still moves the ratio is larger (measured on 001's example, alpha = 3.5:
-    |P Q - 1| / (|E|/|R|) = 7-11 at omega = 1, 1.7 at omega = 2, against |1 + P K| = 2.1 and
-    2.7). A small error can therefore coexist with a Q(j w) still drifting by 10 times as
-    much, and 001's eq. (37) fit has condition ~400. Requiring Q(j w) to be still as well
+    e = (1 - P Q)(1 + P K)^{-1} r at w, so |P Q - 1| = |1 + P K| |E|/|R| in steady state; while
+    Theta still moves the ratio is another (measured on 001's example, alpha = 3.5, at period
+    boundaries: |P Q - 1| / (|E|/|R|) = 7.6-10.6 at omega = 1, 1.7 at omega = 2, against
+    |1 + P K| = 2.09 and 2.73). So |P Q - 1| can be 10 times the relative error when the error
+    test passes, and 001's eq. (37) fit has condition ~400. Requiring Q(j w) to be still as well
     removes the early stop without a K_fb-dependent tolerance.
 
     Parameters
