@@ -5,7 +5,7 @@
     python scripts/benchmark.py --reps 9 --no-mcap
 
 Rows: a raw ``mj_step`` loop (no controller), then one write trial of each
-controller through the real trial loop (sensors, controller.step, apply,
+controller (and of MIMO-FEL's printed variant, with its u0-hat filter) through the real trial loop (sensors, controller.step, apply,
 mj_step, per-segment metrics and TrialData), then a 10-trial MIMO-FEL run with
 and without the MCAP writer. The cases run interleaved (A B C ... A B C ...)
 and the table reports medians, as x-real-time at the model's 1 kHz and as
@@ -60,8 +60,11 @@ def _raw(arm: ArmModel, n: int) -> tuple[float, float]:
     return _since(t)
 
 
-def _trial(arm: ArmModel, kind: str, ref, ctrl_cache: dict) -> tuple[float, float]:
-    ctrl = ctrl_cache.setdefault(kind, make_controller(kind, arm=arm))
+def _trial(arm: ArmModel, label: str, ref, ctrl_cache: dict) -> tuple[float, float]:
+    kind, _, variant = label.partition(" ")  # "mimo-fel 001": the printed variant (the u0-hat filter)
+    if label not in ctrl_cache:
+        ctrl_cache[label] = make_controller(kind, arm=arm, **({"variant": variant} if variant else {}))
+    ctrl = ctrl_cache[label]
     ctrl.reset(ref.dt)
     arm.reset(ref.q[0], ref.qd[0])
     sens = Sensors(SensorOptions(), ref.dt, None)
@@ -101,7 +104,7 @@ def main(argv=None) -> int:
     arm = ArmModel()
     ref = character_reference(args.char)
     n = ref.n_steps
-    kinds = ("pd", "mimo-fel", "regressor-fel", "oracle")
+    kinds = ("pd", "mimo-fel", "mimo-fel 001", "regressor-fel", "oracle")
     times: dict[str, list[tuple[float, float]]] = {k: [] for k in ("raw mj_step", *kinds)}
     cache: dict = {}
     runs: dict[str, list[tuple[float, float]]] = {"mcap off": [], "mcap on": []}

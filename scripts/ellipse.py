@@ -4,6 +4,7 @@
     python scripts/ellipse.py                            # 10 trials of MIMO-FEL, table, logs/<run>/
     python scripts/ellipse.py --axes 0.05,0.03 --rotation 30 --period 1.5 --loops 3
     python scripts/ellipse.py --compare
+    python scripts/ellipse.py --loops 2 --compare --trials 40   # robustness of the learners, MIMO variants
 
 A sinusoidal reference excites too few directions for the parameters to
 converge (001 Theorem 1); the tracking error converges all the same.

@@ -4,6 +4,8 @@
     python scripts/write_char.py 8                      # 10 trials of MIMO-FEL, table, logs/<run>/
     python scripts/write_char.py 0 8 --controller regressor-fel --trials 5   # one run per character
     python scripts/write_char.py 8 --compare            # every controller, the target table
+    python scripts/write_char.py 8 --mimo-variant 001   # 001 eqs. (4), (6), (7) as printed
+    python scripts/write_char.py 8 --delay-ms 10        # a sensor delay: the default alpha is lowered for it
     python scripts/write_char.py 8 --save-params p.npz; python scripts/write_char.py 8 --load-params p.npz --freeze
 
 Everything here is callable from Python: :func:`fel_mj.arm.write_character`.

@@ -12,7 +12,11 @@ ellipse     5.9     0.94      0.94           3.5
 8 (heavy)   7.68    0.47      0.63           2.1
 ==========  ======  ========  =============  ========
 
-(% = RMS pen error as a percentage of PD's.) The thresholds below sit above
+(% = RMS pen error as a percentage of PD's; MIMO = the default variant. The
+printed variant, ``MimoFelController(variant="001")``, measured 2.14 / 2.89 / 2.54 /
+1.14% at trial 9 on the same four tasks, but diverged in the first trial on the
+1.5 s eight at every alpha tried, 100-800, where the default reaches 4.2%.)
+The thresholds below sit above
 these with a margin for platform differences; they are the targets of the brief
 where it states one (regressor < 1% of PD on the 8, MIMO < 20%).
 """
@@ -67,8 +71,11 @@ TARGETS = [
 def test_pd_alone_leaves_a_clear_error(results, task):
     pd = results[task]["pd"]
     assert pd.pen_error_rms_mm > 1.0
-    assert pd.feedback_share == 1.0
-    assert results[task]["oracle"].pen_error_rms_mm < 0.02 * pd.pen_error_rms_mm
+    oracle = results[task]["oracle"]
+    assert oracle.pen_error_rms_mm < 0.02 * pd.pen_error_rms_mm
+    # with the exact inverse dynamics as feedforward the PD is left almost nothing to do
+    # (measured feedback shares 0.0052 on the 8, 0.0058 on the 0, 0.0017 on the ellipse)
+    assert oracle.feedback_share < 0.02
 
 
 @pytest.mark.parametrize("task, learner, fraction", TARGETS)
@@ -101,6 +108,21 @@ def test_the_same_learners_learn_the_heavy_arm():
     assert reg[-1].pen_error_rms_mm < 0.015 * pd    # measured 0.63%
     assert mimo[-1].pen_error_rms_mm < 0.05 * pd    # measured 2.1%
     assert reg[-1].pen_error_rms_mm < 0.5 * reg[0].pen_error_rms_mm
+
+
+def test_the_printed_001_variant_tracks_the_8(arm):
+    """MimoFelController(variant="001"): 001 eqs. (4), (6), (7) as printed, alpha 800.
+
+    Measured on the default 8: 2.22, 2.33, 2.19, 2.19% of PD over 4 trials (the
+    default variant: 8.45, 4.60, 2.61, 2.57%). Threshold 3.5% of PD: about 1.5x the
+    measured, below the default variant's first trials.
+    """
+    ref = character_reference("8")
+    pd = run_trials(arm, PDController(), ref, trials=1).trials[0].pen_error_rms_mm
+    c = MimoFelController(variant="001")
+    trials = run_trials(arm, c, ref, trials=4).trials
+    assert all(m.pen_error_rms_mm < 0.035 * pd for m in trials)
+    assert np.abs(c.Theta[:, c._n_r: c._n_r + c._n_u]).max() > 0  # the u0-hat block learns too
 
 
 def test_ellipse_excitation_is_insufficient_yet_tracking_converges(arm):

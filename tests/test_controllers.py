@@ -1,11 +1,15 @@
-"""Controllers: the prefilter's states, the regressor's structure, PD math, gain checks."""
+"""Controllers: the prefilter's states, the regressor's structure, PD math, gain checks, the MIMO-FEL
+presets, the u0-hat filter's input, the delay pairing and the delay-safe default alpha."""
 
 import numpy as np
 import pytest
 
-from fel_mj.arm.controllers import (DEFAULT_KD, DEFAULT_KP, MimoFelController, OracleFeedforward, PDController,
-                                    Prefilter, RegressorFelController, check_gains, make_controller,
-                                    spr_margins, two_link_regressor)
+from scipy.signal import cont2discrete, lfilter
+
+from fel_mj.arm.controllers import (DEFAULT_KD, DEFAULT_KP, DELAY_ALPHA_PRODUCT, MIMO_VARIANTS, MimoFelController,
+                                    OracleFeedforward, PDController, Prefilter, RegressorFelController, check_gains,
+                                    delay_safe_alpha, delay_steps, make_controller, spr_margins,
+                                    two_link_regressor)
 from fel_mj.arm.model import HEAVY_MODEL, ArmModel
 from fel_mj.arm.types import Reference
 from fel_mj.errors import ConfigError, ParameterError
@@ -160,6 +164,9 @@ def test_bad_gains(kp, kd, match):
     ("regressor-fel", {"alpha": 0.0}, "alpha must be a positive number"),
     ("regressor-fel", {"preconditioner": "newton"}, "preconditioner must be"),
     ("oracle", {}, "needs an ArmModel"),
+    ("pd", {"alpha": 5.0}, "alpha applies to a learning controller"),
+    ("pd", {"u_filter": True}, "pd takes no option u_filter"),
+    ("mimo-fel", {"variant": "printed"}, "variant must be one of default, 001"),
 ])
 def test_bad_controller_options(kind, kw, match):
     with pytest.raises(ConfigError, match=match):
@@ -178,11 +185,23 @@ def test_load_params_checks_shape_and_keys():
         PDController().load_params({"theta": np.zeros(2)})
 
 
-def test_spr_margins_of_the_default_gains():
-    """Nakanishi-Schaal K_D^2 > H K_P holds for the default gains on the default arm.
+def test_spr_margins_against_hand_computed_numbers():
+    """K_D^2/(H K_P), sqrt(K_P/H), K_D/(2 sqrt(K_P H)) for H = (0.05, 0.01) kg m^2, by hand.
 
-    H = the largest diagonal of M(q) over the default 8's joint path (model read:
-    this is a report, not a controller).
+    kp = (10, 2), kd = (1.2, 0.25): ratio 1.44/0.5 = 2.88 and 0.0625/0.02 = 3.125;
+    omega_n = sqrt(200) = 14.1421356 rad/s for both joints; zeta = 1.2/(2 sqrt(0.5))
+    = 0.8485281 and 0.25/(2 sqrt(0.02)) = 0.8838835.
+    """
+    m = spr_margins((10.0, 2.0), (1.2, 0.25), (0.05, 0.01))
+    np.testing.assert_allclose(m["ratio"], [2.88, 3.125], rtol=1e-12)
+    np.testing.assert_allclose(m["omega_n"], [14.1421356, 14.1421356], rtol=1e-8)
+    np.testing.assert_allclose(m["zeta"], [0.8485281, 0.8838835], rtol=1e-7)
+
+
+def test_default_gains_meet_nakanishi_schaal_on_the_default_8():
+    """With H the largest diagonal of M(q) along the default 8 (a report: it reads the model).
+
+    Measured ratios 2.09 (shoulder), 2.70 (elbow); DEFAULT_KP's comment states them.
     """
     from fel_mj.arm.references import character_reference
 
@@ -190,6 +209,124 @@ def test_spr_margins_of_the_default_gains():
     ref = character_reference("8")
     H = np.max([np.diag(arm.mass_matrix(q)) for q in ref.q[::50]], axis=0)
     m = spr_margins(DEFAULT_KP, DEFAULT_KD, H)
-    assert min(m["ratio"]) > 1.0
-    np.testing.assert_allclose(m["ratio"], np.asarray(DEFAULT_KD) ** 2 / (H * np.asarray(DEFAULT_KP)))
+    np.testing.assert_allclose(m["ratio"], [2.09, 2.70], atol=0.01)
     assert all(8.0 <= w <= 20.0 for w in m["omega_n"])
+
+
+def test_mimo_variants_are_presets_that_explicit_options_override():
+    printed = MimoFelController(variant="001")
+    assert (printed.u_filter, printed.position_term, printed.bias, printed.preconditioner) == (True, True, False, "none")
+    assert printed.alpha == MIMO_VARIANTS["001"]["alpha"] == 800.0
+    assert printed.n_eta == 2 * 3 + 2 * 2  # [W r, s W r, s^2 W r] and [W u, s W u] per joint
+    assert printed.structure()["variant"] == "001" and printed.structure()["alpha_source"] == "default"
+    same = MimoFelController.as_printed(alpha=400.0)
+    assert same.variant == "001" and same.alpha == 400.0 and same.structure()["alpha_source"] == "given"
+    default = MimoFelController()
+    assert (default.u_filter, default.position_term, default.preconditioner, default.alpha) == \
+        (False, False, "excitation", 20.0)
+    assert MimoFelController(variant="001", u_filter=False).u_filter is False  # an explicit option wins
+    with pytest.raises(ConfigError, match="variant must be one of default, 001"):
+        MimoFelController(variant="002")
+    c = make_controller("mimo-fel", variant="001")
+    assert c.structure()["u_filter"] is True
+
+
+def test_u_filter_is_fed_u0_hat_not_the_total_torque():
+    """The u-part of eta is W u_ff and tau_c s W u_ff per joint (001 eq. (4), footnote 3).
+
+    Reference: scipy's zero-order-hold discretisation of W(s) = omega^2/(s + omega)^2
+    and of s W(s) (the torque is held over each control step), run with lfilter on
+    the recorded u_ff. It fails if the filter is fed u = u_ff + u_fb, or if its
+    input gain is zero (then the state stays 0).
+    """
+    ref = _sine_ref(T=1.0)
+    c = MimoFelController(variant="001", alpha=1.0)
+    c.reset(DT)
+    rng = np.random.default_rng(3)
+    c.Theta[:, : c._n_r] = rng.normal(0, 0.3, (2, c._n_r))  # u_ff != 0 from the first step
+    c.prepare(ref, learn=True)
+    n = ref.n_steps
+    z = np.empty((n, 4))
+    for k in range(n):
+        z[k] = c.u_filter_state  # the state the step uses: the filter of u_ff(0..k-1)
+        # measurement off the reference, so that u_fb is far from zero
+        c.step(k, ref.q[k, 0] + 0.02 * np.sin(7 * k * DT), ref.q[k, 1] - 0.01, ref.qd[k, 0], ref.qd[k, 1])
+    assert np.abs(c.tau_fb).max() > 0.1 * np.abs(c.tau_ff).max() > 0
+    w, tau_c = c.prefilter.omega, c.time_scale
+    den = np.poly([-w, -w])
+    for i, num in enumerate(([w ** 2], [w ** 2, 0.0])):  # W and s W
+        b, a, _ = cont2discrete((num, den), DT, method="zoh")
+        expect = tau_c ** i * lfilter(b.ravel(), a, c.tau_ff, axis=0)  # (N, 2), sample k = filter of u(0..k-1)
+        np.testing.assert_allclose(z[1:, [i, 2 + i]], expect[1:], rtol=1e-9, atol=1e-12)
+        wrong = tau_c ** i * lfilter(b.ravel(), a, c.tau_ff + c.tau_fb, axis=0)
+        assert np.abs(wrong[1:] - z[1:, [i, 2 + i]]).max() > 0.05 * np.abs(expect).max()
+    assert np.abs(z).max() > 0
+
+
+def test_delay_safe_alpha_by_hand():
+    """alpha / (1 + alpha d / 0.05): 20 at 10 ms -> 20/5 = 4; 5 at 20 ms -> 5/3."""
+    assert DELAY_ALPHA_PRODUCT == 0.05
+    assert delay_safe_alpha(20.0, 0.010) == pytest.approx(4.0, rel=1e-12)
+    assert delay_safe_alpha(5.0, 0.020) == pytest.approx(5.0 / 3.0, rel=1e-12)
+    assert delay_safe_alpha(20.0, 0.0) == 20.0
+    assert MimoFelController(sensor_delay=0.010).alpha == pytest.approx(4.0)
+    assert RegressorFelController(sensor_delay=0.020).alpha == pytest.approx(5.0 / 3.0)
+    assert MimoFelController(sensor_delay=0.010, alpha=7.0).alpha == 7.0  # a given alpha is kept
+    with pytest.raises(ConfigError, match="no safe default alpha"):
+        MimoFelController(variant="001", sensor_delay=0.005)
+    assert MimoFelController(variant="001", sensor_delay=0.005, alpha=10.0).alpha == 10.0
+
+
+@pytest.mark.parametrize("delay, steps", [(0.0, 0), (0.007, 7), (0.02, 20)])
+def test_delay_steps_whole_steps(delay, steps):
+    assert delay_steps(delay, DT) == steps
+
+
+@pytest.mark.parametrize("delay", [0.0004, -0.001, float("nan"), 0.0015])
+def test_delay_steps_rejects_fractions_and_negatives(delay):
+    with pytest.raises(ConfigError, match="whole number of 1 ms control steps"):
+        delay_steps(delay, DT)
+
+
+@pytest.mark.parametrize("make, key", [
+    (lambda d: MimoFelController(alpha=2.0, sensor_delay=d), "_etap"),
+    (lambda d: MimoFelController(alpha=2.0, sensor_delay=d, preconditioner="none"), "_etap"),
+    (lambda d: RegressorFelController(alpha=2.0, sensor_delay=d), "_YG"),
+])
+def test_delay_pairing_learning_row_is_that_of_k_minus_d(make, key):
+    """Told a delay of d steps, the learner pairs u_fb(k) with its regressor row of step k - d.
+
+    (u_fb(k) answers the feedforward of step k - d; 000/001 pair signals of the same
+    instant.) Fails if the pairing is removed (then the rows are those of step k).
+    """
+    ref = _sine_ref()
+    d = 12
+    told, plain = make(d * DT), make(0.0)
+    for c in (told, plain):
+        c.reset(DT)
+        c.prepare(ref, learn=True)
+    a, b = getattr(told, key), getattr(plain, key)
+    assert np.abs(b).max() > 0
+    np.testing.assert_allclose(a[d:], b[:-d], rtol=1e-12, atol=1e-15)
+    assert np.all(a[:d] == 0)
+
+
+def test_delay_pairing_of_the_u_part():
+    """With the u0-hat block and a delay, the update's u-part is the filter state of step k - d."""
+    ref = _sine_ref(T=0.5)
+    d = 5
+    c = MimoFelController(variant="001", alpha=10.0, sensor_delay=d * DT)
+    c.reset(DT)
+    c.Theta[:, : c._n_r] = np.random.default_rng(4).normal(0, 0.3, (2, c._n_r))
+    c.prepare(ref, learn=True)
+    states, changes = [], []
+    u = slice(c._n_r, c._n_r + c._n_u)
+    for k in range(60):
+        states.append(c.u_filter_state)
+        before = c.Theta.copy()
+        c.step(k, ref.q[k, 0] + 0.01, ref.q[k, 1] - 0.01, ref.qd[k, 0], ref.qd[k, 1])
+        changes.append(((c.Theta - before)[:, u], c.tau_fb[k].copy()))
+    for k in range(d, 60):
+        dTheta_u, fb = changes[k]
+        np.testing.assert_allclose(dTheta_u, 10.0 * DT * np.outer(fb, states[k - d]), rtol=1e-10, atol=1e-16)
+    assert np.abs(states[30] - states[30 - d]).max() > 0  # the pairing is not trivially the same row

@@ -165,6 +165,34 @@ def test_bad_loop_arguments(arm, ref, kw, match):
         run_trials(arm, PDController(), ref, **kw)
 
 
+def test_mimo_fel_with_a_delay_learns_at_its_default_alpha(arm, ref):
+    """10 ms delay, default MIMO-FEL told the delay: the default alpha 20 is lowered to 4.
+
+    Measured on this 1.5 s eight, 6 trials: 47.1% of PD in trial 0, 12.7% in trial 5; not
+    told the delay (same alpha 4): 24.1%. At alpha 20 the same run diverges (2704% ->
+    11230% of PD on the 3 s eight).
+    """
+    d = 0.010
+    sens = SensorOptions(delay_ms=1e3 * d)
+    pd = run_trials(arm, PDController(sensor_delay=d), ref, trials=1, sensors=sens).trials[0].pen_error_rms_mm
+    told = MimoFelController(sensor_delay=d)
+    assert told.alpha == pytest.approx(4.0)
+    known = run_trials(arm, told, ref, trials=6, sensors=sens).trials
+    naive = run_trials(arm, MimoFelController(alpha=told.alpha), ref, trials=6, sensors=sens).trials[-1]
+    assert known[-1].pen_error_rms_mm < 0.18 * pd
+    assert known[-1].pen_error_rms_mm < 0.4 * known[0].pen_error_rms_mm
+    assert naive.pen_error_rms_mm > 1.5 * known[-1].pen_error_rms_mm
+
+
+@pytest.mark.parametrize("delay_ms", [1e15, 1e9, 1500.0, 0.4, 2.5])
+def test_delay_must_be_whole_steps_shorter_than_the_trial(arm, ref, delay_ms):
+    """1e15 ms once raised MemoryError (the ring), 1e9 ran a useless minute, 0.4 rounded to 0."""
+    with pytest.raises(ConfigError, match=r"0 <= delay < 1500 ms \(the trial\) in whole 1 ms control steps"):
+        run_trials(arm, PDController(), ref, trials=1, sensors=SensorOptions(delay_ms=delay_ms))
+    with pytest.raises(ConfigError, match="whole number of 1 ms control steps"):
+        PDController(sensor_delay=0.0004).reset(1e-3)
+
+
 @pytest.mark.parametrize("kw, match", [
     ({"delay_ms": -1.0}, "delay_ms must be a finite number >= 0"),
     ({"noise_std": float("nan")}, "noise_std must be a finite number >= 0"),

@@ -116,6 +116,18 @@ BAD = [
     (["8", "--delay-ms", "-3"], "write_char", "delay_ms must be a finite number >= 0"),
     (["8", "--controller", "pd", "--save-params", "x.npz"], "write_char", "no parameters to load or save"),
     (["8", "--view-rate", "-1"], "write_char", "view-rate"),
+    (["8", "--delay-ms", "1e15"], "write_char", "0 <= delay < 3000 ms (the trial) in whole 1 ms control steps"),
+    (["8", "--delay-ms", "1e9"], "write_char", "0 <= delay < 3000 ms"),
+    (["8", "--delay-ms", "0.4"], "write_char", "in whole 1 ms control steps"),
+    (["0", "8", "--delay-ms", "2900", "--duration", "2"], "write_char", "0 <= delay < 2000 ms"),
+    (["8", "--controller", "pd", "--alpha", "5"], "write_char", "alpha applies to a learning controller"),
+    (["8", "--alpha", "0"], "write_char", "alpha must be a finite number > 0"),
+    (["8", "--compare", "--load-params", "p.npz"], "write_char", "--compare runs every controller"),
+    (["8", "--controller", "regressor-fel", "--mimo-variant", "001"], "write_char", "--mimo-variant is an option"),
+    (["8", "--controller-option", "variant=002"], "write_char", "variant must be one of default, 001"),
+    (["8", "--controller-option", "nope=1"], "write_char", "bad controller option"),
+    (["8", "--controller", "oracle", "--controller-option", "u_filter=true"], "write_char", "takes no controller"),
+    (["8", "--mimo-variant", "001", "--delay-ms", "5"], "write_char", "no safe default alpha"),
     (["--axes", "0,0.03"], "ellipse", "semi"),
     (["--period", "0"], "ellipse", "period"),
 ]
@@ -210,3 +222,80 @@ def test_python_api_does_what_the_scripts_do(tmp_path):
     assert res2.run_dir.name.endswith("-ellipse") and set(res2.baselines) == {"pd", "oracle"}
     # no listeners given: no MCAP (the recorders are the scripts' choice)
     assert not (res2.run_dir / "run.mcap").exists()
+
+
+@pytest.mark.parametrize("make_bad", [
+    lambda tmp: "/proc/nope",                       # root passes os.access there; mkdir fails
+    lambda tmp: str(tmp / "a-file" / "logs"),       # a file where a folder must be
+])
+def test_unusable_out_dir_is_one_line_and_leaves_nothing(write_char, tmp_path, capsys, make_bad):
+    (tmp_path / "a-file").write_text("x")
+    bad = make_bad(tmp_path)
+    if bad.startswith("/proc") and not pathlib.Path("/proc").is_dir():
+        pytest.skip("no /proc")
+    before = sorted(tmp_path.rglob("*"))
+    rc = write_char.main(["8", "--trials", "1", "--no-baselines", "--quiet", "--no-mcap", "--out-dir", bad])
+    assert rc == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    assert f"out-dir {bad}:" in err
+    assert sorted(tmp_path.rglob("*")) == before
+
+
+def test_make_run_dir_turns_os_errors_into_config_errors(tmp_path, monkeypatch):
+    import fel_mj.runs as runs
+    from fel_mj.errors import ConfigError
+
+    (tmp_path / "f").write_text("x")
+    with pytest.raises(ConfigError, match=r"out-dir .*f/sub: .*f is not a folder"):
+        runs.make_run_dir("digit 8", tmp_path / "f" / "sub")
+    # the mkdir itself is guarded too (a check that passes, a folder that cannot be made)
+    monkeypatch.setattr(runs, "check_writable_dir", lambda p, what="out-dir": pathlib.Path(p))
+    with pytest.raises(ConfigError, match=r"out-dir .*f/sub: Not a directory"):
+        runs.make_run_dir("digit 8", tmp_path / "f" / "sub")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f"]
+
+
+def test_api_names_one_params_and_summary_file_per_character(tmp_path):
+    """write_character(["0", "8"]) with save_params p.npz writes p-0.npz and p-8.npz (no overwrite)."""
+    from fel_mj.arm import RunConfig, write_character
+    from fel_mj.arm.params import read_params
+
+    cfg = RunConfig(controller="regressor-fel", trials=1, baselines=False, out_dir=str(tmp_path / "logs"),
+                    save_params=str(tmp_path / "p.npz"), summary=str(tmp_path / "s.json"))
+    res = write_character(["0", "8"], duration=1.5, config=cfg)
+    assert sorted(p.name for p in tmp_path.iterdir() if p.is_file()) == ["p-0.npz", "p-8.npz", "s-0.json", "s-8.json"]
+    for c, r in zip("08", res):
+        assert json.loads((tmp_path / f"s-{c}.json").read_text())["task"] == f"digit-{c}"
+        saved, _ = read_params(tmp_path / f"p-{c}.npz")
+        np.testing.assert_array_equal(saved["theta"], r.summary.params["theta"])
+    # one character: the names are used as given
+    (one,) = write_character("8", duration=1.5, config=cfg)
+    assert (tmp_path / "p.npz").is_file() and (tmp_path / "s.json").is_file()
+
+
+def test_mimo_variant_from_the_command_line_is_recorded(write_char, tmp_path, capsys):
+    out = tmp_path / "logs"
+    rc = write_char.main(["8", "--mimo-variant", "001", "--trials", "1", "--no-baselines",
+                          "--no-mcap", "--quiet", "--out-dir", str(out), "--controller-option", "time_scale=0.1"])
+    assert rc == 0
+    (run,) = _runs(out)
+    doc = json.loads((run / "summary.json").read_text())
+    assert doc["config"]["run"]["controller_options"] == {"variant": "001", "time_scale": 0.1}
+    st = doc["config"]["controller_structure"]
+    assert (st["variant"], st["u_filter"], st["position_term"], st["preconditioner"], st["alpha"]) == \
+        ("001", True, True, "none", 800.0)
+    assert "(variant 001)" in capsys.readouterr().out
+
+
+def test_controller_option_values_are_parsed():
+    from fel_mj.arm.api import controller_option
+
+    assert controller_option("u_filter=true") == ("u_filter", True)
+    assert controller_option("time_scale=0.05") == ("time_scale", 0.05)
+    assert controller_option("variant=001") == ("variant", "001")
+    assert controller_option("regularization=1e-4") == ("regularization", 1e-4)
+    import argparse
+
+    with pytest.raises(argparse.ArgumentTypeError, match="KEY=VALUE"):
+        controller_option("u_filter")

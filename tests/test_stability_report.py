@@ -27,3 +27,13 @@ def test_the_report_is_in_the_run_summary(tmp_path):
     doc = json.loads(res.summary_path.read_text())
     assert doc["config"]["stability"]["holds"] == [True, True]
     assert len(doc["config"]["stability"]["ratio"]) == 2
+
+
+def test_with_a_delay_the_line_says_the_check_ignores_it():
+    arm = ArmModel()
+    ref = character_reference("8")
+    m = stability_report(arm, ref, (10.0, 2.0), (1.2, 0.25), delay_ms=10.0)
+    assert m["ignores_delay_ms"] == 10.0 and all(m["holds"])
+    line = format_stability(m)
+    assert "holds; the check ignores the 10 ms sensor delay" in line
+    assert "ignores" not in format_stability(stability_report(arm, ref, (10.0, 2.0), (1.2, 0.25)))

@@ -32,7 +32,7 @@ from fel_mj.arm.controllers import (CONTROLLER_KINDS, DEFAULT_KD, DEFAULT_KP, MI
 from fel_mj.arm.loop import SensorOptions, check_delay, run_trials
 from fel_mj.arm.params import load_into, save_params
 from fel_mj.arm.types import Reference, RunInfo, RunListener, RunSummary, TrialData, TrialMetrics
-from fel_mj.errors import ConfigError
+from fel_mj.errors import ConfigError, PhysicsError
 
 __all__ = ["RunConfig", "RunResult", "ProgressBar", "write_character", "draw_ellipse", "run_task",
            "compare_controllers", "format_table", "cli_parser", "cli_main", "config_from_args", "pair",
@@ -56,18 +56,22 @@ def _nonneg(name: str, v) -> float:
 
 
 def _parse_option_value(text: str):
-    """``KEY=VALUE`` values: true/false, none, an int, a float, else the string."""
+    """``KEY=VALUE`` values: true/false, none, an int, a float, else the string (``"001"`` stays one)."""
     low = text.strip().lower()
     if low in ("true", "false"):
         return low == "true"
     if low == "none":
         return None
-    for conv in (int, float):
-        try:
-            return conv(text)
-        except ValueError:
-            pass
-    return text
+    try:
+        v = int(text)
+        # "001" (a preset's name) stays a string: only a canonical integer is an int
+        return v if str(v) == text.strip().lstrip("+") else text.strip()
+    except ValueError:
+        pass
+    try:
+        return float(text)
+    except ValueError:
+        return text
 
 
 def controller_option(text: str) -> tuple[str, Any]:
@@ -217,8 +221,9 @@ class RunResult:
         return self.summary.trials if self.summary else ()
 
     def table(self) -> str:
-        return format_table(self.trials, self.baselines, controller=self.controller,
-                            title=f"{self.task}: {self.controller}")
+        variant = (self.config.get("controller_structure") or {}).get("variant")
+        name = self.controller + (f" (variant {variant})" if variant not in (None, "default") else "")
+        return format_table(self.trials, self.baselines, controller=self.controller, title=f"{self.task}: {name}")
 
 
 class ProgressBar:
@@ -611,7 +616,8 @@ def compare_controllers(reference: Reference, *, trials: int = 10, config: RunCo
     Returns
     -------
     dict
-        ``{row: [TrialMetrics, ...]}`` (one trial for pd and oracle), plus
+        ``{row: [TrialMetrics, ...]}`` (one trial for pd and oracle; empty for a
+        learner that diverged), plus
         ``"x_real_time"``: {row: simulated time / wall time}.
     """
     from fel_mj.arm.model import ArmModel, DEFAULT_MODEL
@@ -631,8 +637,15 @@ def compare_controllers(reference: Reference, *, trials: int = 10, config: RunCo
         ctrl = make_controller(kind, arm=arm, kp=config.kp, kd=config.kd, sensor_delay=_sensor_delay(config),
                                alpha=alpha, **opts)
         n = 1 if kind in ("pd", "oracle") else trials
-        s = run_trials(arm, ctrl, reference, trials=n, sensors=sens, rng=config.seed,
-                       return_duration=config.return_duration)
+        try:
+            s = run_trials(arm, ctrl, reference, trials=n, sensors=sens, rng=config.seed,
+                           return_duration=config.return_duration)
+        except PhysicsError:
+            if kind in ("pd", "oracle"):
+                raise
+            out[label] = []  # the learner diverged: an empty row
+            out["x_real_time"][label] = float("nan")
+            continue
         out[label] = list(s.trials)
         out["x_real_time"][label] = s.sim_time_s / s.wall_time_s
     return out
@@ -682,7 +695,7 @@ def cli_parser(description: str, prog: str | None = None) -> argparse.ArgumentPa
     g.add_argument("--mimo-variant", choices=tuple(MIMO_VARIANTS), default=None,
                    help="MIMO-FEL preset: 'default' (eta = s W r, s^2 W r, excitation preconditioner) or '001' "
                         "(001 eqs. (4), (6), (7) as printed); the same as --controller-option variant=...")
-    g.add_argument("--controller-option", type=controller_option, action="append", default=[], metavar="KEY=VALUE",
+    g.add_argument("--controller-option", type=controller_option, action="append", default=None, metavar="KEY=VALUE",
                    help="a keyword argument of the controller (repeatable), e.g. u_filter=true, time_scale=0.05")
     g.add_argument("--delay-ms", type=float, default=0.0,
                    help="sensor delay in the feedback path [ms]: whole control steps, shorter than a trial")
@@ -734,12 +747,16 @@ def _compare_table(reference, config, trials: int) -> str:
     pd = res["pd"][0].pen_error_rms_mm
     lines = [f"{reference.name}: every controller, {trials} trials of the learners",
              f"{'controller':>14} {'first [mm]':>11} {'last [mm]':>10} {'last % PD':>10} {'best % PD':>10} "
-             f"{'fb share':>9} {'x real time':>12}"]
+             f"{'worst 2nd half':>15} {'fb share':>9} {'x real time':>12}"]
     for kind in (k for k in res if k != "x_real_time"):
         ms = res[kind]
+        if not ms:  # diverged
+            lines.append(f"{kind:>14} {'diverged':>11}")
+            continue
         best = min(m.pen_error_rms_mm for m in ms)
+        worst = max(m.pen_error_rms_mm for m in ms[len(ms) // 2:])  # robustness: the later trials
         lines.append(f"{kind:>14} {ms[0].pen_error_rms_mm:11.4f} {ms[-1].pen_error_rms_mm:10.4f} "
-                     f"{100 * ms[-1].pen_error_rms_mm / pd:10.2f} {100 * best / pd:10.2f} "
+                     f"{100 * ms[-1].pen_error_rms_mm / pd:10.2f} {100 * best / pd:10.2f} {100 * worst / pd:15.2f} "
                      f"{ms[-1].feedback_share:9.4f} {res['x_real_time'][kind]:12.1f}")
     return "\n".join(lines)
 

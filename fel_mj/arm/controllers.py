@@ -111,8 +111,8 @@ def delay_steps(delay: float, dt: float, *, what: str = "delay") -> int:
         delay / dt.
     """
     n = delay / dt
-    steps = int(round(n))
-    if not (math.isfinite(n) and n >= 0) or abs(n - steps) > 1e-6 * max(1.0, n):
+    steps = int(round(n)) if math.isfinite(n) else -1
+    if not n >= 0 or steps < 0 or abs(n - steps) > 1e-6 * max(1.0, n):
         raise ConfigError(f"{what} must be a whole number of {1e3 * dt:g} ms control steps >= 0, "
                           f"got {1e3 * delay:g} ms")
     return steps
@@ -481,29 +481,33 @@ class MimoFelController(_FelBase):
       number of unknown parameters can be reduced").
 
     ``"001"``: 001 eqs. (4), (6), (7) as printed: W r, its derivatives and the
-    u0-hat block, Gamma = alpha I (alpha = 800 in the scaled eta, measured:
-    3200 diverged on the 8 after 158 s). It tracks, and better in the mean,
-    but its parameters drift along directions the task does not pin down.
-    Measured with ``variant="001"`` against the default, 40 trials, RMS pen
-    error in % of PD (trial 9 / trial 39 / worst of trials 10-39), |Theta| at
-    trial 0 -> 39 (/tmp study scripts, numbers in the README):
+    u0-hat block, Gamma = alpha I (alpha = 800 in the scaled eta; 1600 also
+    ran, 3200 diverged on the 8 after 158 s). It tracks, better in the mean,
+    but its parameters keep moving along directions the task does not pin
+    down, and it is less robust. Measured against the default, 40 trials on
+    the default tasks, RMS pen error in % of PD as trial 9 / trial 39 / worst
+    of trials 10-39 (the study is in the README):
 
-    ==============  =====================  =====================
-    task            default                001 (alpha 800)
-    ==============  =====================  =====================
-    8               2.60 / 2.60 / 2.60     2.14 / 1.97 / 2.14
-    0               3.21 / 3.21 / 3.21     2.89 / 2.83 / 2.89
-    ellipse, 2 lps  3.50 / 3.48 / 3.50     2.54 / 2.67 / 3.23
-    8, heavy arm    2.07 / 2.06 / 2.07     1.14 / 1.18 / 1.18
-    |Theta|, 8      5.66 -> 7.03           0.21 -> 4.77
-    ==============  =====================  =====================
+    ==================  ====================  ====================
+    task                default               001, alpha 800
+    ==================  ====================  ====================
+    8                   2.60 / 2.60 / 2.60    2.14 / 1.97 / 2.14
+    0                   3.21 / 3.21 / 3.21    2.89 / 2.83 / 2.89
+    ellipse, 2 loops    3.50 / 3.48 / 3.49    2.54 / 2.67 / 3.23
+    8, heavy arm        2.07 / 2.06 / 2.07    1.14 / 1.18 / 1.18
+    8 in 1.5 s          4.18 at trial 9       diverged in trial 0
+    |Theta| on the 8    5.66 -> 7.03          0.21 -> 4.77
+    ==================  ====================  ====================
 
-    The default is flat to three digits from trial 5 on; the printed law is
-    lower but keeps moving (|Theta| still grows at trial 39), and at alpha 400
-    it burst on the ellipse to 5.8-8.9% at trials 24-34 (without diverging).
-    What diverges is the u0-hat block *without* the W r term: on the default
-    8 in the first trial at alpha 1, 2 and 5 (preconditioned) and within
-    1-14 s at alpha 20, 50 and 150 (plain law).
+    The default is flat to three digits from trial 5 on. The printed law is
+    lower on the default tasks, but |Theta| still grows at trial 39; at alpha
+    400 it burst on the ellipse to 5.8-8.9% at trials 24-34 (without
+    diverging) and crept from 1.10% to 1.87% on the heavy arm; on the faster
+    1.5 s eight it diverged in the first trial at every alpha tried
+    (100-800); and it has no safe alpha with a sensor delay (below). Hence the
+    default. What diverges on the default 8 is the u0-hat block *without* the
+    W r term: in the first trial at alpha 1, 2 and 5 (preconditioned) and
+    within 1-14 s at alpha 20, 50 and 150 (plain law).
 
     With a sensor delay d the default alpha is lowered to
     ``alpha / (1 + alpha d / c)`` (:func:`delay_safe_alpha`); a given alpha is

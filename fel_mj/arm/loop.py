@@ -95,11 +95,11 @@ def check_delay(delay_ms: float, reference: Reference) -> int:
     except (TypeError, ValueError):
         raise ConfigError(f"delay_ms must be a number, {span}; got {delay_ms!r}") from None
     if not (math.isfinite(v) and 0 <= v < 1e3 * reference.duration):
-        raise ConfigError(f"delay_ms must be {span}, got {delay_ms!r}")
+        raise ConfigError(f"delay_ms must be {span}, got {delay_ms!r} ms")
     try:
         return delay_steps(v * 1e-3, dt, what="delay_ms")
     except ConfigError:
-        raise ConfigError(f"delay_ms must be {span}, got {delay_ms!r}") from None
+        raise ConfigError(f"delay_ms must be {span}, got {delay_ms!r} ms") from None
 
 
 class Sensors:
