@@ -137,6 +137,8 @@ def play(listeners, info: RunInfo, segments: list[TrialData], fail_at: int | Non
     """Drive listeners like the arm loop does (on_run_end also on an exception)."""
     for li in listeners:
         li.on_run_start(info)
+    for li in listeners:  # the loop's run-start event (fel_mj.arm.loop.run_trials)
+        li.on_event(0.0, "info", f"run start: {info.controller} on fake, {len(segments)} segment(s), learning")
     try:
         for k, seg in enumerate(segments):
             if fail_at is not None and k == fail_at:

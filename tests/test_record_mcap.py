@@ -82,7 +82,11 @@ def test_metadata_config_and_attachments(logged, segments):
 
 def test_events(logged):
     _, _, log = logged
-    assert log.events[0].message.startswith("run started: task digit-8, controller mimo-fel, seed 7")
+    # one run-start event, the loop's: the writer adds none of its own (its content is in log.meta)
+    assert [e.message.split(":")[0] for e in log.events].count("run start") == 1
+    assert log.events[0].message.startswith("run start: mimo-fel") and log.events[0].t == 0.0
+    assert not any(e.message.startswith("run started") for e in log.events)
+    assert log.meta["seed"] == 7 and log.meta["task"] == "digit-8" and log.meta["controller"] == "mimo-fel"
     done = [e for e in log.events if e.message.startswith("trial ")and " done:" in e.message]
     assert len(done) == N_TRIALS and all(e.level == "info" for e in done)
     assert "pen error rms" in done[0].message and "feedback share" in done[0].message
@@ -247,9 +251,10 @@ def test_same_input_same_bytes(tmp_path, segments):
     assert open(a, "rb").read() == open(b, "rb").read()
 
 
-def test_bad_view_rate():
-    with pytest.raises(ConfigError, match="view_rate_hz must be >= 0"):
-        McapRunWriter("x.mcap", view_rate_hz=-1)
+@pytest.mark.parametrize("rate", [-1, float("nan"), float("inf"), "fast"])
+def test_bad_view_rate(rate):
+    with pytest.raises(ConfigError, match="view_rate_hz must be a rate >= 0 Hz"):
+        McapRunWriter("x.mcap", view_rate_hz=rate)
 
 
 def test_reader_rejects_bad_files(tmp_path, logged):

@@ -25,8 +25,9 @@ from typing import Any
 
 from fel_mj.arm.types import RunListener
 from fel_mj.errors import ConfigError
+from fel_mj.record.checks import check_new_file_path, check_view_rate, check_viewer_url
 
-__all__ = ["add_arguments", "make_listeners", "live_requested", "DEFAULT_VIEW_RATE_HZ"]
+__all__ = ["add_arguments", "check_args", "make_listeners", "live_requested", "DEFAULT_VIEW_RATE_HZ"]
 
 #: Rate [Hz] of the per-step viewer topics (joint states, TF, internals) in the MCAP log.
 #: The full-rate signals are always kept, in one bulk message per segment.
@@ -70,14 +71,40 @@ def live_requested(args: argparse.Namespace) -> bool:
 
 
 def _view_rate(args: argparse.Namespace) -> float:
-    rate = float(getattr(args, "view_rate", DEFAULT_VIEW_RATE_HZ))
-    if not (rate >= 0 and rate == rate and rate != float("inf")):
-        raise ConfigError(f"--view-rate must be a rate >= 0 Hz (0 = every step), got {rate!r}")
-    return rate
+    return check_view_rate(getattr(args, "view_rate", DEFAULT_VIEW_RATE_HZ))
+
+
+def check_args(args: argparse.Namespace) -> None:
+    """Check the recording and live options (no file, folder or connection is made).
+
+    :func:`make_listeners` calls it first; a script may call it before it makes the
+    run folder, so that a bad option leaves nothing behind.
+
+    Raises
+    ------
+    ConfigError
+        A view rate that is not finite and >= 0, a ``--save`` whose folder is
+        missing or not writable (or that is a folder), a ``--connect``/``--url``
+        that is no Rerun URL, ``--spawn`` without a display.
+    """
+    _view_rate(args)
+    if live_requested(args):
+        save = getattr(args, "save", None)
+        if save:
+            check_new_file_path(save, "--save", may_exist=True)  # an existing one gets another name
+        if getattr(args, "connect", False) or getattr(args, "url", None):
+            check_viewer_url(getattr(args, "url", None) or "", "--url" if getattr(args, "url", None) else "--connect")
+        if getattr(args, "spawn", False) and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
+            raise ConfigError("--spawn needs a display and there is none; use --save out.rrd "
+                              "or --connect to a viewer running elsewhere")
 
 
 def make_listeners(args: argparse.Namespace, run_dir: str | os.PathLike[str]) -> list[RunListener]:
     """The listeners a run script's options ask for.
+
+    Every option is checked (:func:`check_args`) before any listener is made, and
+    making them creates no file: the MCAP log and the live stream open in
+    ``on_run_start``.
 
     Parameters
     ----------
@@ -95,14 +122,11 @@ def make_listeners(args: argparse.Namespace, run_dir: str | os.PathLike[str]) ->
     Raises
     ------
     ConfigError
-        For a bad option (negative rate, ``--spawn`` with no display, ...).
+        For a bad option (see :func:`check_args`).
     """
+    check_args(args)
     rate = _view_rate(args)
-    listeners: list[Any] = []
-    if not getattr(args, "no_mcap", False):
-        from fel_mj.record.mcap_writer import McapRunWriter
-
-        listeners.append(McapRunWriter(os.path.join(os.fspath(run_dir), "run.mcap"), view_rate_hz=rate))
+    live = None
     if live_requested(args):
         from fel_mj.record.rerun_live import RerunLive
 
@@ -112,5 +136,12 @@ def make_listeners(args: argparse.Namespace, run_dir: str | os.PathLike[str]) ->
             new = f"{stem}-{os.path.basename(os.path.normpath(os.fspath(run_dir)))}.rrd"
             print(f"fel_mj: {save} exists; saving this run's live recording to {new}", file=sys.stderr)
             args = argparse.Namespace(**{**vars(args), "save": new})
-        listeners.append(RerunLive.from_args(args, view_rate_hz=rate))
+        live = RerunLive.from_args(args, view_rate_hz=rate)
+    listeners: list[Any] = []
+    if not getattr(args, "no_mcap", False):
+        from fel_mj.record.mcap_writer import McapRunWriter
+
+        listeners.append(McapRunWriter(os.path.join(os.fspath(run_dir), "run.mcap"), view_rate_hz=rate))
+    if live is not None:
+        listeners.append(live)
     return listeners

@@ -219,6 +219,26 @@ def _ros2_decoder(schema_name: str, msgdef: str):
     return generate_dynamic(schema_name, msgdef)[schema_name]
 
 
+def _chunk_errors() -> tuple[type[BaseException], ...]:
+    """What the decompressors and the CRC check raise for a damaged chunk."""
+    from mcap.stream_reader import CRCValidationError
+
+    errs: list[type[BaseException]] = [CRCValidationError]
+    try:
+        import zstandard
+
+        errs.append(zstandard.ZstdError)
+    except ImportError:
+        pass
+    try:  # lz4.frame raises a bare RuntimeError ("LZ4F_decompress failed ...")
+        import lz4.frame  # noqa: F401
+
+        errs.append(RuntimeError)
+    except ImportError:
+        pass
+    return tuple(errs)
+
+
 def read_run(path: str | os.PathLike[str]) -> RunLog:
     """Read a fel_mj MCAP log.
 
@@ -243,7 +263,7 @@ def read_run(path: str | os.PathLike[str]) -> RunLog:
     p = check_mcap_file(path)
     try:
         with open(p, "rb") as f:
-            reader = make_reader(f)
+            reader = make_reader(f, validate_crcs=True)  # a flipped bit is an error, not a wrong number
             meta_raw, config, run_end = None, {}, None
             for rec in reader.iter_metadata():
                 if rec.name == "fel_mj":
@@ -262,6 +282,9 @@ def read_run(path: str | os.PathLike[str]) -> RunLog:
                 by_topic.setdefault(channel.topic, []).append((message.log_time, bytes(message.data)))
     except LogFormatError:
         raise
+    except _chunk_errors() as exc:  # a chunk that does not decompress or fails its CRC
+        raise LogFormatError(f"{p} has a damaged chunk ({type(exc).__name__}: {str(exc).splitlines()[0]}); "
+                             f"run: python scripts/recover_mcap.py {p} (it keeps every intact chunk)") from None
     except (McapError, OSError, ValueError, KeyError, EOFError) as exc:
         raise LogFormatError(f"{p} is a damaged MCAP file ({type(exc).__name__}: {exc}); "
                              f"try: python scripts/recover_mcap.py {p}") from None

@@ -45,6 +45,7 @@ import numpy as np
 from fel_mj.arm.types import RunInfo, RunSummary, TrialData
 from fel_mj.errors import ConfigError
 from fel_mj.record import schemas
+from fel_mj.record.checks import check_view_rate
 from fel_mj.record.urdf import chain_from_mjcf, mjcf_to_urdf
 
 __all__ = ["McapRunWriter", "TOPICS", "LOG_FORMAT", "CHUNK_SIZE"]
@@ -224,8 +225,7 @@ class McapRunWriter:
 
     def __init__(self, path: str | os.PathLike[str], view_rate_hz: float = 200.0,
                  chunk_size: int = CHUNK_SIZE) -> None:
-        if not (view_rate_hz >= 0 and np.isfinite(view_rate_hz)):
-            raise ConfigError(f"view_rate_hz must be >= 0 (0 = every step), got {view_rate_hz!r}")
+        view_rate_hz = check_view_rate(view_rate_hz, "view_rate_hz")
         self.path = os.fspath(path)
         self.view_rate_hz = float(view_rate_hz)
         self.chunk_size = int(chunk_size)
@@ -292,8 +292,6 @@ class McapRunWriter:
         meta = {
             "log_format": LOG_FORMAT,
             "version": str(info.version),
-            "git_commit": str(info.git_commit or ""),
-            "seed": "" if info.seed is None else str(int(info.seed)),
             "task": str(info.task),
             "controller": str(info.controller),
             "dt": repr(float(info.dt)),
@@ -305,6 +303,11 @@ class McapRunWriter:
             "tf_frames": json.dumps(self.tf_frames),
             "pen_z": repr(self.pen_z),
         }
+        # absent, not "", when unknown (MCAP metadata values are strings; read_run gives None)
+        if info.git_commit:
+            meta["git_commit"] = str(info.git_commit)
+        if info.seed is not None:
+            meta["seed"] = str(int(info.seed))
         w.add_metadata("fel_mj", meta)
         w.add_metadata("config", {"json": config_json})
         w.add_attachment(0, 0, os.path.basename(info.model_xml_path), "application/xml", model_bytes)
@@ -313,9 +316,7 @@ class McapRunWriter:
         # empty pen paths at t = 0: Rerun's 3-D view flags entities whose frame has no data yet
         for topic in ("/pen/trace", "/pen/reference"):
             w.add_message(self.ch[topic], 0, schemas.pointcloud_bytes(0, "world", np.zeros((0, 3))), 0)
-        self._log(0, "info", f"run started: task {info.task}, controller {info.controller}, "
-                             f"seed {info.seed}, dt {info.dt:g} s, fel_mj {info.version}"
-                             + (f" ({info.git_commit})" if info.git_commit else ""))
+        # no event of its own: the loop logs "run start: ..." and the rest is in the fel_mj record
         w.flush()
 
     def on_segment(self, seg: TrialData) -> None:

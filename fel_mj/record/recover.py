@@ -15,6 +15,7 @@ import os
 from dataclasses import dataclass
 
 from fel_mj.errors import LogFormatError
+from fel_mj.record.checks import check_new_file_path
 
 __all__ = ["RecoveryReport", "recover", "recovered_path"]
 
@@ -88,6 +89,8 @@ def recover(path: str | os.PathLike[str], output: str | os.PathLike[str] | None 
     ------
     LogFormatError
         Missing file, not an MCAP file, an existing output, or nothing to recover.
+    ConfigError
+        The output's folder does not exist or is not writable.
     """
     from mcap.records import Attachment, Channel, Chunk, Footer, Message, Metadata, Schema
     from mcap.stream_reader import StreamReader, breakup_chunk
@@ -105,6 +108,7 @@ def recover(path: str | os.PathLike[str], output: str | os.PathLike[str] | None 
     out = os.fspath(output) if output is not None else recovered_path(src)
     if os.path.exists(out):
         raise LogFormatError(f"{out} already exists; recovery never overwrites a file")
+    check_new_file_path(out, "the output")  # its folder exists and is writable, before any reading
 
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}

@@ -12,7 +12,9 @@ import os
 from typing import Any
 
 from fel_mj.errors import ConfigError
+from fel_mj.record.checks import check_new_file_path, check_view_rate, check_viewer_url, viewer_listening
 from fel_mj.record.mcap_reader import RunLog, read_run
+from fel_mj.record.rerun_live import FLUSH_TIMEOUT_S
 from fel_mj.record.rerun_views import ArmRerunLogger, arm_blueprint, task_frame
 from fel_mj.record.urdf import chain_from_mjcf
 
@@ -83,48 +85,70 @@ def replay(path: str | os.PathLike[str], *, save: str | None = None, connect: st
     LogFormatError
         The log cannot be read (see :func:`~fel_mj.record.mcap_reader.read_run`).
     ConfigError
-        ``save`` exists already, or ``spawn`` without a display.
+        A bad option (``save`` exists or its folder does not, a view rate that is not
+        finite and >= 0, a URL that is no Rerun URL or where no viewer listens,
+        ``spawn`` without a display), or the recording did not reach the viewer.
     """
     import rerun as rr
 
-    log = read_run(path)
-    if save is not None and os.path.exists(save):
-        raise ConfigError(f"{save} already exists; choose another --save path (nothing is overwritten)")
-    if spawn is None:
-        spawn = save is None and connect is None and has_display()
+    # every option is checked before the log is read or a file or connection is opened
+    view_rate_hz = check_view_rate(view_rate_hz)
+    if save is not None:
+        save = check_new_file_path(save, "--save")
+    if connect is not None:
+        connect = check_viewer_url(connect)
     if spawn and not has_display():
         raise ConfigError("no display to spawn a viewer on; use --save out.rrd (then `rerun out.rrd`) "
                           "or --connect to a running viewer")
+    log = read_run(path)
+    if spawn is None:
+        spawn = save is None and connect is None and has_display()
     if save is None and connect is None and not spawn:
         raise ConfigError(f"no display: nothing to show {log.path} on; use --save out.rrd and open it with "
                           f"`rerun out.rrd`, or open the log directly with `rerun {log.path}`")
+    if connect is not None and not viewer_listening(connect):
+        raise ConfigError(f"no Rerun viewer is listening at {connect}; start one (`rerun`) first, "
+                          f"or use --save out.rrd")
 
     app = f"fel_mj-{log.meta.get('task', 'run')}"
     rec = rr.RecordingStream(app)
     center, extent = _frame(log)
     bp = arm_blueprint(log.meta["joint_names"], log.meta.get("link_lengths", [0.25, 0.22]), center, extent)
-    sinks = []
-    tmp = None
-    if save is not None:
-        tmp = f"{save}.part"
-        sinks.append(rr.FileSink(tmp))
-    if spawn:
-        rec.spawn(connect=False, default_blueprint=bp)
-        sinks.append(rr.GrpcSink())
-    if connect is not None:
-        sinks.append(rr.GrpcSink(connect or None) if connect else rr.GrpcSink())
-    rec.set_sinks(*sinks, default_blueprint=bp)
+    tmp = None if save is None else f"{save}.part"
+    stream_error = None
     try:
-        log_run(rec, log, view_rate_hz)
-        rec.flush()
+        try:
+            sinks = []
+            if tmp is not None:
+                sinks.append(rr.FileSink(tmp))
+            if spawn:
+                rec.spawn(connect=False, default_blueprint=bp)
+                sinks.append(rr.GrpcSink())
+            if connect is not None:
+                sinks.append(rr.GrpcSink(connect))
+            rec.set_sinks(*sinks, default_blueprint=bp)
+        except RuntimeError as exc:  # the SDK's error for a sink it cannot open
+            raise ConfigError(f"cannot open the Rerun output: {str(exc).splitlines()[0]}") from None
+        try:
+            log_run(rec, log, view_rate_hz)
+            rec.flush(timeout_sec=FLUSH_TIMEOUT_S)  # bounded: a viewer that went away must not hang
+        except RuntimeError as exc:
+            stream_error = str(exc).splitlines()[0]
+        finally:
+            rec.disconnect()
+        if tmp is not None:
+            os.replace(tmp, save)
     finally:
-        rec.disconnect()
+        if tmp is not None and os.path.exists(tmp):
+            os.remove(tmp)
+    if stream_error is not None:
+        kept = f"; {save} was saved" if save is not None else ""
+        raise ConfigError(f"the recording did not reach the viewer ({stream_error}){kept}")
     done = []
     if save is not None:
-        os.replace(tmp, save)
         done.append(f"saved {save} (open it with: rerun {save})")
     if connect is not None:
-        done.append(f"streamed to {connect or 'the default viewer'}")
+        done.append(f"streamed to {connect}")
     if spawn:
         done.append("sent to a spawned viewer")
     n_trials = len(log.trials)

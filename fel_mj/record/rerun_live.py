@@ -18,10 +18,14 @@ import numpy as np
 
 from fel_mj.arm.types import RunInfo, RunSummary, TrialData
 from fel_mj.errors import ConfigError
+from fel_mj.record.checks import check_new_file_path, check_view_rate, check_viewer_url, viewer_listening
 from fel_mj.record.rerun_views import ArmRerunLogger, arm_blueprint, task_frame
 from fel_mj.record.urdf import chain_from_mjcf
 
-__all__ = ["RerunLive"]
+__all__ = ["RerunLive", "FLUSH_TIMEOUT_S"]
+
+#: Longest wait [s] for the live stream to drain at the end of a run (a viewer that went away).
+FLUSH_TIMEOUT_S = 10.0
 
 
 def _has_display() -> bool:
@@ -49,19 +53,24 @@ class RerunLive:
 
     def __init__(self, *, save: str | None = None, connect: str | None = None, serve: bool = False,
                  stdout: bool = False, spawn: bool = False, view_rate_hz: float = 200.0) -> None:
+        # every option is checked here, before the run (and its folder's files) start
+        rate = check_view_rate(view_rate_hz, "view_rate_hz")
         if spawn and not _has_display():
             raise ConfigError("--spawn needs a display and there is none; use --save out.rrd "
                               "or --connect to a viewer running elsewhere")
-        if save is not None and os.path.exists(save):
-            raise ConfigError(f"{save} already exists; choose another --save path (nothing is overwritten)")
+        if save is not None:
+            save = check_new_file_path(save, "--save")
+        if connect is not None:
+            connect = check_viewer_url(connect)
         if not (save is not None or connect is not None or serve or stdout or spawn):
             raise ConfigError("RerunLive needs a sink: save, connect, serve, stdout or spawn")
         self.save, self.connect, self.serve, self.stdout, self.spawn = save, connect, serve, stdout, spawn
-        self.view_rate_hz = float(view_rate_hz)
+        self.view_rate_hz = float(rate)
         self.rec = None
         self.logger: ArmRerunLogger | None = None
         self._last_t = 0.0
         self._last_params: dict = {}
+        self._part: str | None = None
 
     @classmethod
     def from_args(cls, args: argparse.Namespace, view_rate_hz: float = 200.0) -> "RerunLive":
@@ -81,9 +90,14 @@ class RerunLive:
         bp = arm_blueprint(info.joint_names, info.link_lengths)
         sinks = []
         if self.save is not None:
-            sinks.append(rr.FileSink(self.save))
+            self._part = f"{self.save}.part"  # renamed to the --save path when the run ends
+            sinks.append(rr.FileSink(self._part))
         if self.connect is not None:
-            sinks.append(rr.GrpcSink(self.connect) if self.connect else rr.GrpcSink())
+            if viewer_listening(self.connect):
+                sinks.append(rr.GrpcSink(self.connect))
+            else:
+                print(f"fel_mj: warning: no Rerun viewer is listening at {self.connect}; the run goes on "
+                      f"without the live view (start `rerun` first, or replay the log later)", file=sys.stderr)
         if self.spawn:
             rec.spawn(connect=False, default_blueprint=bp)
             sinks.append(rr.GrpcSink())
@@ -95,6 +109,8 @@ class RerunLive:
             print(f"fel_mj: Rerun stream served at {url}", file=sys.stderr)
         elif self.stdout:
             rec.stdout(default_blueprint=bp)
+        else:  # the only sink was a viewer that is not there
+            return
         self.rec = rec
         self._info = info
         self._framed = False
@@ -103,8 +119,6 @@ class RerunLive:
         pen_z = float(chain.world_positions(zero, info.joint_names).get("pen", [[0, 0, 0]])[0][2])
         self.logger = ArmRerunLogger(rec, chain, info.joint_names, info.dt, self.view_rate_hz, pen_z)
         self.logger.log_static()
-        self.logger.log_events([0.0], ["info"], [f"run started: task {info.task}, controller {info.controller}, "
-                                                 f"seed {info.seed}"])
 
     def on_segment(self, segment: TrialData) -> None:
         if self.logger is None:
@@ -135,7 +149,12 @@ class RerunLive:
             params = summary.params if summary is not None else self._last_params
             if params:
                 self.logger.log_params(params)
-            self.rec.flush()
+            try:
+                # bounded: a viewer that went away must not hang the run's end (nor block SIGTERM)
+                self.rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+            except RuntimeError as exc:
+                print(f"fel_mj: warning: the live Rerun stream was not fully delivered "
+                      f"({str(exc).splitlines()[0]}); the run's own files are complete", file=sys.stderr)
             if self.serve and error is None:
                 print("fel_mj: serving the recording until Ctrl-C", file=sys.stderr)
                 try:
@@ -144,6 +163,8 @@ class RerunLive:
                 except KeyboardInterrupt:
                     pass
             self.rec.disconnect()
+            if self._part is not None and os.path.exists(self._part):
+                os.replace(self._part, self.save)
         except Exception as exc:  # a listener must not raise out of on_run_end
             print(f"fel_mj: the live Rerun stream did not finish cleanly: {type(exc).__name__}: {exc}",
                   file=sys.stderr)
