@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from fel_mj.errors import ConfigError
-from fel_mj.record.urdf import chain_from_mjcf, mjcf_to_urdf
+from fel_mj.record.urdf import URDF_VELOCITY_LIMIT, UNLIMITED_EFFORT, chain_from_mjcf, mjcf_to_urdf
 
 import _fake_run as fr
 
@@ -94,3 +94,36 @@ def test_bad_models(tmp_path):
         mjcf_to_urdf(ball)
     with pytest.raises(ConfigError, match="expected an MJCF path"):
         mjcf_to_urdf(3.0)
+
+
+@pytest.mark.parametrize("model", MODELS)
+def test_urdf_joint_limits_come_from_the_actuators(model):
+    """effort = the motor's torque range (ctrlrange x gear), velocity a stated large value: never 0."""
+    import mujoco
+
+    m = mujoco.MjModel.from_xml_string(model) if model.lstrip().startswith("<") else mujoco.MjModel.from_xml_path(model)
+    urdf = ET.fromstring(mjcf_to_urdf(m))
+    for jname in ("shoulder", "elbow"):
+        lim = urdf.find(f"joint[@name='{jname}']/limit")
+        assert lim is not None, jname
+        a = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, f"{jname}_motor")
+        expected = abs(m.actuator_gear[a, 0]) * np.max(np.abs(m.actuator_ctrlrange[a]))  # the MJCF's ctrlrange
+        assert float(lim.get("effort")) == pytest.approx(expected, rel=1e-9) and expected > 0
+        assert float(lim.get("velocity")) == URDF_VELOCITY_LIMIT > 0
+
+
+def test_urdf_effort_of_gear_forcerange_and_unactuated_joints():
+    xml = """<mujoco><worldbody>
+      <body name="a"><joint name="geared" type="hinge" axis="0 0 1" range="-1 1"/><geom size="0.01"/>
+        <body name="b" pos="0.1 0 0"><joint name="clipped" type="hinge" axis="0 0 1" range="-1 1"/><geom size="0.01"/>
+          <body name="c" pos="0.1 0 0"><joint name="free_spin" type="hinge" axis="0 0 1" range="-1 1"/><geom size="0.01"/>
+            <body name="d" pos="0.1 0 0"><joint name="unlimited" type="hinge" axis="0 0 1" range="-1 1"/>
+              <geom size="0.01"/></body></body></body></body></worldbody>
+      <actuator><motor joint="geared" gear="-20" ctrlrange="-0.5 2"/>
+        <motor joint="clipped" gear="10" ctrlrange="-1 1" forcerange="-4 4"/>
+        <motor joint="unlimited" ctrllimited="false"/></actuator></mujoco>"""
+    urdf = ET.fromstring(mjcf_to_urdf(xml))
+    effort = {j: float(urdf.find(f"joint[@name='{j}']/limit").get("effort"))
+              for j in ("geared", "clipped", "free_spin", "unlimited")}
+    # |gear| max|ctrlrange| = 20 * 2; min(10 * 1, 4); no actuator; no range at all
+    assert effort == {"geared": 40.0, "clipped": 4.0, "free_spin": 0.0, "unlimited": UNLIMITED_EFFORT}

@@ -26,7 +26,7 @@ import numpy as np
 
 from fel_mj.errors import ConfigError
 
-__all__ = ["ChainJoint", "KinematicChain", "chain_from_mjcf", "mjcf_to_urdf", "load_model"]
+__all__ = ["ChainJoint", "KinematicChain", "chain_from_mjcf", "mjcf_to_urdf", "load_model", "joint_effort_limit", "URDF_VELOCITY_LIMIT"]
 
 
 def load_model(model):
@@ -259,6 +259,38 @@ def chain_from_mjcf(model) -> KinematicChain:
     return KinematicChain(root="world", joints=tuple(joints))
 
 
+#: The URDF ``<limit velocity>`` [rad/s or m/s]: MuJoCo has no joint speed limit, so a stated large
+#: value (ROS tools read 0 as a joint that cannot move).
+URDF_VELOCITY_LIMIT = 100.0
+#: The URDF ``<limit effort>`` [N m or N] of a joint driven by an actuator without a control or force range.
+UNLIMITED_EFFORT = 1e6
+
+
+def joint_effort_limit(m, jid: int) -> float:
+    """Largest joint torque [N m] (force [N] on a slide) the model's actuators can apply.
+
+    The sum over the actuators that drive joint ``jid`` directly of ``|gear| *
+    max|ctrlrange|`` (clipped to ``max|forcerange|`` when force-limited), clipped
+    to the joint's ``actuatorfrcrange`` when set; 0 for an unactuated joint, and
+    :data:`UNLIMITED_EFFORT` for an actuator with neither range.
+    """
+    import mujoco
+
+    total = 0.0
+    for a in range(m.nu):
+        if int(m.actuator_trntype[a]) != mujoco.mjtTrn.mjTRN_JOINT or int(m.actuator_trnid[a, 0]) != jid:
+            continue
+        f = np.inf
+        if m.actuator_ctrllimited[a]:
+            f = abs(float(m.actuator_gear[a, 0])) * float(np.max(np.abs(m.actuator_ctrlrange[a])))
+        if m.actuator_forcelimited[a]:
+            f = min(f, float(np.max(np.abs(m.actuator_forcerange[a]))))
+        total += f
+    if m.jnt_actfrclimited[jid]:
+        total = min(total, float(np.max(np.abs(m.jnt_actfrcrange[jid]))))
+    return UNLIMITED_EFFORT if not np.isfinite(total) else total
+
+
 def _fmt(v) -> str:
     return " ".join(f"{float(x):.9g}" for x in v)
 
@@ -341,8 +373,12 @@ def mjcf_to_urdf(model, robot_name: str | None = None) -> str:
         ET.SubElement(el, "child", link=j.child)
         if j.moving:
             ET.SubElement(el, "axis", xyz=_fmt(j.axis))
-        if j.kind in ("revolute", "prismatic"):
-            lo, hi = j.limits if j.limits is not None else (-np.pi, np.pi)
-            ET.SubElement(el, "limit", lower=f"{lo:.9g}", upper=f"{hi:.9g}", effort="0", velocity="0")
+        if j.moving:
+            jid = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, j.name)
+            lim = {"effort": f"{joint_effort_limit(m, jid):.9g}", "velocity": f"{URDF_VELOCITY_LIMIT:.9g}"}
+            if j.kind in ("revolute", "prismatic"):
+                lo, hi = j.limits if j.limits is not None else (-np.pi, np.pi)
+                lim = {"lower": f"{lo:.9g}", "upper": f"{hi:.9g}", **lim}
+            ET.SubElement(el, "limit", **lim)
     ET.indent(robot)
     return '<?xml version="1.0"?>\n' + ET.tostring(robot, encoding="unicode") + "\n"
