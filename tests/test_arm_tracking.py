@@ -172,12 +172,15 @@ def test_ellipse_excitation_is_insufficient_yet_tracking_converges(arm):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("learner", [MimoFelController, RegressorFelController])
+@pytest.mark.parametrize("learner", [MimoFelController, RegressorFelController,
+                                     lambda: MimoFelController(variant="001")], ids=["mimo", "regressor", "mimo-001"])
 def test_learning_holds_over_40_trials(arm, learner):
     """No slow drift: the error after 40 trials is within 5% of the error after 10.
 
-    Measured on the default 8 over 30 trials: MIMO-FEL 2.60% of PD from trial 4
-    on, the regressor 0.90% from trial 3 on (both flat to 3 digits).
+    Measured on the default 8 over 40 trials: MIMO-FEL 2.60% of PD from trial 4
+    on, the regressor 0.90% from trial 3 on (both flat to 3 digits); the printed
+    variant 2.14% at trial 9, 1.97% at trial 39, at most 2.14% in between (its
+    |Theta| still grows, 0.21 -> 4.77, which this test does not bound).
     """
     ref = character_reference("8")
     trials = run_trials(arm, learner(), ref, trials=40).trials
