@@ -299,3 +299,18 @@ def test_controller_option_values_are_parsed():
 
     with pytest.raises(argparse.ArgumentTypeError, match="KEY=VALUE"):
         controller_option("u_filter")
+
+
+def test_default_alpha_is_lowered_for_the_delay_told_or_not(tmp_path):
+    """The delay is in the loop whether or not the controller is told: 5 at 10 ms -> 5/(1 + 5*0.01/0.05) = 2.5."""
+    from fel_mj.arm import RunConfig, write_character
+    from fel_mj.arm.api import format_stability
+
+    for told in (True, False):
+        cfg = RunConfig(controller="regressor-fel", trials=1, baselines=False, delay_ms=10.0,
+                        delay_compensation=told, out_dir=str(tmp_path))
+        (res,) = write_character("8", duration=1.5, config=cfg)
+        st = res.config["controller_structure"]
+        assert st["alpha"] == pytest.approx(2.5) and st["sensor_delay"] == (0.01 if told else 0.0)
+        assert ("not told" in st["alpha_source"]) is (not told)
+        assert "ignores the 10 ms sensor delay" in format_stability(res.config["stability"])

@@ -309,13 +309,27 @@ def _sensor_delay(config: RunConfig) -> float:
     return config.delay_ms * 1e-3 if config.delay_compensation else 0.0
 
 
-def _build_controller(config: RunConfig, arm) -> Controller:
-    opts = dict(config.controller_options)
+def _make(config: RunConfig, arm, kind: str, alpha: float | None, options: Mapping[str, Any]) -> Controller:
+    """A controller of the run: told the delay (unless delay_compensation is off), and its default
+    alpha lowered for the delay the loop really has, told or not."""
+    opts = dict(options)
     opts.setdefault("sensor_delay", _sensor_delay(config))
     try:
-        return make_controller(config.controller, arm=arm, kp=config.kp, kd=config.kd, alpha=config.alpha, **opts)
+        if alpha is None and kind in ("mimo-fel", "regressor-fel") and config.delay_ms > 0 \
+                and opts["sensor_delay"] == 0:
+            # not told the delay: the delay is still there, so is the learning loop's phase lag
+            probe = make_controller(kind, arm=arm, kp=config.kp, kd=config.kd,
+                                    **{**opts, "sensor_delay": config.delay_ms * 1e-3})
+            ctrl = make_controller(kind, arm=arm, kp=config.kp, kd=config.kd, alpha=probe.alpha, **opts)
+            ctrl.alpha_source = probe.alpha_source + " (the controller is not told the delay)"
+            return ctrl
+        return make_controller(kind, arm=arm, kp=config.kp, kd=config.kd, alpha=alpha, **opts)
     except TypeError as exc:
-        raise ConfigError(f"bad controller option for {config.controller}: {exc}") from None
+        raise ConfigError(f"bad controller option for {kind}: {exc}") from None
+
+
+def _build_controller(config: RunConfig, arm) -> Controller:
+    return _make(config, arm, config.controller, config.alpha, config.controller_options)
 
 
 def _check_out_file(path: str | None, what: str) -> None:
@@ -634,8 +648,7 @@ def compare_controllers(reference: Reference, *, trials: int = 10, config: RunCo
         if kind == config.controller and (variant or "default") == own_variant:
             opts = dict(config.controller_options)
             alpha = config.alpha
-        ctrl = make_controller(kind, arm=arm, kp=config.kp, kd=config.kd, sensor_delay=_sensor_delay(config),
-                               alpha=alpha, **opts)
+        ctrl = _make(config, arm, kind, alpha, opts)
         n = 1 if kind in ("pd", "oracle") else trials
         try:
             s = run_trials(arm, ctrl, reference, trials=n, sensors=sens, rng=config.seed,

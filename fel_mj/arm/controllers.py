@@ -486,7 +486,9 @@ class MimoFelController(_FelBase):
     but its parameters keep moving along directions the task does not pin
     down, and it is less robust. Measured against the default, 40 trials on
     the default tasks, RMS pen error in % of PD as trial 9 / trial 39 / worst
-    of trials 10-39 (the study is in the README):
+    of trials 10-39 (``python scripts/write_char.py 8 --compare --trials 40``
+    prints both rows; ``ellipse.py --loops 2``, ``--model
+    models/twolink_heavy.xml``, ``--duration 1.5`` for the others):
 
     ==================  ====================  ====================
     task                default               001, alpha 800
