@@ -14,6 +14,9 @@ printing ``SEGMENT k`` after each segment is flushed and, with
 ``--hang-after K``, ``HANGING`` after K segments, then waiting (as if segment K
 were under way) for the test to kill it. SIGTERM becomes an
 exception, as in the project's run scripts.
+
+``real_run(out_dir)`` is the other kind: a short run of the real arm
+(:func:`fel_mj.arm.write_character`, MuJoCo physics) into an McapRunWriter.
 """
 
 from __future__ import annotations
@@ -65,13 +68,32 @@ def write_model(folder: str) -> str:
     return path
 
 
-def make_info(run_dir: str, model_xml_path: str | None = None, seed: int = 7) -> RunInfo:
+def make_info(run_dir: str, model_xml_path: str | None = None, seed: int | None = 7) -> RunInfo:
     model = model_xml_path or write_model(run_dir)
     return RunInfo(run_dir=run_dir, task="digit-8", controller="mimo-fel",
                    config={"task": "digit-8", "alpha": 2.5, "trials": 3, "kp": [40.0, 20.0],
                            "nested": {"dt": DT, "seed": seed}},
                    model_xml_path=model, joint_names=("shoulder", "elbow"), link_lengths=(L1, L2),
                    dt=DT, seed=seed, version="0.1.0", git_commit="abc1234")
+
+
+def real_run(out_dir, *, seed: int | None = 3, noise_std: float = 1e-4, trials: int = 2,
+             view_rate_hz: float = 200.0):
+    """A short real run (digit 8, MIMO-FEL, sensor noise, no baselines) logged by an McapRunWriter.
+
+    Returns
+    -------
+    pathlib.Path
+        Its ``run.mcap``.
+    """
+    from fel_mj.arm import write_character
+    from fel_mj.arm.api import RunConfig
+    from fel_mj.record.mcap_writer import McapRunWriter
+
+    res = write_character("8", config=RunConfig(trials=trials, out_dir=str(out_dir), baselines=False, seed=seed,
+                                                noise_std=noise_std),
+                          listeners=lambda d: [McapRunWriter(d / "run.mcap", view_rate_hz=view_rate_hz)])
+    return res[0].run_dir / "run.mcap"
 
 
 def _fk(q: np.ndarray) -> np.ndarray:

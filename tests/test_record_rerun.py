@@ -27,6 +27,20 @@ def run_log(tmp_path_factory):
     return d / "run.mcap"
 
 
+@pytest.fixture(scope="module")
+def real_log(tmp_path_factory):
+    """A real short run (MuJoCo arm, write_character, 2 trials) logged by McapRunWriter."""
+    return fr.real_run(tmp_path_factory.mktemp("real"))
+
+
+def convert_and_verify(mcap, out):
+    """`rerun mcap convert ... --timeline-type duration` then `rerun rrd verify`; returns verify's result."""
+    r = subprocess.run([RERUN, "mcap", "convert", str(mcap), "-o", str(out), "--timeline-type", "duration"],
+                       capture_output=True, text=True)
+    assert r.returncode == 0 and out.exists(), r.stderr
+    return subprocess.run([RERUN, "rrd", "verify", str(out)], capture_output=True, text=True)
+
+
 def archetypes_by_entity(rrd):
     from rerun.chunk import RrdReader
 
@@ -48,12 +62,15 @@ def rows_of(rrd, entity, component):
     return n
 
 
-def test_rerun_imports_the_mcap_natively(run_log, tmp_path):
+@pytest.mark.parametrize("which", ["fake", "real"])
+def test_rerun_imports_the_mcap_natively(which, run_log, real_log, tmp_path):
     """`rerun run.mcap` with no project code: URDF arm, TF, per-joint plots, pen paths, text log."""
+    run_log = run_log if which == "fake" else real_log
     out = tmp_path / "native.rrd"
-    r = subprocess.run([RERUN, "mcap", "convert", str(run_log), "-o", str(out), "--timeline-type", "duration"],
-                       capture_output=True, text=True)
-    assert r.returncode == 0 and out.exists(), r.stderr
+    # the converted file passes Rerun's own check (a PointCloud pose without a position once gave
+    # "Expected non-nullable data" on /pen/*:InstancePoses3D:translations)
+    v = convert_and_verify(run_log, out)
+    assert v.returncode == 0 and "verified without error" in (v.stdout + v.stderr), v.stderr
     arch = archetypes_by_entity(out)
     assert "Transform3D" in arch["/tf"]
     assert "Scalars" in arch["/joint_states/position"] and "Scalars" in arch["/joint_states/effort"]
@@ -173,3 +190,111 @@ def test_live_stream_to_a_running_viewer(tmp_path):
         recv.wait(timeout=20)
     entities = {str(c.entity_path) for c in RrdReader(str(out)).stream()}
     assert {"/arm/links", "/arm/trials/001/trace", "/plots/u_ff/shoulder", "/events", "/params/theta"} <= entities
+
+
+def _vec(batch):
+    import numpy as np
+
+    return np.asarray(batch.as_arrow_array().to_pylist(), dtype=float).reshape(3)
+
+
+def _top_views(bp):
+    import rerun.blueprint as rrb
+
+    out, todo = [], [bp.root_container]
+    while todo:
+        c = todo.pop()
+        if isinstance(c, rrb.Spatial3DView):
+            out.append(c)
+        todo.extend(x for x in getattr(c, "contents", []) if not isinstance(x, str))
+    return out
+
+
+def eye_is_a_top_view(view):
+    """(eye above the look target, eye_up = +y, right = forward x up = +x): not mirrored."""
+    import numpy as np
+
+    eye = view.properties["EyeControls3D"]
+    pos, target, up = _vec(eye.position), _vec(eye.look_target), _vec(eye.eye_up)
+    forward = target - pos
+    right = np.cross(forward, up)
+    return (pos[2] > target[2] and np.allclose(forward[:2], 0) and np.allclose(up, [0, 1, 0])
+            and np.allclose(right / np.linalg.norm(right), [1, 0, 0]))
+
+
+def test_the_top_views_are_not_mirrored():
+    """Both 3-D views look down -z with +y up, so x runs right (a view from below would mirror the arm)."""
+    import rerun.blueprint as rrb
+
+    from fel_mj.record.rerun_views import arm_blueprint
+
+    for center, extent in ((None, None), ((0.05, 0.3), 0.06), ((-0.2, 0.1), 0.2)):
+        views = _top_views(arm_blueprint(["shoulder", "elbow"], [0.25, 0.22], center, extent))
+        assert len(views) == 2 and all(eye_is_a_top_view(v) for v in views)
+    # the check itself catches a mirrored camera: the same eye below the plane, and a y-down eye
+    below = rrb.Spatial3DView(origin="/arm", eye_controls=rrb.EyeControls3D(
+        position=(0.0, 0.3, -0.5), look_target=(0.0, 0.3, 0.0), eye_up=(0.0, 1.0, 0.0)))
+    flipped = rrb.Spatial3DView(origin="/arm", eye_controls=rrb.EyeControls3D(
+        position=(0.0, 0.3, 0.5), look_target=(0.0, 0.3, 0.0), eye_up=(0.0, -1.0, 0.0)))
+    assert not eye_is_a_top_view(below) and not eye_is_a_top_view(flipped)
+
+
+def _closed_port():
+    import socket
+
+    with socket.socket() as s:  # bound, never listening, then closed: nothing accepts on it
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_live_connect_to_no_viewer_warns_and_the_run_finishes(tmp_path):
+    """--connect to a closed port: one warning line, the run completes with summary.json, exit 0."""
+    url = f"rerun+http://127.0.0.1:{_closed_port()}/proxy"
+    r = subprocess.run([sys.executable, os.path.join(REPO, "scripts", "write_char.py"), "8", "--trials", "1",
+                        "--no-baselines", "--quiet", "--out-dir", str(tmp_path), "--connect", "--url", url],
+                       capture_output=True, text=True, timeout=120, cwd=REPO)
+    assert r.returncode == 0, r.stderr
+    warn = [ln for ln in r.stderr.splitlines() if "warning" in ln]
+    assert len(warn) == 1 and "no Rerun viewer is listening" in warn[0] and "Traceback" not in r.stderr
+    (run_dir,) = [p for p in tmp_path.iterdir() if p.is_dir()]
+    assert (run_dir / "summary.json").exists() and (run_dir / "run.mcap").exists()
+
+
+def test_live_stream_whose_viewer_went_away_ends_with_a_warning(tmp_path, monkeypatch, capsys):
+    """A viewer gone by the end of the run: the bounded flush fails, one warning, on_run_end returns."""
+    import fel_mj.record.rerun_live as live_mod
+
+    monkeypatch.setattr(live_mod, "viewer_listening", lambda url, timeout_s=1.0: True)  # it was there at start
+    monkeypatch.setattr(live_mod, "FLUSH_TIMEOUT_S", 0.5)
+    out = tmp_path / "also.rrd"
+    live = RerunLive(connect=f"rerun+http://127.0.0.1:{_closed_port()}/proxy", save=str(out))
+    fr.play([live], fr.make_info(str(tmp_path)), fr.make_segments(1, 300, rng=0))
+    err = capsys.readouterr().err
+    assert "the live Rerun stream was not fully delivered" in err and "did not finish cleanly" not in err
+    # the file sink next to it is complete and renamed from its .part
+    assert out.exists() and not os.path.exists(f"{out}.part")
+    assert "/arm/links" in archetypes_by_entity(out)
+
+
+@pytest.mark.parametrize("option, message", [
+    (["--save", "/nonexistent/dir/x.rrd"], "the folder /nonexistent/dir does not exist"),
+    (["--connect", "--url", "http://127.0.0.1:1"], "is not a Rerun viewer URL"),
+    (["--view-rate", "nan"], "--view-rate must be a rate >= 0"),
+    (["--view-rate", "-3"], "--view-rate must be a rate >= 0"),
+    (["--save", "/tmp"], "is a folder"),
+])
+def test_write_char_bad_recording_option_leaves_no_run_folder(option, message, tmp_path, capsys):
+    import importlib.util
+    import signal
+
+    spec = importlib.util.spec_from_file_location("_wc_script", os.path.join(REPO, "scripts", "write_char.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    before = signal.getsignal(signal.SIGTERM)
+    try:
+        rc = mod.main(["8", "--trials", "1", "--no-baselines", "--quiet", "--out-dir", str(tmp_path), *option])
+    finally:
+        signal.signal(signal.SIGTERM, before)  # the script turns SIGTERM into an exception
+    err = capsys.readouterr().err
+    assert rc == 2 and err.count("\n") == 1 and message in err, err
+    assert list(tmp_path.iterdir()) == []  # the run folder was made and removed again, nothing in it
