@@ -501,24 +501,29 @@ class MimoFelController(_FelBase):
     |Theta| on the 8    5.66 -> 7.03          0.21 -> 4.77
     ==================  ====================  ====================
 
-    The default is flat to three digits from trial 5 on. The printed law is
-    lower on the default tasks, but |Theta| still grows at trial 39; at alpha
-    400 it burst on the ellipse to 5.8-8.9% at trials 24-34 (without
-    diverging) and crept from 1.10% to 1.87% on the heavy arm; on the faster
+    The default settles: within 0.02 points of % of PD from trial 4 (8, 0),
+    7 (heavy) and 12 (ellipse) on. The printed law is lower on the default
+    tasks but settles only after trial 32-39, and |Theta| still grows at
+    trial 39; at alpha 400 it burst on the ellipse to 5.8, 6.6 and 8.9% at
+    trials 24, 28 and 34 (without diverging) and crept from 1.10% to 1.87% on
+    the heavy arm; on the faster
     1.5 s eight it diverged in the first trial at every alpha tried
     (100-800); and it has no safe alpha with a sensor delay (below). Hence the
     default. What diverges on the default 8 is the u0-hat block *without* the
-    W r term: in the first trial at alpha 1, 2 and 5 (preconditioned) and
-    within 1-14 s at alpha 20, 50 and 150 (plain law).
+    W r term (``u_filter=True, position_term=False``): within the first
+    trial at alpha 1, 2 and 5 (preconditioned, 0.6-0.95 s) and within 1.3-14 s
+    at alpha 150, 50 and 20 (plain law).
 
     With a sensor delay d the default alpha is lowered to
     ``alpha / (1 + alpha d / c)`` (:func:`delay_safe_alpha`); a given alpha is
     used as given. Measured on the default 8, 10 trials, the controller told
     the delay, last trial in % of PD: 3.2 (5 ms, alpha 6.7), 3.8 (10 ms, 4.0),
     4.9 (20 ms, 2.2); twice the rule's alpha diverged at 20 ms. The ``"001"``
-    preset has no safe default with a delay (it drifted up at 1 and 2 ms,
-    5.0 -> 9.0% and 8.9 -> 16.8% of PD over 20 trials, and diverged at 3-20 ms
-    for every alpha tried, 2.5-400): it refuses ``alpha=None`` with a delay.
+    preset has no safe default with a delay: with the same rule it drifted up
+    at 1 and 2 ms (alpha 47 and 24: 5.0 -> 9.0% and 8.9 -> 16.8% of PD over
+    20 trials) and diverged at 3 ms (alpha 16); at 5, 10 and 20 ms it
+    diverged at every alpha tried (2.5-400). So it refuses ``alpha=None``
+    with a delay.
 
     Parameters
     ----------
@@ -579,8 +584,8 @@ class MimoFelController(_FelBase):
         self.Theta = np.zeros((2, self.n_eta))
         super().__init__(kp, kd, alpha=alpha, default_alpha=preset["alpha"], sensor_delay=sensor_delay)
         if alpha is None and self.sensor_delay > 0 and self.u_filter and self.preconditioner == "none":
-            # measured on the default 8, controller told the delay: 1 and 2 ms drift up over 20
-            # trials (5.0 -> 9.0%, 8.9 -> 16.8% of PD), 3-20 ms diverge at every alpha tried (2.5-400)
+            # measured on the default 8, controller told the delay (class docstring): 1 and 2 ms drift
+            # up over 20 trials, 3 ms diverges, 5-20 ms diverge at every alpha tried (2.5-400)
             raise ConfigError(f"MIMO-FEL variant {variant!r} (the u0-hat block, Gamma = alpha I) has no safe "
                               f"default alpha with a {1e3 * self.sensor_delay:g} ms sensor delay: use the "
                               f"default variant, or give alpha explicitly")
