@@ -134,13 +134,31 @@ def test_replay_rejects_bad_logs_in_one_line(tmp_path, capsys):
     fr.play([McapRunWriter(good)], fr.make_info(str(tmp_path / "r")), fr.make_segments(1, 300, rng=0))
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(good.read_bytes()[:-100])
+    damaged = tmp_path / "damaged.mcap"
+    damaged.write_bytes(_flip_inside_a_chunk(good))
     cases = ((tmp_path / "missing.mcap", "no such file"), (txt, "is not an MCAP file"),
-             (foreign, "not a fel_mj run log"), (cut, "truncated"), (tmp_path, "is not a file"))
+             (foreign, "not a fel_mj run log"), (cut, "truncated"), (tmp_path, "is not a file"),
+             (damaged, "damaged chunk"))
     main = _script_main("replay")
     for arg, msg in cases:
         assert main([str(arg), "--save", str(tmp_path / "x.rrd")]) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and msg in err, (arg, err)
+    assert main([str(damaged), "--save", str(tmp_path / "x.rrd")]) == 2
+    assert "recover_mcap.py" in capsys.readouterr().err  # names the way out
+    # bad options on a good log: one line each, checked before any sink opens
+    closed = _closed_port()
+    options = ((["--save", "/nonexistent/dir/a.rrd"], "the folder /nonexistent/dir does not exist"),
+               (["--save", str(tmp_path)], "is a folder"),
+               (["--connect", "http://127.0.0.1:1"], "is not a Rerun viewer URL"),
+               (["--connect", f"rerun+http://127.0.0.1:{closed}/proxy"], "no Rerun viewer is listening"),
+               (["--view-rate", "nan", "--save", str(tmp_path / "x.rrd")], "--view-rate must be a rate >= 0"),
+               (["--view-rate", "-3", "--save", str(tmp_path / "x.rrd")], "--view-rate must be a rate >= 0"),
+               (["--view-rate", "inf", "--save", str(tmp_path / "x.rrd")], "--view-rate must be a rate >= 0"))
+    for opt, msg in options:
+        assert main([str(good), *opt]) == 2, opt
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and msg in err, (opt, err)
     assert main([str(cut), "--save", str(tmp_path / "x.rrd")]) == 2
     assert "scripts/recover_mcap.py" in capsys.readouterr().err  # the truncated log names the way out
     assert not (tmp_path / "x.rrd").exists() and not (tmp_path / "x.rrd.part").exists()
@@ -148,6 +166,27 @@ def test_replay_rejects_bad_logs_in_one_line(tmp_path, capsys):
     out = subprocess.run([sys.executable, os.path.join(REPO, "scripts", "replay.py"), str(foreign)],
                          capture_output=True, text=True, cwd=REPO)
     assert out.returncode == 2 and out.stderr.count("\n") == 1 and "Traceback" not in out.stderr
+
+
+def _closed_port():
+    import socket
+
+    with socket.socket() as s:  # bound, never listening, then closed
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _flip_inside_a_chunk(path, offset_in_chunk=None):
+    """The bytes of ``path`` with one byte flipped in its middle chunk (default: inside the compressed records)."""
+    from mcap.reader import make_reader
+
+    with open(path, "rb") as f:
+        s = make_reader(f).get_summary()
+    victim = s.chunk_indexes[len(s.chunk_indexes) // 2]
+    data = bytearray(open(path, "rb").read())
+    at = victim.chunk_start_offset + (victim.chunk_length - 20 if offset_in_chunk is None else offset_in_chunk)
+    data[at] ^= 0xFF
+    return bytes(data)
 
 
 def test_recover_script_rejects_bad_input_in_one_line(tmp_path, capsys):
@@ -165,6 +204,17 @@ def test_recover_script_rejects_bad_input_in_one_line(tmp_path, capsys):
                          capture_output=True, text=True, cwd=REPO)
     assert out.returncode == 2 and out.stderr.count("\n") == 1 and "Traceback" not in out.stderr
     assert not (tmp_path / "empty.recovered.mcap").exists()
+    # an output in a folder that does not exist, or a folder: one line, before anything is read
+    os.makedirs(tmp_path / "r")
+    from fel_mj.record.mcap_writer import McapRunWriter
+
+    good = tmp_path / "r" / "run.mcap"
+    fr.play([McapRunWriter(good)], fr.make_info(str(tmp_path / "r")), fr.make_segments(1, 300, rng=0))
+    for out_path, msg in ((tmp_path / "nope" / "x.mcap", "does not exist"), (tmp_path / "r", "is a folder")):
+        assert main([str(good), "-o", str(out_path)]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and msg in err, err
+    assert not (tmp_path / "nope").exists()
 
 
 def test_recover_refuses_an_existing_output(tmp_path):
@@ -179,9 +229,21 @@ def test_recover_refuses_an_existing_output(tmp_path):
     assert (tmp_path / "taken.mcap").read_bytes() == b"keep"
 
 
-def test_a_damaged_chunk_in_the_middle_is_left_out(tmp_path):
-    """A chunk failing its CRC is skipped; the chunks after it are still recovered."""
+#: Offset of ``uncompressed_crc`` in a Chunk record: opcode (1) + length (8) + start, end time and
+#: uncompressed size (3 x 8) (MCAP spec, Chunk record).
+CRC_OFFSET = 1 + 8 + 3 * 8
+
+
+@pytest.mark.parametrize("where", ["records", "crc"])
+def test_a_damaged_chunk_in_the_middle_is_left_out(tmp_path, where):
+    """A chunk failing decompression or its CRC is skipped; the chunks after it are still recovered.
+
+    ``records``: a byte of the compressed records (ZSTD itself notices); ``crc``: a byte of the
+    chunk's ``uncompressed_crc`` (the records decompress fine: only the CRC check can tell).
+    """
     from mcap.reader import make_reader
+    from mcap.records import Chunk
+    from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk
 
     from fel_mj.record.mcap_writer import McapRunWriter
 
@@ -193,11 +255,17 @@ def test_a_damaged_chunk_in_the_middle_is_left_out(tmp_path):
         s = r.get_summary()
         original = [(c.topic, m.log_time, bytes(m.data)) for _, c, m in r.iter_messages()]
     victim = s.chunk_indexes[len(s.chunk_indexes) // 2]
-    data = bytearray(full.read_bytes())
-    at = victim.chunk_start_offset + victim.chunk_length - 20  # inside its compressed records
-    data[at] ^= 0xFF
     bad = tmp_path / "bad.mcap"
-    bad.write_bytes(bytes(data))
+    bad.write_bytes(_flip_inside_a_chunk(full, CRC_OFFSET if where == "crc" else None))
+    if where == "crc":  # the damage is invisible without the CRC check, and caught with it
+        with open(bad, "rb") as f:
+            chunk = [c for c in StreamReader(f, emit_chunks=True).records
+                     if isinstance(c, Chunk) and c.message_start_time == victim.message_start_time][0]
+        breakup_chunk(chunk, validate_crc=False)
+        with pytest.raises(CRCValidationError):
+            breakup_chunk(chunk, validate_crc=True)
+    with pytest.raises(LogFormatError, match="damaged chunk.*recover_mcap.py"):
+        read_run(bad)  # the reader checks CRCs too: never a silently wrong number
     rep = recover(bad)
     assert rep.skipped_chunks == 1 and rep.chunks == len(s.chunk_indexes) - 1
     assert not rep.truncated  # reading went on to the footer

@@ -106,9 +106,9 @@ def recover(path: str | os.PathLike[str], output: str | os.PathLike[str] | None 
         if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
             raise LogFormatError(f"{src} is not an MCAP file (no MCAP magic bytes); nothing to recover")
     out = os.fspath(output) if output is not None else recovered_path(src)
+    check_new_file_path(out, "the output", may_exist=True)  # not a folder, its folder writable: before reading
     if os.path.exists(out):
         raise LogFormatError(f"{out} already exists; recovery never overwrites a file")
-    check_new_file_path(out, "the output")  # its folder exists and is writable, before any reading
 
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
