@@ -306,6 +306,47 @@ def test_a_real_run_through_the_arm_loop(tmp_path):
     assert np.all(np.diff(t) > 0)  # simulation time runs on over the segments
 
 
+def _logged_arrays(log):
+    out = {f"seg{k}.{name}": a for k, s in enumerate(log.segments) for name, a in s.arrays.items()}
+    js = log.joint_states
+    out.update({"js.t": js.t, "js.position": js.position, "js.velocity": js.velocity, "js.effort": js.effort})
+    out.update({f"params.{k}": v for k, v in log.params.items()})
+    return out
+
+
+def test_two_real_runs_with_the_same_seed_log_the_same_arrays(tmp_path):
+    """write_character twice, same seed and sensor noise: every logged array is identical; another seed is not."""
+    a = read_run(fr.real_run(tmp_path / "a", seed=11, noise_std=2e-4))
+    b = read_run(fr.real_run(tmp_path / "b", seed=11, noise_std=2e-4))
+    c = read_run(fr.real_run(tmp_path / "c", seed=12, noise_std=2e-4))
+    xa, xb, xc = _logged_arrays(a), _logged_arrays(b), _logged_arrays(c)
+    assert xa.keys() == xb.keys() and len(a.segments) == 3
+    for key in xa:
+        np.testing.assert_array_equal(xa[key], xb[key], err_msg=key)
+    assert [(e.t, e.level, e.message) for e in a.events] == [(e.t, e.level, e.message) for e in b.events]
+    assert [s.metrics for s in a.segments] == [s.metrics for s in b.segments]
+    assert a.meta == b.meta and a.meta["seed"] == 11
+    # the noise is really drawn from the seed: another seed changes the measured angles
+    assert not np.array_equal(xa["seg0.q"], xc["seg0.q"]) and not np.array_equal(xa["seg0.tau_fb"], xc["seg0.tau_fb"])
+    # and the loop's own events: one run start, one trial-end line per trial
+    msgs = [e.message for e in a.events]
+    assert sum(m.startswith("run start") for m in msgs) == 1 and sum(" done:" in m for m in msgs) == 2
+
+
+def test_no_seed_is_absent_not_empty(tmp_path, segments):
+    """A run without a seed: no "seed" (nor empty git commit) in the fel_mj record; read_run gives None."""
+    from mcap.reader import make_reader
+
+    info = fr.make_info(str(tmp_path), seed=None)
+    info = type(info)(**{**info.__dict__, "git_commit": None})
+    fr.play([McapRunWriter(tmp_path / "run.mcap")], info, segments[:2])
+    with open(tmp_path / "run.mcap", "rb") as f:
+        raw = next(m.metadata for m in make_reader(f).iter_metadata() if m.name == "fel_mj")
+    assert "seed" not in raw and "git_commit" not in raw and "" not in raw.values()
+    log = read_run(tmp_path / "run.mcap")
+    assert log.meta["seed"] is None and log.meta["git_commit"] is None
+
+
 def test_tf_layout_matches_the_reference_encoder():
     rng = np.random.default_rng(5)
     frames = [("world", "upper_arm"), ("upper_arm", "forearm"), ("forearm", "pen")]
