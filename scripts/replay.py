@@ -4,8 +4,10 @@
     python scripts/replay.py logs/<run>/run.mcap --save out.rrd   # headless: write a recording file
     python scripts/replay.py logs/<run>/run.mcap --connect        # stream to a running `rerun`
 
-Bad input (missing file, not MCAP, another program's MCAP, a truncated log)
-prints one line and exits with status 2.
+Bad input (missing file, not MCAP, another program's MCAP, a truncated log or a
+damaged chunk; a --save folder that does not exist, a URL that is no Rerun URL
+or where no viewer listens, a view rate that is not finite and >= 0) prints one
+line and exits with status 2, before any file is written.
 """
 
 from __future__ import annotations

@@ -1,7 +1,11 @@
 """The MCAP log of a run: a :class:`~fel_mj.arm.types.RunListener` writing ``run.mcap``.
 
-One file per run, ZSTD-compressed, chunked (128 KiB), indexed, with a summary;
-the simulation time is the log time [ns]. Topics (see :data:`TOPICS`):
+One file per run, ZSTD-compressed, chunked, indexed, with a summary; the
+simulation time is the log time [ns]. A chunk closes at :data:`CHUNK_SIZE`
+bytes of uncompressed records and after every segment and event; it holds at
+least one whole message, so the chunk with a segment's full-rate
+``/fel/segment`` message (176 B per control step: 0.53 MB for a 3 s trial) is
+that large. Topics (see :data:`TOPICS`):
 
 =====================  ==============================  ============================================
 topic                  schema                          what
@@ -15,15 +19,15 @@ topic                  schema                          what
                                                        control rate, and the trial's metrics
 ``/pen/trace``         ``foxglove.PointCloud``         the written pen path of a trial (at its end)
 ``/pen/reference``     ``foxglove.PointCloud``         the intended pen path of a trial
-``/events``            ``foxglove.Log``                run start, trial ends with metrics, warnings,
-                                                       errors
+``/events``            ``foxglove.Log``                the loop's events (run start, trial ends with
+                                                       metrics, warnings), errors
 =====================  ==============================  ============================================
 
 The per-step topics (joint states, TF, internals) are written at
 ``view_rate_hz`` (default 200 Hz, every control step with 0) since each MCAP
 message costs a few microseconds in the pure-Python writer; ``/fel/segment``
-keeps every step. Metadata records: ``fel_mj`` (version, git commit, seed, task,
-controller, dt, joint names, link lengths, the log format), ``config`` (the
+keeps every step. Metadata records: ``fel_mj`` (version, git commit and seed
+when known, task, controller, dt, joint names, link lengths, the log format), ``config`` (the
 resolved configuration as JSON) and, at the end, ``run_end`` (status, error).
 Attachments: the MJCF file, and at the end ``params.npz`` (the learned
 parameters) and ``trials.json`` (per-trial metrics).
@@ -52,7 +56,8 @@ __all__ = ["McapRunWriter", "TOPICS", "LOG_FORMAT", "CHUNK_SIZE"]
 
 #: Written into the ``fel_mj`` metadata record; the reader checks it.
 LOG_FORMAT = "fel_mj-mcap/1"
-#: Chunk size [bytes] before compression (NOTES: 64-256 KiB was smallest and fastest to read).
+#: Chunk size [bytes] before compression (NOTES: 64-256 KiB was smallest and fastest to read);
+#: a chunk with one larger message (a segment) is as large as that message.
 CHUNK_SIZE = 128 * 1024
 
 TOPICS = {

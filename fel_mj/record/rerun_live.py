@@ -38,9 +38,12 @@ class RerunLive:
     Parameters
     ----------
     save : str, optional
-        Write the live recording to this ``.rrd`` file (must not exist).
+        Write the live recording to this ``.rrd`` file (must not exist; its folder must).
+        It is written as ``save + ".part"`` and renamed when the run ends.
     connect : str, optional
         URL of a running viewer ("" = the default ``rerun+http://127.0.0.1:9876/proxy``).
+        With no viewer listening there at the start, one warning line and the run goes
+        on without it; a viewer that goes away costs at most :data:`FLUSH_TIMEOUT_S` at the end.
     serve : bool
         Host a gRPC server and a web viewer (kept up after the run until Ctrl-C).
     stdout : bool
@@ -49,6 +52,11 @@ class RerunLive:
         Spawn a viewer (raises ConfigError without a display).
     view_rate_hz : float
         Rate of the plots [Hz] (0 = every step).
+
+    Raises
+    ------
+    ConfigError
+        A bad option (see :mod:`fel_mj.record.checks`), ``spawn`` without a display, no sink.
     """
 
     def __init__(self, *, save: str | None = None, connect: str | None = None, serve: bool = False,
