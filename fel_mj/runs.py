@@ -17,6 +17,7 @@ import subprocess
 import tempfile
 from typing import Any
 
+from fel_mj._io import write_text_atomic
 from fel_mj.errors import ConfigError
 
 __all__ = ["make_run_dir", "task_slug", "git_commit", "write_json_atomic", "Terminated",
@@ -117,21 +118,7 @@ def write_json_atomic(path: str | os.PathLike[str], obj: Any) -> pathlib.Path:
     """Write ``obj`` as indented JSON: a temporary file in the same folder, then ``os.replace``."""
     path = pathlib.Path(path)
     text = json.dumps(obj, indent=2, sort_keys=False, allow_nan=False, default=_json_default) + "\n"
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    return path
+    return write_text_atomic(path, text)
 
 
 def _json_default(x):
@@ -157,10 +144,3 @@ def sigterm_as_exception() -> None:
         raise Terminated(f"terminated by signal {signum}")
 
     signal.signal(signal.SIGTERM, _handler)
-
-
-def _umask() -> int:
-    """The process umask (mkstemp makes 0600 files; give the result the usual mode)."""
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask

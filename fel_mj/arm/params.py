@@ -33,12 +33,12 @@ import io
 import json
 import os
 import pathlib
-import tempfile
 import zipfile
 from typing import Any
 
 import numpy as np
 
+from fel_mj._io import write_bytes_atomic
 from fel_mj.errors import ParameterError
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "save_params", "read_params", "load_into", "file_sha256",
@@ -112,21 +112,7 @@ def save_params(path: str | os.PathLike[str], controller, *, model_path: str | o
     }
     buf = io.BytesIO()
     np.savez(buf, __meta__=np.array(json.dumps(meta, sort_keys=True)), **params)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(buf.getvalue())
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-    return path
+    return write_bytes_atomic(path, buf.getvalue())
 
 
 def read_params(path: str | os.PathLike[str]) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
@@ -204,10 +190,3 @@ def load_into(controller, path: str | os.PathLike[str], *,
                      f"now {pathlib.Path(model_path).name!r}")
     controller.load_params(params)
     return meta, notes
-
-
-def _umask() -> int:
-    """The process umask (mkstemp makes 0600 files; give the result the usual mode)."""
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask

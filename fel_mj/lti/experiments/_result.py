@@ -7,7 +7,6 @@
 from __future__ import annotations
 
 import os
-import tempfile
 from dataclasses import dataclass, field
 
 from fel_mj.errors import ConfigError
@@ -92,19 +91,20 @@ class ExperimentResult:
 
 
 def save_figure(fig, path) -> None:
-    """Write a matplotlib figure to ``path`` as PNG via a temp file and os.replace; closes it."""
+    """Write a matplotlib figure to ``path`` as PNG, atomically (fel_mj._io); closes it."""
+    import io
+
     import matplotlib.pyplot as plt
+
+    from fel_mj._io import write_bytes_atomic
+
     path = os.fspath(path)
     d = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(d):
-        plt.close(fig)
-        raise ConfigError(f"cannot write {path}: folder {d} does not exist")
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".png", dir=d)
-    os.close(fd)
     try:
-        fig.savefig(tmp, format="png", dpi=110)
-        os.replace(tmp, path)
+        if not os.path.isdir(d):
+            raise ConfigError(f"cannot write {path}: folder {d} does not exist")
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=110)
+        write_bytes_atomic(path, buf.getvalue())
     finally:
         plt.close(fig)
-        if os.path.exists(tmp):
-            os.remove(tmp)
