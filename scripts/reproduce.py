@@ -7,8 +7,11 @@
     python scripts/reproduce.py all --out /tmp/rep  # run folder under /tmp/rep instead of logs/
 
 Each call writes a fresh run folder ``<out>/<YYYYmmdd-HHMMSS>-reproduce[-n]/`` holding
-``NAME.png`` per reproduction and ``summary.json`` (rows, run times, commit). An existing
-folder is never reused. A claim we found not to hold as printed is shown as
+``NAME.png`` per reproduction, ``summary.json`` (rows, run times, commit) and
+``reproduce.mcap`` (every simulation's signals at ``--mcap-rate`` Hz, the claims as log
+messages, the figures; ``--no-mcap`` skips it; see :mod:`fel_mj.record.lti_log`). An existing
+folder is never reused. A problem with the MCAP log is reported as a warning and never
+changes the exit status. A claim we found not to hold as printed is shown as
 ``NO (finding)`` with the reason. Exit status: 0 when every claim agrees or disagrees
 with a documented finding, 1 when a claim disagrees without one (or a reproduction
 raised), 2 for a bad command line.
@@ -27,7 +30,50 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--list", action="store_true", help="list the reproductions and exit")
     p.add_argument("--out", default="logs", metavar="DIR",
                    help="folder in which the run folder is created (default: logs)")
+    p.add_argument("--no-mcap", action="store_true", help="do not write reproduce.mcap")
+    p.add_argument("--mcap-rate", default=None, metavar="HZ",
+                   help="rate of the logged samples [Hz of simulation time], 0 = every sample "
+                        "(default: fel_mj.record.lti_log.DEFAULT_RATE_HZ)")
     return p
+
+
+class _McapLog:
+    """reproduce.mcap, written as each reproduction finishes; a failure turns it off with a warning."""
+
+    def __init__(self, path, names, rate_hz, commit):
+        self.writer = None
+        self.path = path
+        try:
+            from fel_mj.record.lti_log import LtiLogWriter
+
+            self.writer = LtiLogWriter(path, names=names, rate_hz=rate_hz,
+                                       metadata={"git_commit": commit} if commit else None)
+        except Exception as exc:
+            self._warn(exc)
+
+    def _warn(self, exc):
+        print(f"reproduce.py: warning: MCAP log {self.path} not written: {type(exc).__name__}: {exc}",
+              file=sys.stderr, flush=True)
+
+    def call(self, method, *args, **kwargs):
+        if self.writer is None:
+            return
+        try:
+            getattr(self.writer, method)(*args, **kwargs)
+        except Exception as exc:
+            self._warn(exc)
+            w, self.writer = self.writer, None
+            try:  # keep what was written: a finished file with the reproductions before the failure
+                w.close(error=exc)
+            except Exception:
+                pass
+
+    def close(self, error=None):
+        if self.writer is None:
+            return False
+        self.call("close", error=error)
+        ok, self.writer = self.writer is not None, None
+        return ok
 
 
 def _table(result) -> str:
@@ -62,6 +108,12 @@ def main(argv=None) -> int:
     from fel_mj.runs import check_writable_dir, git_commit, make_run_dir, write_json_atomic
 
     try:
+        rate_hz = None
+        if not args.no_mcap:
+            from fel_mj.record.checks import check_view_rate
+            from fel_mj.record.lti_log import DEFAULT_RATE_HZ
+
+            rate_hz = DEFAULT_RATE_HZ if args.mcap_rate is None else check_view_rate(args.mcap_rate, "--mcap-rate")
         check_writable_dir(args.out, what="--out")
         run_dir = make_run_dir("reproduce", args.out)
     except FelError as exc:
@@ -72,6 +124,29 @@ def main(argv=None) -> int:
               f"({exc.strerror or exc}); give a writable folder", file=sys.stderr)
         return 2
     summary = {"commit": git_commit(), "run_dir": str(run_dir), "reproductions": []}
+    mcap = None if args.no_mcap else _McapLog(run_dir / "reproduce.mcap", wanted, rate_hz, summary["commit"])
+    try:
+        failed, findings = _run_all(wanted, run_dir, summary, mcap)
+    except BaseException as exc:
+        if mcap is not None:
+            mcap.close(error=exc)
+        raise
+    write_json_atomic(run_dir / "summary.json", summary)
+    if mcap is not None and mcap.close():
+        print(f"MCAP log: {mcap.path}")
+    n_rows = sum(len(r.get("rows", [])) for r in summary["reproductions"])
+    n_bad = sum(not row["ok"] for r in summary["reproductions"] for row in r.get("rows", []))
+    print(f"{len(wanted)} reproduction(s), {n_rows - n_bad}/{n_rows} claims agree; "
+          + (f"documented findings in: {', '.join(findings)}; " if findings else "")
+          + (f"FAILED: {', '.join(failed)}" if failed else "no failures") + f"; figures in {run_dir}")
+    return 1 if failed else 0
+
+
+def _run_all(wanted, run_dir, summary, mcap):
+    """Run the reproductions in order; returns (failed names, names with findings)."""
+    from fel_mj.errors import FelError
+    from fel_mj.lti import experiments
+
     failed, findings = [], []
     for name in wanted:
         t0 = time.perf_counter()
@@ -81,6 +156,8 @@ def main(argv=None) -> int:
             print(f"== {name}: error: {exc}\n", flush=True)
             summary["reproductions"].append({"name": name, "error": str(exc)})
             failed.append(name)
+            if mcap is not None:
+                mcap.call("add_error", name, str(exc))
             continue
         elapsed = time.perf_counter() - t0
         png = run_dir / f"{name}.png"
@@ -100,13 +177,9 @@ def main(argv=None) -> int:
             "rows": [{"claim": r.claim, "paper": r.paper, "measured": r.measured, "ok": r.ok,
                       "finding": r.finding} for r in result.rows],
         })
-    write_json_atomic(run_dir / "summary.json", summary)
-    n_rows = sum(len(r.get("rows", [])) for r in summary["reproductions"])
-    n_bad = sum(not row["ok"] for r in summary["reproductions"] for row in r.get("rows", []))
-    print(f"{len(wanted)} reproduction(s), {n_rows - n_bad}/{n_rows} claims agree; "
-          + (f"documented findings in: {', '.join(findings)}; " if findings else "")
-          + (f"FAILED: {', '.join(failed)}" if failed else "no failures") + f"; figures in {run_dir}")
-    return 1 if failed else 0
+        if mcap is not None:
+            mcap.call("add", name, result, figure=png, seconds=elapsed)
+    return failed, findings
 
 
 if __name__ == "__main__":
