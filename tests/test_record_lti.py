@@ -202,23 +202,23 @@ def test_never_overwrites_and_checks_before_creating(cheap, tmp_path):
 
 
 def test_a_crash_keeps_the_reproductions_already_written(cheap, tmp_path):
-    from mcap.exceptions import EndOfFile
-    from mcap.records import Message
-    from mcap.stream_reader import StreamReader
+    from mcap.exceptions import McapError
+
+    from fel_mj.record.recover import recover
 
     path = tmp_path / "reproduce.mcap"
     log = LtiLogWriter(path, names=list(CHEAP))
     log.add("wongsura_fig5", cheap["wongsura_fig5"][0])
-    log._file.close()  # the process dies: no summary, no footer
-    n = 0
-    with open(path, "rb") as f:
-        try:
-            for rec in StreamReader(f, skip_magic=False).records:
-                n += isinstance(rec, Message)
-        except EndOfFile:
-            pass
+    log._file.close()  # the process dies here: no summary, no footer
+    with pytest.raises(McapError):  # the seekable reader needs the footer
+        _read(path)
+    report = recover(path)  # scripts/recover_mcap.py: every complete chunk into a new file
+    assert report.truncated
+    by_topic, meta, _, _, _ = _read(report.output)
     res = cheap["wongsura_fig5"][0]
-    assert n == res.runs["fel"].t.size + len(res.rows)  # every sample (stride 1 at 50 Hz) and every claim
+    assert len(by_topic["/wongsura_fig5/runs/fel"]) == res.runs["fel"].t.size  # stride 1 at 50 Hz
+    assert len(by_topic["/claims"]) == len(res.rows)
+    assert "reproduction/wongsura_fig5" in meta and "run_end" not in meta
 
 
 # --- viewers -------------------------------------------------------------------------------

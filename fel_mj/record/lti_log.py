@@ -314,8 +314,9 @@ class LtiLogWriter:
         meta = {"log_format": LTI_LOG_FORMAT, "rate_hz": repr(self.rate_hz),
                 "time_base": "log time = simulation time of each run from 0; runs are told apart by topic",
                 "reproductions": json.dumps(list(names))}
-        meta.update(self._default_identity())
-        meta.update({str(k): str(v) for k, v in dict(metadata or {}).items() if v is not None})
+        extra = {str(k): str(v) for k, v in dict(metadata or {}).items() if v is not None}
+        meta.update(self._default_identity(need_commit="git_commit" not in extra))
+        meta.update(extra)
         try:
             self._file = open(self.path, "xb")
         except FileExistsError:
@@ -343,12 +344,12 @@ class LtiLogWriter:
         self.message_count = 0
 
     @staticmethod
-    def _default_identity() -> dict[str, str]:
+    def _default_identity(need_commit: bool = True) -> dict[str, str]:
         from fel_mj import __version__
         from fel_mj.runs import git_commit
 
         out = {"version": str(__version__)}
-        commit = git_commit()
+        commit = git_commit() if need_commit else None
         if commit:  # absent, not "", when unknown
             out["git_commit"] = commit
         return out
