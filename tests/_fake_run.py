@@ -78,7 +78,7 @@ def make_info(run_dir: str, model_xml_path: str | None = None, seed: int | None 
 
 
 def real_run(out_dir, *, seed: int | None = 3, noise_std: float = 1e-4, trials: int = 2,
-             view_rate_hz: float = 200.0):
+             view_rate_hz: float | None = None):
     """A short real run (digit 8, MIMO-FEL, sensor noise, no baselines) logged by an McapRunWriter.
 
     Returns
@@ -92,7 +92,7 @@ def real_run(out_dir, *, seed: int | None = 3, noise_std: float = 1e-4, trials: 
 
     res = write_character("8", config=RunConfig(trials=trials, out_dir=str(out_dir), baselines=False, seed=seed,
                                                 noise_std=noise_std),
-                          listeners=lambda d: [McapRunWriter(d / "run.mcap", view_rate_hz=view_rate_hz)])
+                          listeners=lambda d: [McapRunWriter(d / "run.mcap", **({} if view_rate_hz is None else {"view_rate_hz": view_rate_hz}))])
     return res[0].run_dir / "run.mcap"
 
 

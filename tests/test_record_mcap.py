@@ -6,6 +6,8 @@ import json
 import os
 
 import numpy as np
+
+from fel_mj.record.checks import DEFAULT_VIEW_RATE_HZ
 import pytest
 
 from fel_mj.errors import ConfigError, LogFormatError
@@ -98,8 +100,8 @@ def test_events(logged):
 
 def test_per_step_topics_are_the_decimated_signals(logged, segments):
     _, info, log = logged
-    stride = view_stride(info.dt, 200.0)
-    assert stride == 5 and log.meta["view_stride"] == 5
+    stride = view_stride(info.dt, DEFAULT_VIEW_RATE_HZ)
+    assert stride == round(1.0 / (DEFAULT_VIEW_RATE_HZ * info.dt)) and log.meta["view_stride"] == stride
     idx = [decimation_indices(s.n_steps, stride) for s in segments]
     cat = lambda name: np.concatenate([getattr(s, name)[i] for s, i in zip(segments, idx)])
     js = log.joint_states
@@ -203,7 +205,13 @@ def test_file_is_chunked_compressed_indexed_and_flushed_per_segment(logged):
         s = make_reader(f).get_summary()
     assert s.statistics.message_count == sum(log.message_counts.values())
     assert {ci.compression for ci in s.chunk_indexes} == {"zstd"}
-    assert all(ci.uncompressed_size <= 2 * 128 * 1024 for ci in s.chunk_indexes)
+    # a chunk is closed once it passes CHUNK_SIZE, so it holds at most CHUNK_SIZE plus the one
+    # message that pushed it over (a full-rate /fel/segment message is larger than a chunk)
+    from mcap.reader import make_reader as _mr
+    from fel_mj.record.mcap_writer import CHUNK_SIZE
+    with open(path, "rb") as f:
+        biggest = max(len(m.data) for _, _, m in _mr(f).iter_messages())
+    assert all(ci.uncompressed_size <= CHUNK_SIZE + biggest + 1024 for ci in s.chunk_indexes)
     # a chunk ends with every segment: after a /fel/segment message its chunk holds no per-step message
     from mcap.records import Chunk, Message
     from mcap.stream_reader import StreamReader, breakup_chunk

@@ -17,6 +17,8 @@ import sys
 import tempfile
 import time
 
+from fel_mj.record.checks import DEFAULT_VIEW_RATE_HZ
+
 
 class _Timed:
     """Wraps a listener and adds up the wall time spent inside its calls, per kind of call."""
@@ -44,7 +46,7 @@ class _Timed:
         self._call("on_run_end", summary, error)
 
 
-def measure(trials: int = 4, repeats: int = 3, view_rate_hz: float = 200.0, live: bool = False,
+def measure(trials: int = 4, repeats: int = 3, view_rate_hz: float = DEFAULT_VIEW_RATE_HZ, live: bool = False,
             out_dir: str | None = None) -> dict[str, float]:
     """Loop wall times [s] with and without logging, their ratio, and the MCAP size.
 
@@ -105,7 +107,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description="logging overhead of the MCAP writer (and the live Rerun stream)")
     p.add_argument("--trials", type=int, default=4)
     p.add_argument("--repeats", type=int, default=3)
-    p.add_argument("--view-rate", type=float, default=200.0, metavar="HZ")
+    p.add_argument("--view-rate", type=float, default=DEFAULT_VIEW_RATE_HZ, metavar="HZ")
     p.add_argument("--live", action="store_true", help="also stream to Rerun (a file sink)")
     a = p.parse_args(argv)
     r = measure(a.trials, a.repeats, a.view_rate, a.live)

@@ -13,10 +13,16 @@ from urllib.parse import urlsplit
 
 from fel_mj.errors import ConfigError
 
-__all__ = ["check_view_rate", "check_new_file_path", "check_viewer_url", "viewer_listening", "DEFAULT_VIEWER_URL"]
+__all__ = ["check_view_rate", "check_new_file_path", "check_viewer_url", "viewer_listening", "DEFAULT_VIEWER_URL",
+           "DEFAULT_VIEW_RATE_HZ"]
 
 #: Where ``rerun`` (the viewer) listens by default.
 DEFAULT_VIEWER_URL = "rerun+http://127.0.0.1:9876/proxy"
+
+#: Rate of the per-step viewer topics (/joint_states, /tf, /fel/internals) and of the live
+#: view [Hz]. 100 Hz draws smooth plots and a smooth arm; the full 1 kHz signals are always
+#: in /fel/segment. The one place this default lives (every other signature refers here).
+DEFAULT_VIEW_RATE_HZ = 100.0
 
 
 def check_view_rate(rate: float | None, option: str = "--view-rate") -> float | None:

@@ -25,13 +25,12 @@ from typing import Any
 
 from fel_mj.arm.types import RunListener
 from fel_mj.errors import ConfigError
-from fel_mj.record.checks import check_new_file_path, check_view_rate, check_viewer_url
+from fel_mj.record.checks import DEFAULT_VIEW_RATE_HZ, check_new_file_path, check_view_rate, check_viewer_url
 
 __all__ = ["add_arguments", "check_args", "make_listeners", "live_requested", "DEFAULT_VIEW_RATE_HZ"]
 
 #: Rate [Hz] of the per-step viewer topics (joint states, TF, internals) in the MCAP log.
 #: The full-rate signals are always kept, in one bulk message per segment.
-DEFAULT_VIEW_RATE_HZ = 200.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

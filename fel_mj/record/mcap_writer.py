@@ -24,7 +24,7 @@ topic                  schema                          what
 =====================  ==============================  ============================================
 
 The per-step topics (joint states, TF, internals) are written at
-``view_rate_hz`` (default 200 Hz, every control step with 0) since each MCAP
+``view_rate_hz`` (default :data:`~fel_mj.record.checks.DEFAULT_VIEW_RATE_HZ`, every control step with 0) since each MCAP
 message costs a few microseconds in the pure-Python writer; ``/fel/segment``
 keeps every step. Metadata records: ``fel_mj`` (version, git commit and seed
 when known, task, controller, dt, joint names, link lengths, the log format), ``config`` (the
@@ -49,7 +49,7 @@ import numpy as np
 from fel_mj.arm.types import RunInfo, RunSummary, TrialData
 from fel_mj.errors import ConfigError
 from fel_mj.record import schemas
-from fel_mj.record.checks import check_view_rate
+from fel_mj.record.checks import DEFAULT_VIEW_RATE_HZ, check_view_rate
 from fel_mj.record.urdf import chain_from_mjcf, mjcf_to_urdf
 
 __all__ = ["McapRunWriter", "TOPICS", "LOG_FORMAT", "CHUNK_SIZE"]
@@ -107,7 +107,7 @@ def _batch_writer_class():
     """An ``mcap.writer.Writer`` that also writes many fixed-size messages in one numpy pass.
 
     The library's ``add_message`` costs about 3.7 us a message (NOTES.md); a
-    segment at 200 Hz has thousands. :meth:`add_rows` builds the Message
+    segment at the default view rate has hundreds. :meth:`add_rows` builds the Message
     records of several channels (interleaved by time) as one structured numpy
     array, appends them to the chunk under construction and extends the chunk's
     message indexes, with the same bytes as ``add_message`` would write
@@ -228,7 +228,7 @@ class McapRunWriter:
         From :meth:`on_run_start` if the file exists or cannot be created.
     """
 
-    def __init__(self, path: str | os.PathLike[str], view_rate_hz: float = 200.0,
+    def __init__(self, path: str | os.PathLike[str], view_rate_hz: float = DEFAULT_VIEW_RATE_HZ,
                  chunk_size: int = CHUNK_SIZE) -> None:
         view_rate_hz = check_view_rate(view_rate_hz, "view_rate_hz")
         self.path = os.fspath(path)

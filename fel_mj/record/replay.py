@@ -12,7 +12,7 @@ import os
 from typing import Any
 
 from fel_mj.errors import ConfigError
-from fel_mj.record.checks import check_new_file_path, check_view_rate, check_viewer_url, viewer_listening
+from fel_mj.record.checks import DEFAULT_VIEW_RATE_HZ, check_new_file_path, check_view_rate, check_viewer_url, viewer_listening
 from fel_mj.record.mcap_reader import RunLog, read_run
 from fel_mj.record.rerun_live import FLUSH_TIMEOUT_S
 from fel_mj.record.rerun_views import ArmRerunLogger, arm_blueprint, task_frame
@@ -43,7 +43,7 @@ def _frame(log: RunLog):
 def log_run(rec: Any, log: RunLog, view_rate_hz: float | None = None) -> ArmRerunLogger:
     """Log everything of ``log`` into the recording ``rec`` (columns, one call per entity per segment)."""
     meta = log.meta
-    rate = meta.get("view_rate_hz", 200.0) if view_rate_hz is None else view_rate_hz
+    rate = meta.get("view_rate_hz", DEFAULT_VIEW_RATE_HZ) if view_rate_hz is None else view_rate_hz
     lg = ArmRerunLogger(rec, _chain_of(log), meta["joint_names"], meta["dt"], view_rate_hz=rate,
                         pen_z=meta.get("pen_z", 0.0))
     lg.log_static()

@@ -16,6 +16,7 @@ import time
 
 import numpy as np
 
+from fel_mj.record.checks import DEFAULT_VIEW_RATE_HZ
 from fel_mj.arm.types import RunInfo, RunSummary, TrialData
 from fel_mj.errors import ConfigError
 from fel_mj.record.checks import check_new_file_path, check_view_rate, check_viewer_url, viewer_listening
@@ -60,7 +61,7 @@ class RerunLive:
     """
 
     def __init__(self, *, save: str | None = None, connect: str | None = None, serve: bool = False,
-                 stdout: bool = False, spawn: bool = False, view_rate_hz: float = 200.0) -> None:
+                 stdout: bool = False, spawn: bool = False, view_rate_hz: float = DEFAULT_VIEW_RATE_HZ) -> None:
         # every option is checked here, before the run (and its folder's files) start
         rate = check_view_rate(view_rate_hz, "view_rate_hz")
         if spawn and not _has_display():
@@ -81,7 +82,7 @@ class RerunLive:
         self._part: str | None = None
 
     @classmethod
-    def from_args(cls, args: argparse.Namespace, view_rate_hz: float = 200.0) -> "RerunLive":
+    def from_args(cls, args: argparse.Namespace, view_rate_hz: float = DEFAULT_VIEW_RATE_HZ) -> "RerunLive":
         """From the options of :func:`fel_mj.record.cli.add_arguments`."""
         connect = None
         if getattr(args, "connect", False) or getattr(args, "url", None):

@@ -26,6 +26,7 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from fel_mj.record.checks import DEFAULT_VIEW_RATE_HZ
 from fel_mj.record.urdf import KinematicChain
 
 __all__ = ["ArmRerunLogger", "arm_blueprint", "task_frame", "TIMELINE", "ARM_VIEW_RATE_HZ"]
@@ -131,7 +132,7 @@ class ArmRerunLogger:
     """
 
     def __init__(self, rec: Any, chain: KinematicChain, joint_names: Sequence[str], dt: float,
-                 view_rate_hz: float = 200.0, pen_z: float = 0.0) -> None:
+                 view_rate_hz: float = DEFAULT_VIEW_RATE_HZ, pen_z: float = 0.0) -> None:
         self.rec = rec
         self.chain = chain
         self.joint_names = tuple(joint_names)
