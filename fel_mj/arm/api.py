@@ -801,6 +801,8 @@ def cli_main(parser: argparse.ArgumentParser, build: Callable, recording, argv=N
     sigterm_as_exception()
     try:
         config = config_from_args(args)
+        if recording is not None and hasattr(recording, "check_args"):
+            recording.check_args(args)  # bad recording options fail before any run folder exists
         refs, runner = build(args, config)
         if args.compare:
             for ref in refs:
