@@ -9,7 +9,8 @@
 Each call writes a fresh run folder ``<out>/<YYYYmmdd-HHMMSS>-reproduce[-n]/`` holding
 ``NAME.png`` per reproduction, ``summary.json`` (rows, run times, commit) and
 ``reproduce.mcap`` (every simulation's signals at ``--mcap-rate`` Hz, the claims as log
-messages, the figures; ``--no-mcap`` skips it; see :mod:`fel_mj.record.lti_log`). An existing
+messages, the figures; see :mod:`fel_mj.record.lti_log`) with ``reproduce.rbl``, a Rerun
+blueprint that plots them (``rerun reproduce.rbl reproduce.mcap``); ``--no-mcap`` skips both. An existing
 folder is never reused. A problem with the MCAP log is reported as a warning and never
 changes the exit status. A claim we found not to hold as printed is shown as
 ``NO (finding)`` with the reason. Exit status: 0 when every claim agrees or disagrees
@@ -75,6 +76,18 @@ class _McapLog:
         ok, self.writer = self.writer is not None, None
         return ok
 
+    def blueprint(self, channels):
+        """reproduce.rbl next to the log (Rerun plots the signals with it); None if it failed."""
+        rbl = self.path.with_suffix(".rbl")
+        try:
+            from fel_mj.record.lti_log import write_rerun_blueprint
+
+            return write_rerun_blueprint(rbl, channels, application_id=self.path.stem)
+        except Exception as exc:
+            print(f"reproduce.py: warning: Rerun blueprint {rbl} not written: {type(exc).__name__}: {exc}",
+                  file=sys.stderr, flush=True)
+            return None
+
 
 def _table(result) -> str:
     if hasattr(result, "table"):
@@ -132,8 +145,12 @@ def main(argv=None) -> int:
             mcap.close(error=exc)
         raise
     write_json_atomic(run_dir / "summary.json", summary)
+    channels = dict(mcap.writer.channels) if mcap is not None and mcap.writer is not None else {}
     if mcap is not None and mcap.close():
         print(f"MCAP log: {mcap.path}")
+        rbl = mcap.blueprint(channels)
+        if rbl:
+            print(f"  view it: rerun {rbl} {mcap.path}")
     n_rows = sum(len(r.get("rows", [])) for r in summary["reproductions"])
     n_bad = sum(not row["ok"] for r in summary["reproductions"] for row in r.get("rows", []))
     print(f"{len(wanted)} reproduction(s), {n_rows - n_bad}/{n_rows} claims agree; "

@@ -240,6 +240,40 @@ def test_rerun_imports_the_log(cheap, tmp_path):
     assert "/claims@TextLog:text" in pr.stdout
 
 
+@pytest.mark.skipif(RERUN is None, reason="the rerun CLI is not installed")
+def test_the_blueprint_plots_every_run(cheap, tmp_path):
+    # what it looks like was checked by a headless screenshot (see the module docstring); here:
+    # Rerun reads the file, and every run's fields are mapped by a selector on its own entity
+    with LtiLogWriter(tmp_path / "reproduce.mcap") as log:
+        for name, (res, _) in cheap.items():
+            log.add(name, res)
+    assert log.channels == {"wongsura_fig5": [("/wongsura_fig5/runs/fel", "FelResult", 1)],
+                            "wongsura_fig8": [("/wongsura_fig8/runs/disturbed", "AfResult", 1),
+                                              ("/wongsura_fig8/runs/af_disturbed", "AfResult", 1)]}
+    rbl = lti_log.write_rerun_blueprint(tmp_path / "reproduce.rbl", log.channels)
+    with pytest.raises(ConfigError, match="already exists"):
+        lti_log.write_rerun_blueprint(rbl, log.channels)
+    ver = subprocess.run([RERUN, "rrd", "verify", rbl], capture_output=True, text=True, timeout=60)
+    assert ver.returncode == 0, ver.stderr
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(rbl)
+    mapped = set()  # (entity, selector) of every SeriesLines visualizer, read back with Rerun's reader
+    for chunk in reader.stream(store=reader.blueprints()[0]):
+        batch = chunk.to_record_batch()
+        if "VisualizerInstruction:component_map" not in batch.schema.names:
+            continue
+        entity = str(chunk.entity_path).split("/ViewContents/overrides", 1)[1].split("/visualizers")[0]
+        for maps in batch.column("VisualizerInstruction:component_map").to_pylist():
+            for mp in maps or []:
+                assert mp["source_component"] == "fel_mj.LtiSample:message" and mp["target"] == "Scalars:scalars"
+                mapped.add((entity, mp["selector"]))
+    fel = {".r[]", ".target[]", ".y[]", ".e[]", ".u_ff[]", ".u_fb[]", ".theta_norm"}
+    af = {".r[]", ".y[]", ".e[]", ".u_ff[]", ".u_fb[]", ".a[]", ".d[]", ".theta_norm"}
+    assert mapped == {("/wongsura_fig5/runs/fel", x) for x in fel} | \
+        {(f"/wongsura_fig8/runs/{r}", x) for r in ("disturbed", "af_disturbed") for x in af}
+
+
 # --- the script ----------------------------------------------------------------------------
 
 def _script(*args):
@@ -250,8 +284,10 @@ def test_reproduce_writes_one_log_per_run_and_prints_its_path(tmp_path):
     out = _script("wongsura_fig5", "--out", str(tmp_path / "a"))
     assert out.returncode == 0, out.stderr
     (folder,) = list((tmp_path / "a").iterdir())
-    assert sorted(p.name for p in folder.iterdir()) == ["reproduce.mcap", "summary.json", "wongsura_fig5.png"]
+    assert sorted(p.name for p in folder.iterdir()) == ["reproduce.mcap", "reproduce.rbl", "summary.json",
+                                                        "wongsura_fig5.png"]
     assert f"MCAP log: {folder / 'reproduce.mcap'}" in out.stdout and out.stderr == ""
+    assert f"rerun {folder / 'reproduce.rbl'} {folder / 'reproduce.mcap'}" in out.stdout
     by_topic, meta, att, _, _ = _read(folder / "reproduce.mcap")
     assert set(by_topic) == {"/wongsura_fig5/runs/fel", "/claims"} and set(att) == {"wongsura_fig5.png"}
     assert meta["run_end"]["status"] == "ok"
@@ -260,7 +296,7 @@ def test_reproduce_writes_one_log_per_run_and_prints_its_path(tmp_path):
     skip = _script("wongsura_fig5", "--no-mcap", "--out", str(tmp_path / "b"))
     assert skip.returncode == 0 and "MCAP log" not in skip.stdout
     (folder,) = list((tmp_path / "b").iterdir())
-    assert not (folder / "reproduce.mcap").exists()
+    assert sorted(p.name for p in folder.iterdir()) == ["summary.json", "wongsura_fig5.png"]
 
     bad = _script("wongsura_fig5", "--mcap-rate", "-3", "--out", str(tmp_path / "c"))
     assert bad.returncode == 2 and bad.stdout == "" and not (tmp_path / "c").exists()

@@ -63,7 +63,7 @@ from fel_mj.record import schemas
 from fel_mj.record.checks import check_view_rate
 from fel_mj.record.mcap_writer import CHUNK_SIZE, decimation_indices
 
-__all__ = ["LtiLogWriter", "write_reproductions", "find_runs", "lti_sample_descriptor_set",
+__all__ = ["LtiLogWriter", "write_reproductions", "write_rerun_blueprint", "find_runs", "lti_sample_descriptor_set",
            "lti_sample_class", "LTI_LOG_FORMAT", "DEFAULT_RATE_HZ", "THETA_MAX_ENTRIES", "CLAIMS_TOPIC"]
 
 #: Written into the ``fel_mj`` metadata record.
@@ -338,6 +338,8 @@ class LtiLogWriter:
             raise
         self._w = w
         self._topics: set[str] = {CLAIMS_TOPIC}
+        #: reproduction -> [(topic, kind "FelResult"/"AfResult", m)], in writing order
+        self.channels: dict[str, list[tuple[str, str, int]]] = {}
         self._done: list[str] = []
         self._failed: list[str] = []
         self._finished = False
@@ -394,6 +396,7 @@ class LtiLogWriter:
                 raise ConfigError(f"topic {topic} is already in {self.path}; reproduction names must be unique")
             self._write_run(topic, path, res)
             topics.append(topic)
+            self.channels.setdefault(name, []).append((topic, type(res).__name__, int(res.r.shape[1])))
             t_end = max(t_end, int(_ns(res.t[-1:])[0]) if res.t.size else 0)
         rows = list(getattr(result, "rows", []) or [])
         for row in rows:
@@ -507,6 +510,90 @@ class LtiLogWriter:
         self._topics.add(topic)
         _add_rows(self._w, ch, _ns(values["t"]), payload, idx)
         self.message_count += int(idx.size)
+
+
+#: The signals of the two Rerun time-series views of a run (tracking, learning), by kind of run.
+_PLOTTED = {"FelResult": (("r", "target", "y", "e"), ("u_ff", "u_fb", "theta_norm")),
+            "AfResult": (("r", "y", "e"), ("u_ff", "u_fb", "a", "d", "theta_norm"))}
+
+
+def write_rerun_blueprint(path: str | os.PathLike[str], channels: Mapping[str, Iterable[tuple[str, str, int]]],
+                          *, application_id: str = "reproduce") -> str:
+    """A Rerun blueprint (``.rbl``) that plots the log's signals: one tab per reproduction.
+
+    Rerun imports ``fel_mj.LtiSample`` as a queryable struct, not as plots; this blueprint
+    maps its fields onto time-series lines (``SeriesLines`` with the selectors ``.y[]``,
+    ``.theta_norm``, ...): per run a tracking view (r, target, y, e) and a learning view
+    (u_ff, u_fb, theta_norm; a and d for an AfResult), plus the ``/claims`` text log. Rerun applies a
+    blueprint to recordings of the same application id: opening ``reproduce.mcap``
+    directly gives it the file's stem, ``reproduce`` (hence the default); after
+    ``rerun mcap convert --timeline-type duration --application-id reproduce`` the times
+    read as durations. Open with ``rerun reproduce.rbl reproduce.mcap`` (blueprint first).
+
+    Parameters
+    ----------
+    path : path
+        The ``.rbl`` file to create; it must not exist.
+    channels : mapping of str to iterable of (topic, kind, m)
+        Per reproduction, its topics, ``"FelResult"`` or ``"AfResult"``, and the number of
+        channels ``m`` (:attr:`LtiLogWriter.channels`).
+    application_id : str
+        The application id of the recordings it applies to.
+
+    Returns
+    -------
+    str
+        The path written.
+
+    Notes
+    -----
+    Component mappings are marked experimental in Rerun 0.41 (``VisualizerComponentMapping``);
+    checked there by a headless screenshot.
+    """
+    import tempfile
+
+    import rerun as rr
+    import rerun.blueprint as rrb
+    from rerun.blueprint.encodings import ComponentSourceKind, VisualizerComponentMapping
+
+    path = os.fspath(path)
+    if os.path.exists(path):
+        raise ConfigError(f"{path} already exists; a log is never overwritten")
+
+    def line(field: str, m: int):
+        names = field if (m == 1 or field == "theta_norm") else [f"{field}[{i}]" for i in range(m)]
+        return rr.SeriesLines(names=names).visualizer(mappings=[VisualizerComponentMapping(
+            target="Scalars:scalars", source_kind=ComponentSourceKind.SourceComponent,
+            source_component=f"{SCHEMA_NAME}:message", selector=f".{field}" + ("" if field == "theta_norm" else "[]"))])
+
+    def view(topic: str, title: str, fields: tuple[str, ...], m: int):
+        return rrb.TimeSeriesView(origin="/", contents=[topic], name=title,
+                                  overrides={topic: [line(f, m) for f in fields]})
+
+    tabs = []
+    for name, chans in channels.items():
+        runs = []
+        for topic, kind, m in chans:
+            run = topic[len(name) + 2:] or name
+            tracking, learning = _PLOTTED[kind]
+            runs.append(rrb.Vertical(view(topic, f"{run}: tracking", tracking, m),
+                                     view(topic, f"{run}: learning", learning, m), name=run))
+        if runs:
+            tabs.append(rrb.Grid(*runs, name=name))
+    bp = rrb.Blueprint(rrb.Vertical(rrb.Tabs(*tabs), rrb.TextLogView(origin=CLAIMS_TOPIC, name="claims"),
+                                    row_shares=[3, 1]) if tabs else rrb.TextLogView(origin=CLAIMS_TOPIC),
+                       collapse_panels=False)
+    d = os.path.dirname(os.path.abspath(path))
+    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".rbl", dir=d)
+    os.close(fd)
+    try:
+        os.remove(tmp)  # rerun writes the file itself
+        bp.save(application_id, tmp)
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+    return path
 
 
 def _writer_class():
