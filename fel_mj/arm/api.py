@@ -815,6 +815,9 @@ def cli_main(parser: argparse.ArgumentParser, build: Callable, recording, argv=N
             print(format_stability(r.config["stability"]))
             print(f"run folder: {r.run_dir}")
             print(f"summary: {r.summary_path}" + (f"   params: {r.params_path}" if r.params_path else ""))
+            log = pathlib.Path(r.run_dir) / "run.mcap"
+            if log.is_file():
+                print(f"log: {log}   (open: rerun {log}   or: python scripts/replay.py {log})")
         return 0
     except FelError as exc:
         print(f"{parser.prog}: error: {exc}", file=sys.stderr)
