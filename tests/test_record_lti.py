@@ -3,7 +3,6 @@
 import dataclasses
 import importlib.util
 import json
-import os
 import shutil
 import subprocess
 import sys
@@ -197,8 +196,11 @@ def test_never_overwrites_and_checks_before_creating(cheap, tmp_path):
             log.add("wongsura_fig5", res)
         with pytest.raises(ConfigError, match="reproduction name"):
             log.add("a/b", res)
+        with pytest.raises(ConfigError, match="cannot read the figure"):
+            log.add("wongsura_fig8", cheap["wongsura_fig8"][0], figure=tmp_path / "missing.png")
+        log.add("wongsura_fig8", cheap["wongsura_fig8"][0])  # nothing of the failed call was kept
     with pytest.raises(ConfigError, match="closed"):
-        log.add("wongsura_fig8", res)
+        log.add("wongsura_fig6", res)
 
 
 def test_a_crash_keeps_the_reproductions_already_written(cheap, tmp_path):

@@ -42,6 +42,20 @@ Metadata records: ``fel_mj`` (log format, version, git commit, the planned repro
 names, ``rate_hz``, the time base), ``reproduction/<name>`` per reproduction (title,
 ``rows`` and ``settings`` as JSON, its topics, status, run time), ``run_end`` (the
 completed names, status). Attachments: each reproduction's figure, ``<name>.png``.
+
+Viewers
+-------
+Foxglove plots the fields directly (``/wongsura_fig8/runs/af_disturbed.y[0]`` in a Plot
+panel; ``/claims`` in a Log panel). Rerun turns ``/claims`` into a TextLog on its own, but
+imports ``fel_mj.LtiSample`` as a queryable struct, not as plots; :func:`write_rerun_blueprint`
+writes ``reproduce.rbl``, which maps the fields onto time-series views (one tab per
+reproduction): ``rerun reproduce.rbl reproduce.mcap``, or with durations for times,
+``rerun mcap convert --timeline-type duration --application-id reproduce reproduce.mcap
+-o reproduce.rrd`` then ``rerun reproduce.rbl reproduce.rrd``.
+
+Size and cost (``reproduce.py all``, measured December 2026): at the default 50 Hz,
+81 266 messages, 8.7 MB with the figures (7.5 MB without), written in 0.2 s; 200 Hz gives
+33 MB, every sample 97 MB. The blueprint is 2.1 MB and takes 0.5 s.
 """
 
 from __future__ import annotations
@@ -71,7 +85,7 @@ LTI_LOG_FORMAT = "fel_mj-lti-mcap/1"
 #: Default rate of the kept samples [Hz of simulation time]. 50 Hz keeps 002's 50 ms step
 #: whole, keeps every 10th sample of 000's 2 ms and every 20th of 001's 1 ms: the fastest
 #: reference component (000's 4.5 rad/s, 0.72 Hz) still gets about 70 samples a period.
-#: ``reproduce.py all`` then writes about 8.7 MB (34 MB at 200 Hz).
+#: ``reproduce.py all`` then writes 8.7 MB (34 MB at 200 Hz), see the module docstring.
 DEFAULT_RATE_HZ = 50.0
 #: Theta's entries are logged one by one when there are at most this many (``m l``).
 THETA_MAX_ENTRIES = 32
@@ -387,6 +401,12 @@ class LtiLogWriter:
         """
         self._check_open()
         name = self._check_name(name)
+        png = None
+        if figure is not None:  # read before anything is written: a bad figure leaves no half entry
+            try:
+                png = pathlib.Path(figure).read_bytes()
+            except OSError as exc:
+                raise ConfigError(f"cannot read the figure {figure}: {exc.strerror or exc}") from None
         runs = find_runs(result)
         topics = []
         t_end = 0
@@ -416,10 +436,7 @@ class LtiLogWriter:
             rec["settings"] = _json(settings)
         if seconds is not None:
             rec["seconds"] = repr(round(float(seconds), 3))
-        if figure is not None:
-            fig = pathlib.Path(figure)
-            with open(fig, "rb") as f:
-                png = f.read()
+        if png is not None:
             self._w.add_attachment(t_end, t_end, f"{name}.png", "image/png", png)
             rec["figure"] = f"{name}.png"
         self._w.add_metadata(f"reproduction/{name}", rec)
