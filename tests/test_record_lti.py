@@ -326,3 +326,25 @@ def test_a_logging_failure_never_fails_the_run(tmp_path, monkeypatch, capsys):
     by_topic, meta, _, _, _ = _read(folder / "reproduce.mcap")
     assert "/wongsura_fig5/runs/fel" in by_topic and meta["run_end"]["status"] == "error"
     assert "disk full" in meta["run_end"]["error"]
+
+
+def test_an_interrupted_run_leaves_a_finished_log(tmp_path, monkeypatch):
+    # Ctrl-C during the second reproduction: the file is closed with a summary, run_end says so
+    spec = importlib.util.spec_from_file_location("_reproduce_script", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    real = experiments.run
+
+    def run(name, **kw):
+        if name == "wongsura_fig8":
+            raise KeyboardInterrupt
+        return real(name, **kw)
+
+    monkeypatch.setattr(experiments, "run", run)
+    with pytest.raises(KeyboardInterrupt):
+        mod.main(["wongsura_fig5", "wongsura_fig8", "--out", str(tmp_path)])
+    (folder,) = list(tmp_path.iterdir())
+    by_topic, meta, _, _, summary = _read(folder / "reproduce.mcap")
+    assert summary is not None and set(by_topic) == {"/wongsura_fig5/runs/fel", "/claims"}
+    assert meta["run_end"]["status"] == "error" and meta["run_end"]["error"] == "KeyboardInterrupt"
+    assert json.loads(meta["run_end"]["completed"]) == ["wongsura_fig5"]
