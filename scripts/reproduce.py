@@ -123,10 +123,15 @@ def main(argv=None) -> int:
     try:
         rate_hz = None
         if not args.no_mcap:
-            from fel_mj.record.checks import check_view_rate
-            from fel_mj.record.lti_log import DEFAULT_RATE_HZ
-
-            rate_hz = DEFAULT_RATE_HZ if args.mcap_rate is None else check_view_rate(args.mcap_rate, "--mcap-rate")
+            try:
+                from fel_mj.record.checks import check_view_rate
+                from fel_mj.record.lti_log import DEFAULT_RATE_HZ
+            except ImportError as exc:  # the recording room is broken: run without the log
+                print(f"reproduce.py: warning: no MCAP log: {exc}", file=sys.stderr)
+                args.no_mcap = True
+            else:
+                rate_hz = (DEFAULT_RATE_HZ if args.mcap_rate is None
+                           else check_view_rate(args.mcap_rate, "--mcap-rate"))
         check_writable_dir(args.out, what="--out")
         run_dir = make_run_dir("reproduce", args.out)
     except FelError as exc:
