@@ -174,6 +174,7 @@ def test_live_stream_to_a_running_viewer(tmp_path):
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     out = tmp_path / "received.rrd"
+    wanted = {"/arm/links", "/arm/trials/001/trace", "/plots/u_ff/shoulder", "/events", "/params/theta"}
     recv = subprocess.Popen([RERUN, "--bind", "127.0.0.1", "--port", str(port), "--save", str(out)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
@@ -184,12 +185,26 @@ def test_live_stream_to_a_running_viewer(tmp_path):
                     break
             time.sleep(0.1)
         fr.play([RerunLive(connect=url)], fr.make_info(str(tmp_path)), fr.make_segments(2, 500, rng=0))
-        time.sleep(0.5)
+        # the receiver writes what it gets as it gets it: wait (bounded) until all of it is on disk,
+        # rather than trusting a fixed sleep on a loaded machine
+        deadline = time.monotonic() + 60.0
+        entities: set = set()
+        while time.monotonic() < deadline:
+            try:
+                entities = {str(c.entity_path) for c in RrdReader(str(out)).stream()}
+            except Exception:  # file not there yet, or a chunk still being written
+                entities = set()
+            if wanted <= entities:
+                break
+            time.sleep(0.2)
     finally:
         recv.send_signal(signal.SIGINT)
-        recv.wait(timeout=20)
-    entities = {str(c.entity_path) for c in RrdReader(str(out)).stream()}
-    assert {"/arm/links", "/arm/trials/001/trace", "/plots/u_ff/shoulder", "/events", "/params/theta"} <= entities
+        try:
+            recv.wait(timeout=20)
+        except subprocess.TimeoutExpired:  # a receiver still holding a connection: the data is saved already
+            recv.kill()
+            recv.wait(timeout=10)
+    assert wanted <= entities
 
 
 def _vec(batch):
