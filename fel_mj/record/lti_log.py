@@ -131,18 +131,6 @@ def lti_sample_class() -> type:
     return message_factory.GetMessageClass(fd.message_types_by_name["LtiSample"])
 
 
-def _varint(n: int) -> bytes:
-    out = bytearray()
-    while True:
-        b = n & 0x7F
-        n >>= 7
-        if n:
-            out.append(b | 0x80)
-        else:
-            out.append(b)
-            return bytes(out)
-
-
 def _sample_layout(widths: Mapping[str, int]) -> schemas.FixedLayout:
     """A fixed byte layout of ``fel_mj.LtiSample`` with these fields (every one present).
 
@@ -162,15 +150,15 @@ def _sample_layout(widths: Mapping[str, int]) -> schemas.FixedLayout:
     for name, width in widths.items():
         number, kind = _FIELDS[name]
         if kind == "d":
-            key = _varint((number << 3) | 1)
+            key = schemas.varint((number << 3) | 1)
             fields[name] = (pos + len(key), "<f8")
             body = key + bytes(8)
         elif kind == "b":
-            key = _varint(number << 3)
+            key = schemas.varint(number << 3)
             fields[name] = (pos + len(key), "u1")
             body = key + b"\x00"
         else:
-            head = _varint((number << 3) | 2) + _varint(8 * width)
+            head = schemas.varint((number << 3) | 2) + schemas.varint(8 * width)
             for i in range(width):
                 fields[f"{name}_{i}"] = (pos + len(head) + 8 * i, "<f8")
             body = head + bytes(8 * width)

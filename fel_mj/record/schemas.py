@@ -308,7 +308,8 @@ def fel_message_classes() -> dict[str, type]:
             for name in ("ControllerState", "Metric", "Segment")}
 
 
-def _varint(n: int) -> bytes:
+def varint(n: int) -> bytes:
+    """Protobuf base-128 varint of a non-negative int (shared by every hand-encoded message)."""
     out = bytearray()
     while True:
         b = n & 0x7F
@@ -321,12 +322,12 @@ def _varint(n: int) -> bytes:
 
 
 def _key(number: int, wire: int) -> bytes:
-    return _varint((number << 3) | wire)
+    return varint((number << 3) | wire)
 
 
 def _packed_doubles(number: int, a: np.ndarray) -> bytes:
     raw = np.ascontiguousarray(a, dtype="<f8").tobytes()
-    return _key(number, 2) + _varint(len(raw)) + raw
+    return _key(number, 2) + varint(len(raw)) + raw
 
 
 def controller_state_layout(n_joints: int) -> FixedLayout:
@@ -351,7 +352,7 @@ def controller_state_layout(n_joints: int) -> FixedLayout:
     put(_key(2, 5)); fields["trial"] = (pos, "<u4"); put(bytes(4))
     put(_key(3, 0)); fields["phase"] = (pos, "u1"); put(b"\x01")
     for name, number in (("e", 4), ("u_ff", 5), ("u_fb", 6)):
-        put(_key(number, 2) + _varint(8 * n_joints))
+        put(_key(number, 2) + varint(8 * n_joints))
         for i in range(n_joints):
             fields[f"{name}_{i}"] = (pos, "<f8"); put(bytes(8))
     put(_key(7, 1)); fields["param_norm"] = (pos, "<f8"); put(bytes(8))
@@ -374,12 +375,12 @@ def encode_segment(trial: int, phase: str, arrays: Mapping[str, np.ndarray],
     t = np.asarray(arrays["t"], dtype=float)
     n = t.size
     n_joints = int(np.asarray(arrays["q"]).shape[1])
-    out = [_key(1, 0) + _varint(int(trial)), _key(2, 0) + _varint(PHASE_CODES[phase]),
-           _key(3, 0) + _varint(n), _key(4, 0) + _varint(n_joints)]
+    out = [_key(1, 0) + varint(int(trial)), _key(2, 0) + varint(PHASE_CODES[phase]),
+           _key(3, 0) + varint(n), _key(4, 0) + varint(n_joints)]
     for name, value in (metrics or {}).items():
         nb = name.encode()
-        body = _key(1, 2) + _varint(len(nb)) + nb + _key(2, 1) + struct.pack("<d", float(value))
-        out.append(_key(5, 2) + _varint(len(body)) + body)
+        body = _key(1, 2) + varint(len(nb)) + nb + _key(2, 1) + struct.pack("<d", float(value))
+        out.append(_key(5, 2) + varint(len(body)) + body)
     for name, number in SEGMENT_ARRAYS.items():
         out.append(_packed_doubles(number, np.asarray(arrays[name], dtype=float).reshape(-1)))
     return b"".join(out)
