@@ -17,7 +17,6 @@ early (an error, Ctrl-C, SIGTERM) the listeners still finish their files and
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import pathlib
 import sys
@@ -32,6 +31,7 @@ from fel_mj.arm.controllers import (CONTROLLER_KINDS, DEFAULT_KD, DEFAULT_KP, MI
 from fel_mj.arm.loop import SensorOptions, check_delay, run_trials
 from fel_mj.arm.params import load_into, save_params
 from fel_mj.arm.types import Reference, RunInfo, RunListener, RunSummary, TrialData, TrialMetrics
+from fel_mj._check import finite_number
 from fel_mj.errors import ConfigError, PhysicsError
 
 __all__ = ["RunConfig", "RunResult", "ProgressBar", "write_character", "draw_ellipse", "run_task",
@@ -42,13 +42,7 @@ __all__ = ["RunConfig", "RunResult", "ProgressBar", "write_character", "draw_ell
 def _number(name: str, v, *, strict: bool) -> float:
     """The one checker of a scalar setting: a finite number, > 0 (strict) or >= 0."""
     bound = "> 0" if strict else ">= 0"
-    try:
-        x = float(v)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{name} must be a finite number {bound}, got {v!r}") from None
-    if isinstance(v, bool) or not (math.isfinite(x) and (x > 0 if strict else x >= 0)):
-        raise ConfigError(f"{name} must be a finite number {bound}, got {v!r}")
-    return x
+    return finite_number(v, name, strict=strict, must=f"must be a finite number {bound}", refuse_bool=True)
 
 
 def _nonneg(name: str, v) -> float:

@@ -36,6 +36,7 @@ from scipy.linalg import expm
 from scipy.signal import cont2discrete, lfilter, ss2tf
 
 from fel_mj.arm.types import Reference
+from fel_mj._check import finite_number
 from fel_mj.errors import ConfigError, ParameterError
 from fel_mj.lti.parameterization import companion
 
@@ -119,13 +120,7 @@ def delay_steps(delay: float, dt: float, *, what: str = "delay") -> int:
 
 
 def _check_positive(name: str, x, cls=ConfigError) -> float:
-    try:
-        v = float(x)
-    except (TypeError, ValueError):
-        raise cls(f"{name} must be a positive number, got {x!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise cls(f"{name} must be a positive number, got {x!r}")
-    return v
+    return finite_number(x, name, strict=True, must="must be a positive number", error=cls)
 
 
 class Controller:

@@ -45,6 +45,7 @@ from scipy.ndimage import gaussian_filter1d, maximum_filter1d
 from fel_mj.arm import kinematics as kin
 from fel_mj.arm.glyphs import FONT, SMOOTHING, SmoothPath, glyph_path, supported_characters
 from fel_mj.arm.types import Reference
+from fel_mj._check import finite_number
 from fel_mj.errors import ReferenceError_
 
 __all__ = [
@@ -84,23 +85,12 @@ ELLIPSE_PERIOD: float = 1.5
 # ----------------------------------------------------------------- checkers
 def _positive(x: Any, name: str, unit: str) -> float:
     """The one checker for a positive scalar (size, time, period, ...)."""
-    try:
-        v = float(x)
-    except (TypeError, ValueError):
-        raise ReferenceError_(f"{name} must be a positive number [{unit}], got {x!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise ReferenceError_(f"{name} must be a positive number [{unit}], got {x!r}")
-    return v
+    return finite_number(x, name, strict=True, must=f"must be a positive number [{unit}]", error=ReferenceError_)
 
 
 def _nonnegative(x: Any, name: str, unit: str) -> float:
-    try:
-        v = float(x)
-    except (TypeError, ValueError):
-        raise ReferenceError_(f"{name} must be a non-negative number [{unit}], got {x!r}") from None
-    if not (math.isfinite(v) and v >= 0):
-        raise ReferenceError_(f"{name} must be a non-negative number [{unit}], got {x!r}")
-    return v
+    return finite_number(x, name, strict=False, must=f"must be a non-negative number [{unit}]",
+                         error=ReferenceError_)
 
 
 def _point(x: Any, name: str) -> tuple[float, float]:

@@ -6,11 +6,11 @@ connection is opened, so a bad option leaves nothing behind.
 
 from __future__ import annotations
 
-import math
 import os
 import socket
 from urllib.parse import urlsplit
 
+from fel_mj._check import finite_number
 from fel_mj.errors import ConfigError
 
 __all__ = ["check_view_rate", "check_new_file_path", "check_viewer_url", "viewer_listening", "DEFAULT_VIEWER_URL",
@@ -35,13 +35,7 @@ def check_view_rate(rate: float | None, option: str = "--view-rate") -> float | 
     """
     if rate is None:
         return None
-    try:
-        r = float(rate)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{option} must be a rate >= 0 Hz (0 = every step), got {rate!r}") from None
-    if not (math.isfinite(r) and r >= 0):
-        raise ConfigError(f"{option} must be a rate >= 0 Hz (0 = every step), got {rate!r}")
-    return r
+    return finite_number(rate, option, strict=False, must="must be a rate >= 0 Hz (0 = every step)")
 
 
 def check_new_file_path(path: str | os.PathLike[str], option: str, *, may_exist: bool = False) -> str:
