@@ -281,7 +281,6 @@ class Feedforward:
             if dq.size - 1 == self.nu:
                 nq = np.concatenate([np.zeros(dq.size - nq.size), nq]) / dq[0]
                 dq = dq / dq[0]
-                n = self.nu
                 k = nq[0]
                 c = (nq[1:] - k * self.poly[1:])[::-1]  # 000 eq. (10)
                 dv = (self.poly[1:] - dq[1:])[::-1]

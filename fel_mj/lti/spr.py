@@ -153,7 +153,6 @@ def spr_test(L) -> SprReport:
 
 def _ct_test(L: Plant) -> SprReport:
     R = L.D + L.D.T
-    p = L.n_outputs
     scale = max(1.0, float(np.abs(L.poles()).max())) if L.n_states else 1.0
     he = lambda w: _he_min(L.evalfr(1j * w))  # noqa: E731
     eR = np.linalg.eigvalsh(R)
