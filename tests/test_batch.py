@@ -108,7 +108,7 @@ def test_the_supervisor_stops_an_arm_that_diverges_without_going_non_finite(ref)
     good = RunConfig(controller="regressor-fel", trials=3, return_duration=0.3)
     wild = RunConfig(controller="regressor-fel", trials=3, return_duration=0.3, alpha=1e4)
     res = run_batch(ref, [good, wild])
-    assert res[1].diverged and ("motor limit" in res[1].reason or "pen error" in res[1].reason), res[1].reason
+    assert res[1].diverged and ("torque limit" in res[1].reason or "pen error" in res[1].reason), res[1].reason
     assert not res[0].diverged and len(res[0].trials) == 3
 
 

@@ -312,7 +312,7 @@ def test_batched_runner_reports_diverged_arms_and_goes_on():
     g = Grid({"trials": 2, "duration": 1.0, "alpha": [10.0, 1e300]}).validate()
     ok, bad = run_chunk_batched(g.runs())
     assert not ok["diverged"] and ok["trials_done"] == 2 and math.isfinite(ok["pct_of_pd_last"])
-    assert bad["diverged"] and "torque at the motor limit" in bad["diverged_reason"]
+    assert bad["diverged"] and "at its torque limit" in bad["diverged_reason"]
 
 
 def test_metric_row_marks_non_finite_results_diverged():

@@ -62,9 +62,11 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from fel_mj.arm.feedback import delay_steps
+from fel_mj.arm.sensors import SensorOptions
 from fel_mj.errors import ConfigError
 
-__all__ = ["HardwareProfile", "PRESETS", "load_profile", "HardwareState", "profile_names"]
+__all__ = ["HardwareProfile", "PRESETS", "load_profile", "ArmStages", "profile_names", "PROFILE_UNITS"]
 
 
 def _num(name: str, v: Any, *, lo: float = 0.0, strict: bool = False, hi: float | None = None,
@@ -202,16 +204,15 @@ class HardwareProfile:
 
     @property
     def needs_step_path(self) -> bool:
-        """Whether the loop needs its per-step hardware path (False: delay, noise and constant
-        Coulomb friction only, which the fast path and the model do exactly)."""
+        """Whether a run needs the engine's per-step hardware stages (:class:`ArmStages`). False:
+        delay, noise and constant Coulomb friction only, which the single-arm fast path
+        (:func:`fel_mj.arm.loop.run_segment`) and the model's ``frictionloss`` do exactly."""
         plain = dataclasses.replace(self, delay_ms=0.0, noise_std=0.0, coulomb_nm=(0.0, 0.0), breakaway_nm=None,
                                     stribeck_velocity=HardwareProfile.stribeck_velocity)
         return not plain.is_ideal or self.breakaway != self.coulomb_nm
 
-    def sensor_options(self):
-        """The delay and noise as :class:`~fel_mj.arm.loop.SensorOptions` (velocity noise 0: it is estimated)."""
-        from fel_mj.arm.loop import SensorOptions
-
+    def sensor_options(self) -> SensorOptions:
+        """The delay and noise as :class:`~fel_mj.arm.sensors.SensorOptions` (velocity noise 0: it is estimated)."""
         return SensorOptions(delay_ms=self.delay_ms, noise_std=self.noise_std, noise_std_qd=0.0)
 
     def replace(self, **changes) -> "HardwareProfile":
@@ -263,13 +264,29 @@ class HardwareProfile:
                 raise ConfigError(f"{source}: {k} = {v!r} disagrees with the other options ({mine!r})")
         return out
 
-    # ------------------------------------------------------------------ run time
-    def state(self, dt: float, torque_limits, rng: np.random.Generator) -> "HardwareState":
-        """The per-run state of the hardware path (filters, held samples, random stream)."""
-        return HardwareState(self, dt, torque_limits, rng)
+    @property
+    def random(self) -> bool:
+        """Whether a run on it draws random numbers (noise, jitter, dropped cycles)."""
+        return self.noise_std > 0 or self.jitter_ms > 0 or self.drop_rate > 0
+
+    def check_period(self, dt: float) -> None:
+        """Refuse what a control period of ``dt`` [s] cannot run (one-line ConfigError): the jitter
+        must stay below the period, the delay must be whole steps."""
+        if self.jitter_ms * 1e-3 >= dt:
+            raise ConfigError(f"hardware jitter_ms must be below the {1e3 * dt:g} ms control period, "
+                              f"got {self.jitter_ms:g}")
+        delay_steps(self.delay_ms * 1e-3, dt, what="hardware delay_ms")
 
 
 _FIELDS: tuple[str, ...] = tuple(f.name for f in fields(HardwareProfile))
+
+#: The unit of every profile field ("" for a pure number), for tables and their metadata.
+PROFILE_UNITS: dict[str, str] = {
+    "name": "", "encoder_counts": "counts/motor turn", "gear_ratio": "", "velocity_filter_hz": "Hz",
+    "coulomb_nm": "N m", "breakaway_nm": "N m", "stribeck_velocity": "rad/s", "kt_error": "",
+    "ripple": "", "ripple_cycles": "cycles/motor turn", "current_tau_ms": "ms", "jitter_ms": "ms",
+    "drop_rate": "", "delay_ms": "ms", "noise_std": "rad",
+}
 
 #: The preset profiles (``hardware="desktop"``). ``desktop`` is documented with the parts
 #: it imitates in docs/hardware.md.
@@ -355,73 +372,233 @@ def load_profile(spec: Any) -> HardwareProfile | None:
     raise ConfigError(f"hardware must be one of {', '.join(PRESETS)} or a .toml file, got {spec!r}")
 
 
-class HardwareState:
-    """The hardware path's state over a run: delay ring, encoder, velocity filter, drive.
+class ArmStages:
+    """The sensing and drive stages of N arms on the arm axis, each arm with its own profile and draws.
 
-    Built by :meth:`HardwareProfile.state`; used by the loop's per-step hardware path
-    (:func:`fel_mj.arm.loop.run_segment`). Plain Python floats (the per-step path
-    converts nothing per step); random numbers come per segment in one call
-    (:meth:`draws`).
+    The engine (:mod:`fel_mj.arm.engine`) calls, per control step k, :meth:`sense` (what the
+    controller measures of the state the physics left), :meth:`drive` (what torque the
+    motors make of the command) and :meth:`friction` (the Stribeck frictionloss of the
+    step); per segment :meth:`begin` (one draw per arm). Every stage follows the
+    module docstring's model; an arm without a stage gets its identity (no profile: the
+    ideal arm, a delay and white noise only). Every array is ``(N, ...)``; a stage no arm
+    has is skipped whole, so an ideal batch pays nothing for it.
+
+    Draws, per arm and segment, from the arm's own generator (so an arm's run is the same
+    in a batch of any size): an ideal arm with noise ``(n, 4)`` standard normals (angle
+    noise 0, 1, velocity noise 0, 1), as the single-arm fast path draws them; an arm on a
+    profile that draws anything ``(n, 6)`` (angle noise 0, 1, velocity noise 0, 1, jitter,
+    dropped cycle).
+
+    Parameters
+    ----------
+    profiles : sequence of HardwareProfile or None
+        Per arm; None (or an ideal profile) for the ideal arm's sensing.
+    sensors : sequence of SensorOptions
+        Per arm: the delay and noise in effect (a profile's own, or given beside it).
+    rngs : sequence of numpy Generator
+        Per arm.
+    dt : float [s]
+        The control period.
+    torque_limits : (N, 2) array_like [N m]
+        The motors' limits (the amplifier's current limit and the MJCF ``ctrlrange``).
+    base_friction : (N, 2) array_like [N m]
+        Each model's own ``frictionloss``: a profile's Coulomb friction adds to it.
     """
 
-    def __init__(self, profile: HardwareProfile, dt: float, torque_limits, rng: np.random.Generator) -> None:
-        from fel_mj.arm.feedback import delay_steps
+    def __init__(self, profiles, sensors, rngs, dt: float, torque_limits, base_friction) -> None:
+        n_arms = len(profiles)
+        if not (len(sensors) == len(rngs) == n_arms):
+            raise ConfigError(f"ArmStages needs one profile, sensor option and generator per arm, got "
+                              f"{n_arms}, {len(sensors)}, {len(rngs)}")
+        self.n_arms, self.dt, self.rngs = n_arms, float(dt), list(rngs)
+        prof = [p if (p is not None and not p.is_ideal) else None for p in profiles]
+        for p in prof:
+            if p is not None:
+                p.check_period(dt)
+        self.profiles = prof
+        self.lim = np.array(torque_limits, dtype=float).reshape(n_arms, 2)
+        self.nlim = -self.lim
+        base = np.array(base_friction, dtype=float).reshape(n_arms, 2)
 
-        p = self.profile = profile
-        self.dt = float(dt)
-        self.d = delay_steps(p.delay_ms * 1e-3, dt, what="hardware delay_ms")
-        if p.jitter_ms * 1e-3 >= dt:
-            raise ConfigError(f"hardware jitter_ms must be below the {1e3 * dt:g} ms control period, "
-                              f"got {p.jitter_ms:g}")
-        self.rng = rng
-        self.count = p.count_rad or 0.0                 # [rad], 0: exact angle
-        self.estimate = p.velocity_filter_hz is not None
-        self.a = 1.0 - math.exp(-2.0 * math.pi * p.velocity_filter_hz * dt) if self.estimate else 1.0
-        tau = p.current_tau_ms * 1e-3
-        self.lag = tau > 0
-        self.e_lag = math.exp(-dt / tau) if self.lag else 0.0            # i(k+1) = u + (i(k) - u) e
-        self.g_lag = tau / dt * (1.0 - self.e_lag) if self.lag else 0.0   # i_avg = u + (i(k) - u) g
-        self.kt = (1.0 + p.kt_error[0], 1.0 + p.kt_error[1])
-        self.ripple_k = p.ripple_cycles * p.gear_ratio                   # cycles per joint radian / (2 pi)
-        self.jitter = p.jitter_ms * 1e-3
-        self.z_drop = statistics.NormalDist().inv_cdf(1.0 - p.drop_rate) if p.drop_rate > 0 else math.inf
-        self.stribeck = p.breakaway != p.coulomb_nm
-        self.limits = (float(torque_limits[0]), float(torque_limits[1]))
-        self.velocity_noise = 0.0  # on the true velocity when it is not estimated [rad/s] (set by the loop)
-        self.base_friction = (0.0, 0.0)  # the MJCF's own frictionloss (set by the loop)
-        self.random = p.noise_std > 0 or p.jitter_ms > 0 or p.drop_rate > 0
-        self.ring: list[float] = [0.0] * (4 * (self.d + 1))
-        self.i = 0
-        # held / filter state: last received (q_m0, q_m1, v0, v1, t), last command (u0, u1), current (c0, c1)
-        self.held = [0.0, 0.0, 0.0, 0.0]
-        self.t_last = 0.0
-        self.cmd = [0.0, 0.0]
-        self.cur = [0.0, 0.0]
+        def per_arm(get, default=0.0, shape=()):
+            out = np.full((n_arms, *shape), default, dtype=float)
+            for j, p in enumerate(prof):
+                if p is not None:
+                    out[j] = get(p)
+            return out
 
-    def quantize(self, q: float) -> float:
-        c = self.count
-        return c * round(q / c) if c else q
+        # sensing
+        self.d = np.array([s.delay_steps(dt) for s in sensors], dtype=int)
+        self.sq = np.array([s.noise_std for s in sensors], dtype=float)                  # [rad]
+        est = np.array([p is not None and p.velocity_filter_hz is not None for p in prof])
+        self.sv = np.array([0.0 if e else s.velocity_noise for s, e in zip(sensors, est)])  # [rad/s]
+        self.count = per_arm(lambda p: p.count_rad or 0.0)                                # [rad], 0: exact
+        self.a = per_arm(lambda p: 1.0 - math.exp(-2.0 * math.pi * p.velocity_filter_hz * dt)
+                         if p.velocity_filter_hz is not None else 1.0, 1.0)
+        self.est = np.flatnonzero(est)
+        self.counted = np.flatnonzero(self.count > 0)
+        self.z_drop = per_arm(lambda p: statistics.NormalDist().inv_cdf(1.0 - p.drop_rate)
+                              if p.drop_rate > 0 else math.inf, math.inf)
+        # driving
+        self.jitter = per_arm(lambda p: p.jitter_ms * 1e-3)                               # [s]
+        tau = per_arm(lambda p: p.current_tau_ms * 1e-3)
+        self.e_lag = np.where(tau > 0, np.exp(-dt / np.where(tau > 0, tau, 1.0)), 0.0)    # i(k+1) = u + (i - u) e
+        self.g_lag = np.where(tau > 0, tau / dt * (1.0 - self.e_lag), 0.0)               # i_avg = u + (i - u) g
+        self.kt = per_arm(lambda p: (1.0 + p.kt_error[0], 1.0 + p.kt_error[1]), 1.0, (2,))
+        self.rip = per_arm(lambda p: p.ripple)[:, None]
+        self.rk = per_arm(lambda p: p.ripple_cycles * p.gear_ratio)[:, None]               # per joint radian
+        # friction: constant Coulomb on the model; a Stribeck curve per step where breakaway > Coulomb
+        self.coulomb = base + per_arm(lambda p: p.coulomb_nm, 0.0, (2,))
+        self.stribeck = np.flatnonzero([p is not None and p.breakaway != p.coulomb_nm for p in prof])
+        fc = per_arm(lambda p: p.coulomb_nm, 0.0, (2,))
+        fs = per_arm(lambda p: p.breakaway, 0.0, (2,))
+        vs = per_arm(lambda p: p.stribeck_velocity, 1.0)
+        s = self.stribeck
+        self._fl0, self._dfs, self._vs = base[s] + fc[s], fs[s] - fc[s], vs[s, None]
+        self.draw6 = [p is not None and (p.random or sv > 0) for p, sv in zip(prof, self.sv)]
+        self.draw4 = [p is None and s.noisy for p, s in zip(prof, sensors)]
+        self.hardware = any(p is not None for p in prof)
+        self.drops = bool(np.isfinite(self.z_drop).any())
+        self.lags = bool((tau > 0).any())
+        self.motor = bool((self.kt != 1.0).any() or (self.rip != 0).any())
+        self.jitters = bool((self.jitter > 0).any())
+        #: the measurement is the true state itself (no delay, no noise, no stage): no copy per step
+        self.plain = not self.hardware and not self.d.any() and not any(self.draw4)
+        self.ring = np.zeros((int(self.d.max()) + 1, n_arms, 4))
+        self._ar = np.arange(n_arms)
+        self.mq, self.mv = np.zeros((n_arms, 2)), np.zeros((n_arms, 2))   # the measurement (held)
+        self._s, self._v = np.zeros((n_arms, 2)), np.zeros((n_arms, 2))
+        self.cmd, self.cur = np.zeros((n_arms, 2)), np.zeros((n_arms, 2))   # last command, current
+        self._c, self._j = np.zeros((n_arms, 2)), np.zeros((n_arms, 2))
+        self.last = np.zeros(n_arms, dtype=np.int64)                        # step of the last sample received
+        self.i = self.step = 0
+        self.dropped: np.ndarray | None = None  # the step's lost cycles (N,) (None: none this segment)
 
-    def start(self, q, qd) -> None:
-        """At rest (or moving) at the run's first state: the ring, the encoder and the filter."""
-        q0, q1, v0, v1 = float(q[0]), float(q[1]), float(qd[0]), float(qd[1])
-        self.ring[:] = [q0, q1, v0, v1] * (self.d + 1)
-        self.i = 0
-        self.held = [self.quantize(q0), self.quantize(q1), v0, v1]
-        self.t = 0.0
-        self.t_last = -self.dt
-        self.cmd = [0.0, 0.0]
-        self.cur = [0.0, 0.0]
+    # ---------------------------------------------------------------- per run / segment
+    def start(self, q0, qd0) -> None:
+        """At the run's first state (every arm at ``q0``, ``qd0``): ring, encoder, filter, drive."""
+        q0 = np.broadcast_to(np.asarray(q0, float), (self.n_arms, 2))
+        qd0 = np.broadcast_to(np.asarray(qd0, float), (self.n_arms, 2))
+        self.ring[:, :, :2] = q0
+        self.ring[:, :, 2:] = qd0
+        self.mq[:] = q0
+        self.mv[:] = qd0
+        c = self.counted
+        if c.size:
+            self.mq[c] = self.count[c, None] * np.round(q0[c] / self.count[c, None])
+        self.cmd[:] = 0.0
+        self.cur[:] = 0.0
+        self.i = self.step = 0
+        self.last[:] = -1
 
-    def draws(self, n: int) -> list | None:
-        """Per segment, one call: rows (angle noise 0, 1, velocity noise 0, 1, jitter z, drop z), standard
-        normal; None if nothing is random."""
-        if not (self.random or self.velocity_noise):
-            return None
-        return self.rng.standard_normal((n, 6)).tolist()
+    def begin(self, n: int) -> None:
+        """A segment of ``n`` steps: every arm's draws for it, and what they make of them."""
+        n_arms = self.n_arms
+        self.NQ = self.NV = self.DROP = self.JF = None
+        if not (any(self.draw4) or any(self.draw6)):
+            return
+        z = np.zeros((n, n_arms, 6))
+        for j, g in enumerate(self.rngs):
+            if self.draw4[j]:
+                z[:, j, :4] = g.standard_normal((n, 4))
+            elif self.draw6[j]:
+                z[:, j] = g.standard_normal((n, 6))
+        if self.sq.any():
+            self.NQ = z[:, :, :2] * self.sq[None, :, None]       # angle noise [rad]
+        if self.sv.any():
+            self.NV = z[:, :, 2:4] * self.sv[None, :, None]      # velocity noise [rad/s]
+        if self.drops:
+            self.DROP = z[:, :, 5] > self.z_drop[None, :]         # lost cycles (sensor and command frame)
+        if self.jitters:
+            delta = self.jitter[None, :] * np.abs(z[:, :, 4])     # half-normal lateness [s]
+            jf = np.minimum(delta / self.dt, 1.0)                 # the old command's share of the step
+            if self.DROP is not None:
+                jf[self.DROP] = 0.0                               # a lost frame: the drive holds its command
+            self.JF = jf[:, :, None]
 
-    def frictionloss(self, qd0: float, qd1: float) -> tuple[float, float]:
-        """The Stribeck frictionloss of this step [N m] (without the MJCF's own part)."""
-        p = self.profile
-        (c0, c1), (s0, s1), vs = p.coulomb_nm, p.breakaway, p.stribeck_velocity
-        return (c0 + (s0 - c0) * math.exp(-(qd0 / vs) ** 2), c1 + (s1 - c1) * math.exp(-(qd1 / vs) ** 2))
+    # ---------------------------------------------------------------- per step
+    def sense(self, k: int, qt: np.ndarray, qdt: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """What the controllers measure at step k of the true state ``qt``, ``qdt`` (N, 2): delay,
+        noise, encoder, velocity estimate, a lost frame held. Returns (N, 2) arrays (reused)."""
+        self.dropped = None
+        if self.plain:
+            return qt, qdt
+        if self.ring.shape[0] > 1:  # the sample of step k - d per arm
+            i = self.i
+            self.ring[i, :, :2] = qt
+            self.ring[i, :, 2:] = qdt
+            raw = self.ring[(i - self.d) % self.ring.shape[0], self._ar]
+            self.i = (i + 1) % self.ring.shape[0]
+            q, qd = raw[:, :2], raw[:, 2:]
+        else:
+            q, qd = qt, qdt
+        s, v = self._s, self._v
+        if self.NQ is not None:
+            np.add(q, self.NQ[k], out=s)
+        else:
+            s[:] = q
+        if self.NV is not None:
+            np.add(qd, self.NV[k], out=v)
+        else:
+            v[:] = qd
+        step = self.step
+        self.step = step + 1
+        if not self.hardware:
+            return s, v
+        c = self.counted
+        if c.size:  # encoder: the nearest count
+            s[c] = self.count[c, None] * np.round(s[c] / self.count[c, None])
+        e = self.est
+        if e.size:  # backward difference of the last sample received, first-order low-pass
+            h = ((step - self.last[e]) * self.dt)[:, None]
+            mv = self.mv[e]
+            v[e] = mv + self.a[e, None] * ((s[e] - self.mq[e]) / h - mv)
+        if self.DROP is not None and self.DROP[k].any():
+            keep = ~self.DROP[k]
+            self.dropped = self.DROP[k]
+            self.mq[keep] = s[keep]
+            self.mv[keep] = v[keep]
+            self.last[keep] = step
+        else:
+            self.mq[:] = s
+            self.mv[:] = v
+            self.last[:] = step
+        return self.mq, self.mv
+
+    def drive(self, k: int, u: np.ndarray, qt: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """The torque the motors apply at step k for the command ``u`` (N, 2) [N m], into ``out``:
+        current limit, a lost frame held, jitter, current loop, torque constant and ripple, limit."""
+        if not self.hardware:
+            np.minimum(u, self.lim, out=out)
+            return np.maximum(out, self.nlim, out=out)
+        c = self._c
+        np.minimum(u, self.lim, out=c)          # the amplifier's current limit
+        np.maximum(c, self.nlim, out=c)
+        if self.dropped is not None:
+            c[self.dropped] = self.cmd[self.dropped]  # the command frame is lost: the drive holds the last
+        j = c
+        if self.JF is not None:                 # the new command arrives late: the step's mean command
+            j = self._j
+            np.subtract(self.cmd, c, out=j)
+            j *= self.JF[k]
+            j += c
+        self.cmd[:] = c
+        a = out
+        if self.lags:                           # first-order current loop, exact over the step; its mean
+            d = self.cur - j
+            np.multiply(d, self.g_lag[:, None], out=a)
+            a += j
+            d *= self.e_lag[:, None]
+            np.add(j, d, out=self.cur)
+        else:
+            a[:] = j
+        if self.motor:                          # torque constant error and position-dependent ripple
+            a *= self.kt * (1.0 + self.rip * np.sin(self.rk * qt))
+        np.minimum(a, self.lim, out=a)          # the MJCF ctrlrange
+        return np.maximum(a, self.nlim, out=a)
+
+    def friction(self, qdt: np.ndarray, frictionloss: np.ndarray | None) -> None:
+        """The Stribeck frictionloss of the step from the true joint speed (arms with stiction)."""
+        s = self.stribeck
+        if s.size:
+            frictionloss[s] = self._fl0 + self._dfs * np.exp(-np.square(qdt[s] / self._vs))

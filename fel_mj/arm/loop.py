@@ -1,44 +1,55 @@
 """The trial loop: a run is a sequence of trials of one task.
 
-The loop only calls hooks (DESIGN.md, "The loop"): read the (delayed, noisy)
-sensors, evaluate the fixed feedback K_fb, take the learner's ``u_ff``, ``arm.apply``,
-hand u_fb to the learner (``learn``), ``arm.step``, and store into preallocated
-per-segment arrays; after a scored trial the learner's ``end_trial``. After each segment it builds one
-:class:`~fel_mj.arm.types.TrialData` and hands it to every listener's
-``on_segment``; it never calls a listener per step. No FEL math and no log
-format lives here.
-
 A run::
 
     write trial 0 -> return 0 -> write trial 1 -> return 1 -> ... -> write trial n-1
 
-Two per-step paths: the ideal fast path (``hardware=None`` or ``"ideal"``: plain floats,
-today's speed), and the hardware path of a :class:`~fel_mj.arm.hardware.HardwareProfile`
-(encoder, estimated velocity, drive, jitter, dropped cycles). Beside the recording the
-divergence supervisor (:mod:`fel_mj.arm.supervisor`) checks what the loop records every
-``check_ms`` and can end a segment early: the partial segment still reaches the listeners.
+Each segment (a scored trial or the unscored return path between two) goes through the
+closed loop of :mod:`fel_mj.arm.engine`, in the order the data takes::
+
+    plan       the learner's prepare(reference): what the feedback tracks, a fixed u_ff
+    learner    u_ff(k) -> learn(k, u_fb)                      (online: every step, 001 eq. (7))
+    feedback   e = delayed target - measured -> u_fb          (the fixed PD)
+    drive      u = u_ff + u_fb -> the profile's drive stages -> the motor limits
+    physics    mj_step
+    sensing    q -> noise -> encoder -> delay; velocity estimate
+    watch      the supervisor every check_ms; the listeners once per segment (never per step)
+
+A run on a hardware profile with per-step stages (:mod:`fel_mj.arm.hardware`) steps its
+one arm in the engine a batch uses (N = 1). The ideal arm (a delay, white noise, constant
+Coulomb friction: everything the model and a ring of floats do exactly) steps on the fast
+path of :func:`run_segment`, plain Python floats, which pays: docs/speed.md has the
+measurement. After each segment the loop builds one :class:`~fel_mj.arm.types.TrialData`
+and hands it to every listener's ``on_segment``; after a scored trial the learner's
+``end_trial``. No FEL math and no log format lives here.
+
+Beside the recording, the divergence supervisor (:mod:`fel_mj.arm.supervisor`) checks
+what the loop records every ``check_ms`` and can end a segment early: the partial segment
+still reaches the listeners.
 
 Between trials the arm goes back to the start along a smooth unscored path
-(:func:`fel_mj.arm.references.transfer_reference`). On the way back the
-loop keeps running the PD and the learner's feedforward (so the return is
-accurate), but does not learn: the parameters learned on the task carry over
-to the next trial unchanged by the return path.
+(:func:`fel_mj.arm.references.transfer_reference`). On the way back the loop keeps
+running the PD and the learner's feedforward (so the return is accurate), but does not
+learn: the parameters learned on the task carry over to the next trial unchanged by the
+return path.
 """
 
 from __future__ import annotations
 
-import math
+import contextlib
+import gc
 import time
-from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 import numpy as np
 
-from fel_mj.arm.feedback import PDFeedback, delay_steps
-from fel_mj.arm.hardware import HardwareProfile, HardwareState, load_profile
-from fel_mj.arm.learners.base import Learner, TrialSignals
+from fel_mj.arm.engine import Engine, Group, OneArm
+from fel_mj.arm.feedback import PDFeedback
+from fel_mj.arm.hardware import ArmStages, HardwareProfile, load_profile
 from fel_mj.arm.kinematics import forward
+from fel_mj.arm.learners.base import Learner, TrialSignals
 from fel_mj.arm.metrics import trial_metrics
+from fel_mj.arm.sensors import SensorOptions, check_delay
 from fel_mj.arm.supervisor import ROW, Supervisor, SupervisorWatch
 from fel_mj.arm.types import Reference, RunInfo, RunListener, RunSummary, TrialData, TrialMetrics
 from fel_mj.errors import ConfigError, DiskFullError, DivergedError, PhysicsError
@@ -46,75 +57,12 @@ from fel_mj.runs import deferred_signals
 
 __all__ = ["SensorOptions", "run_trials", "run_segment", "Sensors", "check_delay", "resolve_hardware"]
 
-
-@dataclass(frozen=True)
-class SensorOptions:
-    """What the controller's sensors add to the true state.
-
-    Attributes
-    ----------
-    delay_ms : float
-        Sensor delay in the feedback path [ms]: a whole number of control
-        steps, shorter than the trial (checked by :func:`check_delay` when the
-        control period is known).
-    noise_std : float
-        Standard deviation of white noise on the measured angles [rad].
-    noise_std_qd : float or None
-        On the measured velocities [rad/s]; None means ``10 * noise_std`` per second.
-    """
-
-    delay_ms: float = 0.0
-    noise_std: float = 0.0
-    noise_std_qd: float | None = None
-
-    def __post_init__(self) -> None:
-        for name in ("delay_ms", "noise_std"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-                raise ConfigError(f"{name} must be a finite number >= 0, got {v!r}")
-        v = self.noise_std_qd
-        if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
-            raise ConfigError(f"noise_std_qd must be a finite number >= 0 or None, got {v!r}")
-
-    def delay_steps(self, dt: float) -> int:
-        """The delay in control steps of ``dt`` [s] (ConfigError if not a whole number)."""
-        return delay_steps(self.delay_ms * 1e-3, dt, what="delay_ms")
-
-    @property
-    def velocity_noise(self) -> float:
-        return 10.0 * self.noise_std if self.noise_std_qd is None else float(self.noise_std_qd)
-
-
-def check_delay(delay_ms: float, reference: Reference) -> int:
-    """The one checker of a run's sensor delay against its task: 0 <= delay < trial, whole steps.
-
-    Parameters
-    ----------
-    delay_ms : float [ms]
-    reference : Reference
-        The task (its control period and length).
-
-    Returns
-    -------
-    int
-        The delay in control steps.
-    """
-    dt = reference.dt
-    span = f"0 <= delay < {1e3 * reference.duration:g} ms (the trial) in whole {1e3 * dt:g} ms control steps"
-    try:
-        v = float(delay_ms)
-    except (TypeError, ValueError):
-        raise ConfigError(f"delay_ms must be a number, {span}; got {delay_ms!r}") from None
-    if not (math.isfinite(v) and 0 <= v < 1e3 * reference.duration):
-        raise ConfigError(f"delay_ms must be {span}, got {delay_ms!r} ms")
-    try:
-        return delay_steps(v * 1e-3, dt, what="delay_ms")
-    except ConfigError:
-        raise ConfigError(f"delay_ms must be {span}, got {delay_ms!r} ms") from None
+#: Steps between two records of the parameter norm in a segment's TrialData (held in between).
+NORM_STRIDE = 10
 
 
 class Sensors:
-    """A preallocated ring buffer of the true state: delay and noise in the feedback path.
+    """The fast path's sensing: a preallocated ring of the true state (the delay) and white noise.
 
     The ring is a flat list of ``4 (d + 1)`` floats, rows (q0, q1, qd0, qd1);
     at step k the controller reads the row written at step k - d. Before the
@@ -133,8 +81,9 @@ class Sensors:
         self._i = 0
 
     def noise(self, n: int) -> list | None:
+        """The segment's noise, one (n, 4) draw: rows (q0, q1, qd0, qd1) [rad], [rad/s]; None without."""
         o = self.options
-        if o.noise_std == 0 and o.velocity_noise == 0:
+        if not o.noisy:
             return None
         z = self._rng.standard_normal((n, 4))
         z[:, :2] *= o.noise_std
@@ -143,16 +92,17 @@ class Sensors:
 
 
 def run_segment(arm, learner: Learner, feedback: PDFeedback, reference: Reference, sensors: Sensors, *,
-                index: int, phase: str, t0: float, learn: bool, norm_stride: int = 10,
-                hardware: HardwareState | None = None, watch: SupervisorWatch | None = None) -> TrialData:
-    """Run one segment (a scored trial or a return path) and return its arrays.
+                index: int, phase: str, t0: float, learn: bool, norm_stride: int = NORM_STRIDE,
+                watch: SupervisorWatch | None = None) -> TrialData | None:
+    """One segment of the ideal arm on the fast path (plain floats), and its arrays.
 
     Per step the loop reads the (delayed, noisy) sensors, evaluates the fixed
-    feedback K_fb itself (plain floats: :class:`~fel_mj.arm.feedback.PDFeedback`),
-    takes the learner's u_ff, applies u = u_ff + u_fb, hands u_fb to an online
-    learner (its teaching signal, 001 eq. (7)) and steps the physics. It records
-    e, u_ff, u_fb and the applied torque itself, and the parameter norm every
-    ``norm_stride`` steps. A trial-wise learner gets the whole segment at its end.
+    feedback K_fb itself (:class:`~fel_mj.arm.feedback.PDFeedback`), takes the learner's
+    u_ff, applies u = u_ff + u_fb, hands u_fb to an online learner (its teaching signal,
+    001 eq. (7)) and steps the physics. It records e, u_ff, u_fb and the applied torque
+    itself, and the parameter norm every ``norm_stride`` steps. A trial-wise learner gets
+    the whole segment at its end. The arithmetic is the engine's
+    (:mod:`fel_mj.arm.engine`) on one arm; ``tests/test_engine.py`` holds the two together.
 
     A learner with ``freeze_on_saturation`` is not called (``learn``) on a step whose
     command u_ff + u_fb reaches a motor's torque limit.
@@ -166,7 +116,7 @@ def run_segment(arm, learner: Learner, feedback: PDFeedback, reference: Referenc
     reference : Reference
         The segment's intended path; the arm should be at its first sample.
     sensors : Sensors
-        The fast path's delay ring and noise (unused with ``hardware``).
+        The delay ring and the noise.
     index : int
         Trial index.
     phase : {"write", "return"}
@@ -176,9 +126,6 @@ def run_segment(arm, learner: Learner, feedback: PDFeedback, reference: Referenc
         Whether the learner updates its parameters during the segment.
     norm_stride : int
         Steps between two records of the parameter norm (held in between).
-    hardware : HardwareState, optional
-        The per-step hardware path (encoder, estimated velocity, drive): see
-        :mod:`fel_mj.arm.hardware`. None: the ideal fast path.
     watch : SupervisorWatch, optional
         The divergence supervisor. On a trip the segment may end early: the
         TrialData then holds the steps run so far, and ``watch.trip`` says why.
@@ -197,17 +144,15 @@ def run_segment(arm, learner: Learner, feedback: PDFeedback, reference: Referenc
     online = learner.online and learner.learning
     n = reference.n_steps
     stride = max(1, int(norm_stride))
-    norms = np.empty((n + stride - 1) // stride)
+    norms = np.zeros((n + stride - 1) // stride)
     norm0 = float(learner.param_norm()[0])
-    # per step: Python floats appended to one flat list (no tuple, list or array per step;
+    # per step: Python floats added to one flat list (no tuple, list or array per step;
     # cheaper than numpy row writes), reshaped at the end into rows of
     # (seen q0, q1, seen qd0, qd1, true q0, q1, e0, e1, u_fb0, u_fb1, u_ff0, u_ff1, applied tau0, tau1)
     rows: list = []
     nxt = watch.begin(reference, index=index, phase=phase, t0=t0) if watch is not None else -1
-    steps = _steps_hardware if hardware is not None else _steps_fast
     try:
-        steps(arm, learner, feedback, targets, ff_rows, online, n, rows, norms, stride, sensors, hardware,
-              watch, nxt)
+        _steps_fast(arm, learner, feedback, targets, ff_rows, online, n, rows, norms, stride, sensors, watch, nxt)
     except PhysicsError as exc:  # a non-finite torque or a diverged simulation: keep what was run
         if watch is None or not watch.sup.nonfinite:
             raise
@@ -215,29 +160,43 @@ def run_segment(arm, learner: Learner, feedback: PDFeedback, reference: Referenc
         watch.physics(len(rows) // ROW, exc)
         _act(watch, learner)  # a non-finite physics state always stops the run
     m = len(rows) // ROW
-    if watch is not None and watch.trip is None and not watch.stop:
-        if (m == n and watch.check(rows, n, learner) is not None) or watch.check_params(learner, m) is not None:
-            _act(watch, learner)
-    if m == 0:
-        return None  # tripped before the first step: nothing to log but the trip
+    if m == n and watch is not None and watch.trip is None and not watch.stop and watch.checks \
+            and watch.check(rows, n, learner) is not None:
+        _act(watch, learner)
     if watch is not None and watch.blocks:  # the rows the supervisor has already converted, and the rest
         block = np.concatenate([*watch.blocks, np.array(rows[ROW * watch.k0: ROW * m], dtype=float).reshape(-1, ROW)])
         block = block[:m].reshape(m, 7, 2)
     else:
         block = np.array(rows, dtype=float).reshape(m, 7, 2)
     Q, QD, QT, E, FB, FF, TAU = (np.ascontiguousarray(block[:, j]) for j in range(7))
-    complete = m == n
-    if learner.learning and phase == "write" and not learner.online and complete:
+    if learner.learning and phase == "write" and not learner.online and m == n:
         learner.end_trial(TrialSignals(reference=reference, target_q=target_q, target_qd=target_qd,
                                        q=Q[:, None], qd=QD[:, None], e=E[:, None], u_ff=FF[:, None],
                                        u_fb=FB[:, None]))
+    return _segment_data(arm, learner, reference, watch, index=index, phase=phase, t0=t0, Q=Q, QD=QD, QT=QT, E=E,
+                         FB=FB, FF=FF, TAU=TAU, norms=norms if online else None, stride=stride, norm0=norm0)
+
+
+def _segment_data(arm, learner: Learner, reference: Reference, watch: SupervisorWatch | None, *, index: int,
+                  phase: str, t0: float, Q, QD, QT, E, FB, FF, TAU, norms, stride: int,
+                  norm0: float) -> TrialData | None:
+    """A segment's TrialData from its (m, 2) arrays, after the end-of-segment check of the parameters.
+
+    ``norms`` are the parameter norms every ``stride`` steps of an online learner (None: the
+    norm is that of the segment's end while learning, else that of its start).
+    """
+    m = QT.shape[0]
+    if watch is not None and watch.trip is None and not watch.stop and watch.check_params(learner, m) is not None:
+        _act(watch, learner)
+    if m == 0:
+        return None  # tripped before the first step: nothing to log but the trip
     if (watch is None or not watch.sup.nonfinite) and not bool(learner.finite().all()):
         raise PhysicsError(f"the learned parameters of {learner.name} became non-finite in "
                            f"{phase} segment {index}")
     norm_end = float(learner.param_norm()[0])
-    if online:
+    if norms is not None:
         param_trace = np.repeat(norms, stride)[:m]
-        if not complete:
+        if m < reference.n_steps:
             param_trace[(m - 1) // stride * stride:] = norm_end if np.isfinite(norm_end) else np.nan
     else:
         param_trace = np.full(m, norm_end if learner.learning else norm0)
@@ -273,7 +232,7 @@ def _act(watch: SupervisorWatch, learner: Learner) -> bool:
         src = watch.restore(learner)
         learner.learning = False
         watch.frozen = True
-        watch.sat, watch.carry, watch.peak = 0, 0, 0.0  # the frozen arm gets a fresh count
+        watch.sat[:], watch.carry[:], watch.peak[:] = 0, 0, 0.0  # the frozen arm gets a fresh count
         watch.events.append((t.t, "error", f"supervisor: {t.reason} ({t.phase} segment of trial {t.trial}, "
                                            f"t = {t.t:.3f} s): learning frozen, the parameters of {src} "
                                            f"restored; the run goes on frozen"))
@@ -284,28 +243,24 @@ def _act(watch: SupervisorWatch, learner: Learner) -> bool:
     return True
 
 
-def _steps_fast(arm, learner, feedback, targets, ff_rows, online, n, rows, norms, stride, sensors, hardware,
-                watch, nxt) -> None:
-    """The ideal per-step path (plain floats; see :func:`run_segment`)."""
+def _steps_fast(arm, learner, feedback, targets, ff_rows, online, n, rows, norms, stride, sensors, watch,
+                nxt) -> None:
+    """The ideal arm's steps on plain floats (see :func:`run_segment`): sensing, feedback, learner, drive,
+    physics, with the supervisor every ``check_ms``."""
     kp0, kp1 = feedback.kp
     kd0, kd1 = feedback.kd
-    u_ff = learner.u_ff
-    teach = learner.learn
-    u_ff_learn = learner.u_ff_learn  # an online learner, learning: u_ff(k) then learn(k, u_fb), on floats
-    norm = learner.param_norm
+    u_ff, teach, u_ff_learn, norm = learner.u_ff, learner.learn, learner.u_ff_learn, learner.param_norm
     freeze_sat = online and bool(getattr(learner, "freeze_on_saturation", False))
-    hi0, hi1 = (float(v) for v in arm.torque_limits)
-    u_fb = np.zeros((1, 2))  # the teaching signal handed to an online learner, reused
-    put = rows.append
-    ring = sensors.ring
-    d = sensors.d
-    size = 4 * (d + 1)
-    i = sensors._i
-    noise = sensors.noise(n)
-    q_at, qd_at, tau_at = arm.q.item, arm.qd.item, arm.data.ctrl.item
-    apply = arm.apply
-    phys = arm.step
     fused = online and not freeze_sat  # u_ff and learn in one call (not when saturation must be seen first)
+    track = online  # the parameter norm is recorded over the whole segment (also after a freeze)
+    (lo0, hi0), (lo1, hi1) = arm.model.actuator_ctrlrange.tolist()
+    u_fb = np.zeros((1, 2))  # the teaching signal handed to an online learner, reused
+    ring, d, i = sensors.ring, sensors.d, sensors._i
+    size = 4 * (d + 1)
+    noise = sensors.noise(n)
+    q_at, qd_at = arm.q.item, arm.qd.item
+    ctrl = arm.data.ctrl
+    phys = arm.step
     try:
         for k in range(n):
             if k == nxt:  # the supervisor, every check_ms (never per step)
@@ -314,236 +269,69 @@ def _steps_fast(arm, learner, feedback, targets, ff_rows, online, n, rows, norms
                 online = online and learner.learning
                 fused = fused and online
                 nxt = watch.next
-            qt0 = q_at(0)
-            qt1 = q_at(1)
-            qd0 = qd_at(0)
-            qd1 = qd_at(1)
-            q0 = qt0
-            q1 = qt1
-            if d:
-                # sensors: the true state into the ring, the controller reads the row d steps old
-                ring[i] = q0
-                ring[i + 1] = q1
-                ring[i + 2] = qd0
-                ring[i + 3] = qd1
-                i += 4
-                if i == size:
-                    i = 0
-                q0 = ring[i]
-                q1 = ring[i + 1]
-                qd0 = ring[i + 2]
-                qd1 = ring[i + 3]
+            qt0, qt1, qd0, qd1 = q_at(0), q_at(1), qd_at(0), qd_at(1)
+            q0, q1 = qt0, qt1
+            if d:  # sensing: the true state into the ring, the controller reads the row d steps old
+                ring[i: i + 4] = q0, q1, qd0, qd1
+                i = i + 4 if i + 4 < size else 0
+                q0, q1, qd0, qd1 = ring[i: i + 4]
             if noise is not None:
-                z = noise[k]
-                q0 += z[0]
-                q1 += z[1]
-                qd0 += z[2]
-                qd1 += z[3]
+                z0, z1, z2, z3 = noise[k]
+                q0 += z0
+                q1 += z1
+                qd0 += z2
+                qd1 += z3
             w0, w1, v0, v1 = targets[k]
             e0 = w0 - q0
             e1 = w1 - q1
-            fb0 = kp0 * e0 + kd0 * (v0 - qd0)  # K_fb: u_fb = K_P e + K_D de/dt
+            fb0 = kp0 * e0 + kd0 * (v0 - qd0)  # feedback K_fb: u_fb = K_P e + K_D de/dt
             fb1 = kp1 * e1 + kd1 * (v1 - qd1)
-            if ff_rows is not None:
+            if ff_rows is not None:  # learner: u_ff(k), then FEL's update from u_fb(k) (001 eq. (7))
                 ff0, ff1 = ff_rows[k]
                 if fused:  # an online learner whose u_ff is fixed within the segment still learns
                     u_ff_learn(k, fb0, fb1)
-            elif fused:
-                # u_ff(k), then FEL's update from u_fb(k), the teaching signal (001 eq. (7)):
-                # u_fb(k) is known before u_ff(k) is applied, so one call does both
+            elif fused:  # u_fb(k) is known before u_ff(k) is applied, so one call does both
                 ff0, ff1 = u_ff_learn(k, fb0, fb1)
             else:
                 ff = u_ff(k)
-                ff0 = ff.item(0)
-                ff1 = ff.item(1)
-            apply((ff0 + fb0, ff1 + fb1))
-            if online:
-                if freeze_sat and not (abs(ff0 + fb0) >= hi0 or abs(ff1 + fb1) >= hi1):
-                    u_fb[0, 0] = fb0
-                    u_fb[0, 1] = fb1
-                    teach(k, u_fb)  # FEL: u_fb is the teaching signal (001 eq. (7)), not while saturated
-                if k % stride == 0:
-                    norms[k // stride] = norm()[0]
-            put(q0)
-            put(q1)
-            put(qd0)
-            put(qd1)
-            put(qt0)
-            put(qt1)
-            put(e0)
-            put(e1)
-            put(fb0)
-            put(fb1)
-            put(ff0)
-            put(ff1)
-            put(tau_at(0))
-            put(tau_at(1))
-            phys()
+                ff0, ff1 = ff.item(0), ff.item(1)
+            u0 = ff0 + fb0
+            u1 = ff1 + fb1
+            if u0 - u0 != 0.0 or u1 - u1 != 0.0:  # NaN or inf
+                raise PhysicsError(f"non-finite torque ({u0}, {u1}) N m at t = {arm.time:.3f} s")
+            if online and freeze_sat and not (abs(u0) >= hi0 or abs(u1) >= hi1):
+                u_fb[0, 0] = fb0
+                u_fb[0, 1] = fb1
+                teach(k, u_fb)  # not while a motor is at its limit
+            if track and k % stride == 0:
+                norms[k // stride] = norm()[0]
+            c0 = hi0 if u0 > hi0 else (lo0 if u0 < lo0 else u0)  # drive: the motor limits
+            c1 = hi1 if u1 > hi1 else (lo1 if u1 < lo1 else u1)
+            ctrl[0] = c0
+            ctrl[1] = c1
+            rows += (q0, q1, qd0, qd1, qt0, qt1, e0, e1, fb0, fb1, ff0, ff1, c0, c1)
+            phys()  # physics
     finally:
         sensors._i = i
 
 
-def _steps_hardware(arm, learner, feedback, targets, ff_rows, online, n, rows, norms, stride, sensors, hw,
-                    watch, nxt) -> None:
-    """The per-step hardware path (:mod:`fel_mj.arm.hardware`: the model of each stage is there)."""
-    kp0, kp1 = feedback.kp
-    kd0, kd1 = feedback.kd
-    u_ff = learner.u_ff
-    teach = learner.learn
-    freeze_sat = online and bool(getattr(learner, "freeze_on_saturation", False))
-    hi0, hi1 = hw.limits
-    u_fb = np.zeros((1, 2))
-    put = rows.append
-    ring = hw.ring
-    d = hw.d
-    size = 4 * (d + 1)
-    i = hw.i
-    dt = hw.dt
-    draws = hw.draws(n)
-    prof = hw.profile
-    sq = prof.noise_std
-    sv = hw.velocity_noise
-    count = hw.count
-    estimate = hw.estimate
-    a = hw.a
-    jit = hw.jitter
-    z_drop = hw.z_drop
-    lag, e_lag, g_lag = hw.lag, hw.e_lag, hw.g_lag
-    kt0, kt1 = hw.kt
-    rip, rk = prof.ripple, hw.ripple_k
-    stribeck = hw.stribeck
-    fl = arm.model.dof_frictionloss
-    fl0, fl1 = hw.base_friction
-    fc0, fc1 = prof.coulomb_nm
-    fs0, fs1 = prof.breakaway
-    vs = prof.stribeck_velocity
-    exp, sin = math.exp, math.sin
-    m0, m1, v0h, v1h = hw.held
-    t_last = hw.t_last
-    c0, c1 = hw.cmd
-    i0, i1 = hw.cur
-    t_seg = hw.t
-    q_at, qd_at, tau_at = arm.q.item, arm.qd.item, arm.data.ctrl.item
-    apply = arm.apply
-    phys = arm.step
+@contextlib.contextmanager
+def _gc_paused():
+    """No automatic garbage collection inside a segment (the state as it was after it).
+
+    The fast path keeps its per-step tables as lists of rows (the cheapest to unpack), a
+    few thousand small lists a segment, all freed at its end; the cyclic collector, set off
+    by their count, otherwise scanned every object of the process several times a segment
+    (15 % of a PD run's time on this machine, docs/speed.md). The loop makes no reference
+    cycles, and a learner's are collected after the segment.
+    """
+    was = gc.isenabled()
+    gc.disable()
     try:
-        for k in range(n):
-            if k == nxt:
-                if watch.check(rows, k, learner) is not None and _act(watch, learner):
-                    break
-                online = online and learner.learning
-                nxt = watch.next
-            qt0 = q_at(0)
-            qt1 = q_at(1)
-            qdt0 = qd_at(0)
-            qdt1 = qd_at(1)
-            s0, s1, sd0, sd1 = qt0, qt1, qdt0, qdt1
-            if d:  # sensor delay: the controller gets the sample of step k - d
-                ring[i] = s0
-                ring[i + 1] = s1
-                ring[i + 2] = sd0
-                ring[i + 3] = sd1
-                i += 4
-                if i == size:
-                    i = 0
-                s0 = ring[i]
-                s1 = ring[i + 1]
-                sd0 = ring[i + 2]
-                sd1 = ring[i + 3]
-            t_now = t_seg + k * dt
-            z = draws[k] if draws is not None else None
-            dropped = z is not None and z[5] > z_drop
-            if not dropped:
-                if sq:
-                    s0 += sq * z[0]
-                    s1 += sq * z[1]
-                if count:  # encoder: the nearest count
-                    s0 = count * round(s0 / count)
-                    s1 = count * round(s1 / count)
-                if estimate:  # backward difference + first-order low-pass
-                    h = t_now - t_last
-                    v0h += a * ((s0 - m0) / h - v0h)
-                    v1h += a * ((s1 - m1) / h - v1h)
-                else:
-                    v0h = sd0 + (sv * z[2] if sv else 0.0)
-                    v1h = sd1 + (sv * z[3] if sv else 0.0)
-                m0, m1, t_last = s0, s1, t_now
-            q0, q1, qd0, qd1 = m0, m1, v0h, v1h
-            w0, w1, vv0, vv1 = targets[k]
-            e0 = w0 - q0
-            e1 = w1 - q1
-            fb0 = kp0 * e0 + kd0 * (vv0 - qd0)  # K_fb: u_fb = K_P e + K_D de/dt
-            fb1 = kp1 * e1 + kd1 * (vv1 - qd1)
-            if ff_rows is not None:
-                ff0, ff1 = ff_rows[k]
-            else:
-                ff = u_ff(k)
-                ff0 = ff.item(0)
-                ff1 = ff.item(1)
-            u0 = ff0 + fb0
-            u1 = ff1 + fb1
-            if u0 - u0 != 0.0 or u1 - u1 != 0.0:
-                raise PhysicsError(f"non-finite torque command ({u0}, {u1}) N m at t = {arm.time:.3f} s")
-            sat = abs(u0) >= hi0 or abs(u1) >= hi1
-            if not dropped:  # the drive's current limit, then the command frame reaches the drive
-                p0, p1 = c0, c1
-                c0 = hi0 if u0 > hi0 else (-hi0 if u0 < -hi0 else u0)
-                c1 = hi1 if u1 > hi1 else (-hi1 if u1 < -hi1 else u1)
-                if jit:  # the new command arrives delta late: the step's mean command
-                    delta = jit * abs(z[4])
-                    f = delta / dt if delta < dt else 1.0
-                    j0 = c0 + f * (p0 - c0)
-                    j1 = c1 + f * (p1 - c1)
-                else:
-                    j0, j1 = c0, c1
-            else:
-                j0, j1 = c0, c1
-            if lag:  # first-order current loop, exact over the step; the physics gets the step's mean
-                a0 = j0 + (i0 - j0) * g_lag
-                a1 = j1 + (i1 - j1) * g_lag
-                i0 = j0 + (i0 - j0) * e_lag
-                i1 = j1 + (i1 - j1) * e_lag
-            else:
-                a0, a1 = j0, j1
-            if rip:  # torque constant error and position-dependent ripple
-                a0 *= kt0 * (1.0 + rip * sin(rk * qt0))
-                a1 *= kt1 * (1.0 + rip * sin(rk * qt1))
-            else:
-                a0 *= kt0
-                a1 *= kt1
-            if stribeck:  # Stribeck dry friction from the true joint speed, in MuJoCo's frictionloss
-                fl[0] = fl0 + fc0 + (fs0 - fc0) * exp(-(qdt0 / vs) ** 2)
-                fl[1] = fl1 + fc1 + (fs1 - fc1) * exp(-(qdt1 / vs) ** 2)
-            apply((a0, a1))
-            if online:
-                if not dropped and not (freeze_sat and sat):
-                    u_fb[0, 0] = fb0
-                    u_fb[0, 1] = fb1
-                    teach(k, u_fb)  # FEL: u_fb is the teaching signal (001 eq. (7))
-                if k % stride == 0:
-                    norms[k // stride] = learner.param_norm()[0]
-            put(q0)
-            put(q1)
-            put(qd0)
-            put(qd1)
-            put(qt0)
-            put(qt1)
-            put(e0)
-            put(e1)
-            put(fb0)
-            put(fb1)
-            put(ff0)
-            put(ff1)
-            put(tau_at(0))
-            put(tau_at(1))
-            phys()
+        yield
     finally:
-        hw.i = i
-        hw.held = [m0, m1, v0h, v1h]
-        hw.t_last = t_last
-        hw.cmd = [c0, c1]
-        hw.cur = [i0, i1]
-        hw.t = t_seg + (len(rows) // ROW) * dt
+        if was:
+            gc.enable()
 
 
 def _emit(listeners, method: str, *args) -> None:
@@ -628,7 +416,8 @@ def run_trials(arm, learner: Learner, reference: Reference, *, trials: int, feed
     hardware : str, path, HardwareProfile or None
         The sensors and drives between the physics and the learner
         (:mod:`fel_mj.arm.hardware`): ``"ideal"``, ``"desktop"``, ``"harsh"``, a TOML
-        file or a profile. None or ideal: the ideal fast path, unchanged. The
+        file or a profile. None or ideal: the ideal fast path, unchanged. A profile with
+        per-step stages runs on the engine (:mod:`fel_mj.arm.engine`, one arm). The
         profile's friction is set on ``arm.model`` for the run and restored after.
     supervisor : Supervisor or mapping, optional
         The divergence supervisor (:mod:`fel_mj.arm.supervisor`); None: its defaults.
@@ -647,133 +436,194 @@ def run_trials(arm, learner: Learner, reference: Reference, *, trials: int, feed
         The simulation or the learning diverged with the supervisor's non-finite check off
         (listeners get ``on_run_end(None, error)``).
     """
-    if isinstance(trials, bool) or not isinstance(trials, (int, np.integer)) or trials < 1:
-        raise ConfigError(f"trials must be a positive integer, got {trials!r}")
-    if listeners and info is None:
-        raise ConfigError("run_trials needs a RunInfo when it has listeners")
-    dt = reference.dt
-    if abs(dt - arm.timestep) > 1e-12:
-        raise ConfigError(f"reference dt {dt} s must equal the model timestep {arm.timestep} s")
-    if learner.n_arms != 1:
-        raise ConfigError(f"run_trials runs one arm; the learner has n_arms = {learner.n_arms} "
-                          f"(use fel_mj.arm.batch for a batch)")
-    if feedback is None:
-        feedback = PDFeedback(sensor_delay=learner.sensor_delay)
-    profile, sensors = resolve_hardware(hardware, sensors)
-    check_delay(sensors.delay_ms, reference)
-    sup = Supervisor.from_option(supervisor)
-    gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
-    if return_path is None and trials > 1:
-        from fel_mj.arm.references import transfer_reference
-        return_path = transfer_reference(reference.q[-1], reference.q[0], duration=return_duration, dt=dt)
-    listeners = list(listeners)
-    started: list = []
-    wall0 = time.perf_counter()
-    t_run = 0.0
-    results: list[TrialMetrics] = []
-    error: BaseException | None = None
-    late_error: BaseException | None = None  # a DiskFullError raised while the listeners finish
-    summary: RunSummary | None = None
-    friction0 = arm.model.dof_frictionloss.copy()
-    watch = sup.watch(dt, arm.torque_limits, arm.link_lengths)
+    run = _Run(arm, learner, reference, trials=trials, feedback=feedback, return_path=return_path,
+               listeners=listeners, info=info, sensors=sensors, rng=rng, return_duration=return_duration,
+               hardware=hardware, supervisor=supervisor)
+    return run.go(learn=learn, baselines=baselines or {})
 
-    def report() -> None:
-        for t_ev, level, msg in watch.events:
-            _emit(started, "on_event", t_ev, level, msg)
-        watch.events.clear()
 
-    def stop_run(trip) -> None:
-        src = watch.restore(learner)
-        _emit(started, "on_event", trip.t, "error",
+class _Run:
+    """One run of one arm: its stepping (the fast path or the engine), its watch and its listeners.
+
+    :meth:`go` runs it: the start (listeners, baselines, the arm at rest), each trial (a write
+    segment, the supervisor's trial-end checks, the return), the summary, and always the end
+    (the model's friction back, every listener's ``on_run_end``).
+    """
+
+    def __init__(self, arm, learner: Learner, reference: Reference, *, trials, feedback, return_path, listeners,
+                 info, sensors, rng, return_duration, hardware, supervisor) -> None:
+        if isinstance(trials, bool) or not isinstance(trials, (int, np.integer)) or trials < 1:
+            raise ConfigError(f"trials must be a positive integer, got {trials!r}")
+        if listeners and info is None:
+            raise ConfigError("run_trials needs a RunInfo when it has listeners")
+        dt = reference.dt
+        if abs(dt - arm.timestep) > 1e-12:
+            raise ConfigError(f"reference dt {dt} s must equal the model timestep {arm.timestep} s")
+        if learner.n_arms != 1:
+            raise ConfigError(f"run_trials runs one arm; the learner has n_arms = {learner.n_arms} "
+                              f"(use fel_mj.arm.batch for a batch)")
+        self.arm, self.learner, self.reference, self.trials, self.info = arm, learner, reference, int(trials), info
+        self.feedback = feedback if feedback is not None else PDFeedback(sensor_delay=learner.sensor_delay)
+        self.profile, self.sensors = resolve_hardware(hardware, sensors)
+        check_delay(self.sensors.delay_ms, reference)
+        if self.profile is not None:
+            self.profile.check_period(dt)
+        self.sup = Supervisor.from_option(supervisor)
+        self.gen = rng if isinstance(rng, np.random.Generator) else np.random.default_rng(rng)
+        if return_path is None and trials > 1:
+            from fel_mj.arm.references import transfer_reference
+            return_path = transfer_reference(reference.q[-1], reference.q[0], duration=return_duration, dt=dt)
+        self.return_path = return_path
+        self.listeners, self.started = list(listeners), []
+        self.watch = self.sup.watch(dt, arm.torque_limits, arm.link_lengths)
+        self.friction0 = arm.model.dof_frictionloss.copy()
+        self.results: list[TrialMetrics] = []
+        self.t_run = 0.0
+        self.engine: Engine | None = None
+
+    def go(self, *, learn: bool, baselines: Mapping[str, TrialData]) -> RunSummary:
+        wall0 = time.perf_counter()
+        summary: RunSummary | None = None
+        error: BaseException | None = None
+        try:
+            self._start(baselines, learn)
+            for trial in range(self.trials):
+                self._trial(trial, learn)
+            summary = RunSummary(trials=tuple(self.results), params=self.learner.arm_params(0),
+                                 wall_time_s=time.perf_counter() - wall0, sim_time_s=self.t_run)
+            if self.watch.tripped:
+                first = self.watch.tripped[0]
+                error = DivergedError(first.reason, first.trial, phase=first.phase, t=first.t, summary=summary)
+                summary = None
+                raise error
+            return summary
+        except BaseException as exc:  # also KeyboardInterrupt / SystemExit: listeners must finish
+            error = exc
+            raise
+        finally:
+            late = self._end(summary, error)
+            if late is not None:
+                raise late
+
+    def _start(self, baselines: Mapping[str, TrialData], learn: bool) -> None:
+        """The listeners start, get the baselines; the arm at rest at the first sample; the stepping."""
+        for lst in self.listeners:
+            lst.on_run_start(self.info)
+            self.started.append(lst)
+        for kind, seg in baselines.items():
+            for lst in self.started:
+                hook = getattr(lst, "on_baseline", None)
+                if hook is not None:
+                    hook(kind, seg)
+        arm, ref, p = self.arm, self.reference, self.profile
+        if p is not None and p.needs_step_path:  # the engine, one arm: every stage of the profile
+            stages = ArmStages([p], [self.sensors], [self.gen], ref.dt, arm.torque_limits[None],
+                               self.friction0[None])
+            self.engine = Engine(OneArm(arm), [Group(slice(0, 1), self.learner)], [self.feedback], stages,
+                                 measured=True, norm_stride=NORM_STRIDE)
+            self.engine.start(ref.q[0], ref.qd[0], ref.dt)
+        else:  # the fast path: a delay, noise and the model's constant Coulomb friction
+            self.learner.reset(ref.dt)
+            if p is not None:
+                arm.model.dof_frictionloss[:] = self.friction0 + np.asarray(p.coulomb_nm)
+            arm.reset(ref.q[0], ref.qd[0])
+            self.sens = Sensors(self.sensors, ref.dt, self.gen)
+            self.sens.start(ref.q[0], ref.qd[0])
+        _emit(self.started, "on_event", 0.0, "info",
+              f"run start: {self.learner.name} on {ref.name}, {self.trials} trial(s), "
+              f"{'learning' if learn else 'frozen parameters'}" + (f", hardware {p.name}" if p is not None else ""))
+
+    def _trial(self, trial: int, learn: bool) -> None:
+        """One scored trial, the supervisor's trial-end checks, and the return path after it."""
+        w, sup = self.watch, self.sup
+        if not w.frozen:
+            w.snapshot(self.learner, trial - 1)  # the parameters after every check so far passed
+        seg = self._segment(self.reference, trial, "write", learn and not w.frozen)
+        if seg is not None:
+            self.results.append(seg.metrics)
+        self._report()
+        if w.stop:
+            self._stop_run(w.trip)
+        events, trip = w.end_trial(trial, seg.metrics, self.results[:-1], seg.tau,
+                                   learning=learn and not w.frozen, t=self.t_run)
+        for level, msg in events:
+            _emit(self.started, "on_event", self.t_run, level, msg)
+        if trip is not None:
+            if sup.action == "freeze" and not w.frozen:
+                w.trip = trip
+                _act(w, self.learner)
+                self._report()
+            else:
+                self._stop_run(trip)
+        if trial + 1 < self.trials:
+            self._segment(self.return_path, trial, "return", False)
+            self._report()
+            if w.stop:
+                self._stop_run(w.trip)
+            # the return ends at rest at the start: the next trial starts from the true state
+
+    def _segment(self, ref: Reference, index: int, phase: str, learn: bool) -> TrialData | None:
+        """One segment on the fast path or the engine; every listener gets it (or none does)."""
+        with _gc_paused():
+            if self.engine is None:
+                seg = run_segment(self.arm, self.learner, self.feedback, ref, self.sens, index=index, phase=phase,
+                                  t0=self.t_run, learn=learn, watch=self.watch)
+            else:
+                seg = self._engine_segment(ref, index, phase, learn)
+        if seg is not None:
+            self.t_run = float(seg.t[-1] + ref.dt)
+            with deferred_signals():  # every listener gets the trial, or none does
+                _emit(self.started, "on_segment", seg)
+                if seg.metrics is not None:
+                    _emit(self.started, "on_event", self.t_run, "info", seg.metrics.describe(index))
+        return seg
+
+    def _engine_segment(self, ref: Reference, index: int, phase: str, learn: bool) -> TrialData | None:
+        """One segment of the one arm on the engine, watched every ``check_ms``."""
+        w, L = self.watch, self.learner
+        w.begin(ref, index=index, phase=phase, t0=self.t_run)
+        norm0 = float(L.param_norm()[0])
+
+        def block(s, k0: int, k1: int) -> bool:  # True: the trip ends the segment
+            return w.checks and 0 in w.check_arms(s.QT[k0:k1], s.TAU[k0:k1], k1) and _act(w, L)
+
+        s = self.engine.segment(ref, phase=phase, learn=learn, watch=block, stride=w.stride)
+        if s.stops:  # a non-finite torque or a diverged simulation: keep what was run
+            if not w.sup.nonfinite:
+                raise PhysicsError(s.stops[0].reason)
+            w.physics(s.stops[0].step, s.stops[0].reason)
+            _act(w, L)  # a non-finite physics state always stops the run
+        a = {name: np.ascontiguousarray(getattr(s, name)[:s.m, 0]) for name in ("QM", "QDM", "QT", "E", "FB", "FF",
+                                                                               "TAU")}
+        return _segment_data(self.arm, L, ref, w, index=index, phase=phase, t0=self.t_run, Q=a["QM"], QD=a["QDM"],
+                             QT=a["QT"], E=a["E"], FB=a["FB"], FF=a["FF"], TAU=a["TAU"],
+                             norms=s.NORM[:, 0] if s.online[0] else None, stride=NORM_STRIDE, norm0=norm0)
+
+    def _report(self) -> None:
+        for t_ev, level, msg in self.watch.events:
+            _emit(self.started, "on_event", t_ev, level, msg)
+        self.watch.events.clear()
+
+    def _stop_run(self, trip) -> None:
+        src = self.watch.restore(self.learner)
+        _emit(self.started, "on_event", trip.t, "error",
               f"supervisor: diverged: {trip.reason} ({trip.phase} segment of trial {trip.trial}, "
               f"t = {trip.t:.3f} s): the run stops; the parameters of {src} restored")
         raise DivergedError(trip.reason, trip.trial, phase=trip.phase, t=trip.t)
 
-    try:
-        for lst in listeners:
-            lst.on_run_start(info)
-            started.append(lst)
-        for kind, seg in (baselines or {}).items():
-            for lst in started:
-                hook = getattr(lst, "on_baseline", None)
-                if hook is not None:
-                    hook(kind, seg)
-        learner.reset(dt)
-        arm.reset(reference.q[0], reference.qd[0])
-        hw = None
-        if profile is not None:
-            arm.model.dof_frictionloss[:] = friction0 + np.asarray(profile.coulomb_nm)
-            if profile.needs_step_path:
-                hw = profile.state(dt, arm.torque_limits, gen)
-                hw.base_friction = tuple(float(v) for v in friction0)
-                if not hw.estimate:
-                    hw.velocity_noise = sensors.velocity_noise
-                hw.start(reference.q[0], reference.qd[0])
-        sens = Sensors(sensors, dt, gen)
-        sens.start(reference.q[0], reference.qd[0])
-        _emit(started, "on_event", 0.0, "info",
-              f"run start: {learner.name} on {reference.name}, {trials} trial(s), "
-              f"{'learning' if learn else 'frozen parameters'}"
-              + (f", hardware {profile.name}" if profile is not None else ""))
-        learning = learn
-        for trial in range(trials):
-            if not watch.frozen:
-                watch.snapshot(learner, trial - 1)  # the parameters after every check so far passed
-            seg = run_segment(arm, learner, feedback, reference, sens, index=trial, phase="write",
-                              t0=t_run, learn=learning and not watch.frozen, hardware=hw, watch=watch)
-            if seg is not None:
-                t_run = float(seg.t[-1] + dt)
-                results.append(seg.metrics)
-                with deferred_signals():  # every listener gets the trial, or none does
-                    _emit(started, "on_segment", seg)
-                    _emit(started, "on_event", t_run, "info", seg.metrics.describe(trial))
-            report()
-            if watch.stop:
-                stop_run(watch.trip)
-            events, trip = watch.end_trial(trial, seg.metrics, results[:-1], seg.tau,
-                                           learning=learning and not watch.frozen, t=t_run)
-            for level, msg in events:
-                _emit(started, "on_event", t_run, level, msg)
-            if trip is not None:
-                if sup.action == "freeze" and not watch.frozen:
-                    watch.trip = trip
-                    _act(watch, learner)
-                    report()
-                else:
-                    stop_run(trip)
-            if trial + 1 < trials:
-                seg = run_segment(arm, learner, feedback, return_path, sens, index=trial, phase="return",
-                                  t0=t_run, learn=False, hardware=hw, watch=watch)
-                if seg is not None:
-                    t_run = float(seg.t[-1] + dt)
-                    with deferred_signals():
-                        _emit(started, "on_segment", seg)
-                report()
-                if watch.stop:
-                    stop_run(watch.trip)
-                # the return ends at rest at the start: the next trial starts from the true state
-        summary = RunSummary(trials=tuple(results), params=learner.arm_params(0),
-                             wall_time_s=time.perf_counter() - wall0, sim_time_s=t_run)
-        if watch.tripped:
-            first = watch.tripped[0]
-            error = DivergedError(first.reason, first.trial, phase=first.phase, t=first.t, summary=summary)
-            summary = None
-            raise error
-        return summary
-    except BaseException as exc:  # also KeyboardInterrupt / SystemExit: listeners must finish
-        error = exc
-        raise
-    finally:
-        arm.model.dof_frictionloss[:] = friction0
+    def _end(self, summary: RunSummary | None, error: BaseException | None) -> BaseException | None:
+        """The model's friction back; every listener's ``on_run_end``. Returns a DiskFullError raised
+        while the listeners finished (the listeners after it are told), else None."""
+        self.arm.model.dof_frictionloss[:] = self.friction0
+        late: BaseException | None = None
         with deferred_signals():  # a second Ctrl-C does not cut the files short
-            for lst in started:
+            for lst in self.started:
                 try:
                     lst.on_run_end(summary if error is None else None, error)
                 except DiskFullError as exc:
                     # the log filled the disk as it finished: the listeners after it (the summary) say so
                     if error is None:
-                        error = late_error = exc
+                        error = late = exc
                 except Exception:  # a listener must not raise out of on_run_end; never mask the run's error
                     pass
-        if late_error is not None:
-            raise late_error
+        return late

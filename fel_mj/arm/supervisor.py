@@ -139,8 +139,9 @@ class Supervisor:
     def as_dict(self) -> dict[str, Any]:
         return {f.name: getattr(self, f.name) for f in fields(self)}
 
-    def watch(self, dt: float, torque_limits, link_lengths) -> "SupervisorWatch":
-        return SupervisorWatch(self, dt, torque_limits, link_lengths)
+    def watch(self, dt: float, torque_limits, link_lengths, n_arms: int = 1) -> "SupervisorWatch":
+        """The state of a run of ``n_arms`` arms (per-arm limits and link lengths, (N, 2) or (2,))."""
+        return SupervisorWatch(self, dt, torque_limits, link_lengths, n_arms)
 
 
 @dataclass(frozen=True)
@@ -156,14 +157,23 @@ class Trip:
 
 
 class SupervisorWatch:
-    """The supervisor's state over one run (built by :meth:`Supervisor.watch`; used by the loop)."""
+    """The supervisor's state over one run of N >= 1 arms (built by :meth:`Supervisor.watch`).
 
-    def __init__(self, sup: Supervisor, dt: float, torque_limits, link_lengths) -> None:
+    The in-segment checks act on the arm axis (:meth:`check_arms`: (m, N, 2) arrays of the
+    true angles and the applied torques of the steps since the last check), so a single run
+    and a batch are watched by the same code. What a trip does is the caller's: a single run
+    stops or freezes (the state below: last good parameters, events, trips), a batch stops
+    or freezes that arm alone.
+    """
+
+    def __init__(self, sup: Supervisor, dt: float, torque_limits, link_lengths, n_arms: int = 1) -> None:
         self.sup = sup
         self.dt = float(dt)
+        self.n_arms = int(n_arms)
         self.stride = max(1, int(round(sup.check_ms * 1e-3 / dt)))
-        self.limits = np.asarray(torque_limits, float) * (1.0 - 1e-9)
-        self.l1, self.l2 = (float(v) for v in link_lengths)
+        self.limits = np.broadcast_to(np.asarray(torque_limits, float), (self.n_arms, 2)) * (1.0 - 1e-9)
+        ll = np.broadcast_to(np.asarray(link_lengths, float), (self.n_arms, 2))
+        self.l1, self.l2 = ll[:, 0].copy(), ll[:, 1].copy()
         self.over_steps = None if sup.pen_error_mm is None else max(1, int(round(sup.pen_error_ms * 1e-3 / dt)))
         self.trip: Trip | None = None
         self.frozen = False
@@ -181,16 +191,22 @@ class SupervisorWatch:
         self.n = reference.n_steps
         self.index, self.phase, self.t0 = index, phase, t0
         self.k0 = 0
-        self.blocks: list[np.ndarray] = []  # the checked rows, converted once: the loop reuses them
-        self.sat = 0
-        self.carry = 0
-        self.peak = 0.0
+        self.blocks: list[np.ndarray] = []  # the checked rows, converted once: the fast path reuses them
+        self.sat = np.zeros(self.n_arms, dtype=np.int64)
+        self.carry = np.zeros(self.n_arms, dtype=np.int64)
+        self.peak = np.zeros(self.n_arms)
         self.sat_max = None if self.sup.saturation_fraction is None else self.sup.saturation_fraction * self.n
-        self.next = self.stride if (self.sup.pen_error_mm is not None or self.sat_max is not None) else -1
+        self.next = self.stride if self.checks else -1
         return self.next
 
+    @property
+    def checks(self) -> bool:
+        """Whether any in-segment check is on (pen error or time at the torque limit)."""
+        return self.sup.pen_error_mm is not None or self.sup.saturation_fraction is not None
+
     def check(self, rows: list, k: int, learner=None) -> Trip | None:
-        """Check the steps [k0, k) recorded in ``rows`` (flat, :data:`ROW` floats per step).
+        """One arm's steps [k0, k) recorded in ``rows`` (the single-arm fast path's flat list,
+        :data:`ROW` floats per step): :meth:`check_arms` of them.
 
         The converted rows are kept (:attr:`blocks`): the loop builds the segment's arrays
         from them, so a check converts nothing the loop would not convert anyway.
@@ -198,37 +214,54 @@ class SupervisorWatch:
         reports it through :meth:`physics`); the learned parameters are checked at the segment's
         end (:meth:`check_params`).
         """
-        k0, sup = self.k0, self.sup
-        self.k0 = k
-        self.next = k + self.stride
+        k0 = self.k0
         if k <= k0:
+            self.next = k + self.stride
             return None
         a = np.array(rows[ROW * k0: ROW * k])
         a.shape = (k - k0, ROW)
         self.blocks.append(a)
+        trips = self.check_arms(a[:, None, _QT:_QT + 2], a[:, None, _TAU:_TAU + 2], k)
+        return trips.get(0)
+
+    def check_arms(self, QT: np.ndarray, TAU: np.ndarray, k: int, alive: np.ndarray | None = None) -> dict[int, Trip]:
+        """Check the steps [k0, k) of every arm: ``QT``, ``TAU`` are (k - k0, N, 2) [rad], [N m].
+
+        Returns the trips, by arm (empty: none). An arm that is not ``alive`` is not checked.
+        For a single arm the trip is also :attr:`trip`.
+        """
+        k0, sup = self.k0, self.sup
+        self.k0 = k
+        self.next = k + self.stride
+        trips: dict[int, Trip] = {}
+        if k <= k0:
+            return trips
         if self.sat_max is not None:
-            hit = np.abs(a[:, _TAU]) >= self.limits[0]
-            hit |= np.abs(a[:, _TAU + 1]) >= self.limits[1]
-            self.sat += int(np.count_nonzero(hit))
-            if self.sat > self.sat_max:
-                return self._trip(k, f"a motor at its torque limit during more than "
-                                     f"{100 * sup.saturation_fraction:g} % of the segment's steps")
+            hit = np.abs(TAU[..., 0]) >= self.limits[:, 0]
+            hit |= np.abs(TAU[..., 1]) >= self.limits[:, 1]
+            self.sat += np.count_nonzero(hit, axis=0)
+            for j in np.flatnonzero(self.sat > self.sat_max):
+                if alive is None or alive[j]:
+                    trips[int(j)] = self._trip(k, f"a motor at its torque limit during more than "
+                                                  f"{100 * sup.saturation_fraction:g} % of the segment's steps")
         if sup.pen_error_mm is not None:
-            q1 = a[:, _QT]
-            q12 = q1 + a[:, _QT + 1]
-            x = self.l1 * np.cos(q1) + self.l2 * np.cos(q12) - self.ref_x[k0:k]
-            y = self.l1 * np.sin(q1) + self.l2 * np.sin(q12) - self.ref_y[k0:k]
-            err = np.hypot(x, y)  # pen error [m]
+            q1 = QT[..., 0]
+            q12 = q1 + QT[..., 1]
+            x = self.l1 * np.cos(q1) + self.l2 * np.cos(q12) - self.ref_x[k0:k, None]
+            y = self.l1 * np.sin(q1) + self.l2 * np.sin(q12) - self.ref_y[k0:k, None]
+            err = np.hypot(x, y)  # pen error [m], (m, N)
             over = err > sup.pen_error_mm * 1e-3
-            if not over.any():
-                self.carry = 0
-                return None
-            self.peak = max(self.peak, float(np.max(err)))
-            longest, self.carry = _longest_run(over, self.carry)
-            if longest >= self.over_steps:
-                return self._trip(k, f"pen error above {sup.pen_error_mm:g} mm for {sup.pen_error_ms:g} ms "
-                                     f"(peak {1e3 * self.peak:.1f} mm)")
-        return None
+            hit = over.any(axis=0)
+            self.carry[~hit] = 0
+            for j in np.flatnonzero(hit):
+                self.peak[j] = max(self.peak[j], float(np.max(err[:, j])))
+                longest, self.carry[j] = _longest_run(over[:, j], int(self.carry[j]))
+                if longest >= self.over_steps and j not in trips and (alive is None or alive[j]):
+                    trips[int(j)] = self._trip(k, f"pen error above {sup.pen_error_mm:g} mm for "
+                                                  f"{sup.pen_error_ms:g} ms (peak {1e3 * self.peak[j]:.1f} mm)")
+        if self.n_arms > 1:
+            self.trip = None
+        return trips
 
     def check_params(self, learner, k: int) -> Trip | None:
         """At a segment's end: trip if the learned parameters are non-finite."""
@@ -236,7 +269,7 @@ class SupervisorWatch:
             return self._trip(k, f"the learned parameters of {learner.name} became non-finite")
         return None
 
-    def physics(self, k: int, exc: BaseException) -> Trip:
+    def physics(self, k: int, exc: BaseException | str) -> Trip:
         """A PhysicsError from the arm at step k (non-finite torque, MuJoCo divergence)."""
         return self._trip(k, f"non-finite physics: {exc}", physics=True)
 
@@ -247,8 +280,11 @@ class SupervisorWatch:
         return t
 
     # ---------------------------------------------------------------- per trial
-    def end_trial(self, trial: int, metrics, history, seg_tau, *, learning: bool, t: float):
-        """Trial-end checks: returns ``(events, trip)``; ``events`` are (level, message) warnings."""
+    def end_trial(self, trial: int, metrics, history, seg_tau, *, learning: bool, t: float, arm: int = 0):
+        """Trial-end checks of one arm: returns ``(events, trip)``; ``events`` are (level, message) warnings.
+
+        ``metrics`` is the trial's, ``history`` the arm's earlier trials, ``seg_tau`` its applied
+        torques (n, 2) [N m]."""
         sup = self.sup
         events: list[tuple[str, str]] = []
         trip = None
@@ -264,7 +300,7 @@ class SupervisorWatch:
                 events.append(("warning", f"trial {trial}: the pen error grew {now / prev:.1f}x "
                                           f"({prev:.3f} -> {now:.3f} mm): the learning diverges; lower alpha"))
         if sup.warn_saturation_fraction is not None:
-            sat = float(np.mean(np.any(np.abs(seg_tau) >= self.limits, axis=1)))
+            sat = float(np.mean(np.any(np.abs(seg_tau) >= self.limits[arm], axis=1)))
             if sat > sup.warn_saturation_fraction:
                 events.append(("warning", f"trial {trial}: torque at the motor limit during {100 * sat:.1f}% "
                                           f"of the steps"))
