@@ -14,6 +14,7 @@ from fel_mj.cli import bench
     (["--batch-n", "0,16"], "arm counts must be >= 1"),
     (["--batch-n", "16,x"], "expected comma-separated arm counts"),
     (["--nthread", "0"], "--nthread must be >= 1"),
+    (["--trials", "0"], "--trials must be >= 1"),
     (["--figure", "f.png", "--no-batch"], "drop --no-batch"),
     (["--figure", "/no/such/dir/f.png"], "no such directory"),
     (["--char", "@", "--no-batch"], "@"),
@@ -29,15 +30,17 @@ def test_bad_input_is_one_line_and_exit_2(argv, match, capsys):
 
 def test_every_row_is_measured_and_the_figure_written(tmp_path, capsys):
     fig = tmp_path / "speed.png"
-    rc = bench.main(["--char", "1", "--reps", "1", "--no-mcap", "--batch-n", "2,3", "--batch-reps", "1",
-                     "--figure", str(fig)])
+    rc = bench.main(["--char", "1", "--reps", "1", "--trials", "2", "--no-mcap", "--batch-n", "2,3",
+                     "--batch-reps", "1", "--figure", str(fig)])
     assert rc == 0
     out = capsys.readouterr().out
     for row in ("raw mj_step", *(r.label for r in bench.LEARNER_ROWS)):
         assert f" {row} " in out, row
-    assert "run_batch" in out and "(the single-arm MIMO-FEL loop)" in out
+    assert "a whole run of 2 trials with their returns" in out  # the rows time whole runs, end_trial included
+    assert "run_batch" in out and "(the single-arm MIMO-FEL run)" in out and "desktop" in out
     batch_rows = [ln.split() for ln in out.splitlines() if ln.split()[:1] in (["2"], ["3"])]
-    assert len(batch_rows) == 4 and all(float(r[1]) > 0 and float(r[4]) > 0 for r in batch_rows)
+    # per N, wall and cpu: run_batch ideal and desktop, bare Batch, rollout, rollout with friction, 3 ratios
+    assert len(batch_rows) == 4 and all(len(r) == 9 and all(float(x) > 0 for x in r[1:]) for r in batch_rows)
     assert fig.stat().st_size > 10_000 and fig.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 

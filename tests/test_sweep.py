@@ -208,7 +208,7 @@ def test_tiny_sweep_end_to_end(tmp_path):
         assert (row["alpha"], row["delay_ms"], row["tool_mass"]) == (p["alpha"], p["delay_ms"], p["tool_mass"])
         assert row["trials"] == 2 and row["seed"] == 3 and row["character"] == "8" and row["duration"] == 2.0
         assert row["trials_done"] == 2 and not row["diverged"]
-        assert set(METRIC_COLUMNS) <= set(row)
+        assert {c.name for c in METRIC_COLUMNS} <= set(row)
     # metrics equal a direct single run of the same configuration: bit for bit on the shipped arm;
     # with the tool through the variant's MJCF file, whose text holds numbers to about 6 digits
     # (MjSpec.to_xml), so the two arms differ in the last bits: 1e-9 relative
@@ -268,6 +268,10 @@ def test_a_diverging_arm_is_a_row_and_does_not_stop_the_chunk():
     assert [r["grid_index"] for r in rows] == list(range(4))
 
 
+#: The wall-time columns (they differ from run to run)
+WALL = ["wall_time_s", "batch_wall_time_s"]
+
+
 def _same_rows(a, b, rtol=1e-9):
     """The same inputs, verdicts and counts; floats to rtol on the runs that did not diverge (the batch
     sums over its arms, so another process or chunk changes the last bits)."""
@@ -277,7 +281,7 @@ def _same_rows(a, b, rtol=1e-9):
             {k: v for k, v in y.items() if not isinstance(v, (float, list))}
         if not x["diverged"]:
             for k, v in x.items():
-                if isinstance(v, (float, list)) and k != "wall_time_s":
+                if isinstance(v, (float, list)) and k not in WALL:
                     np.testing.assert_allclose(y[k], v, rtol=rtol, atol=0, err_msg=k)
 
 
@@ -296,13 +300,13 @@ def test_batched_runner_rows_equal_the_serial_runner():
     assert sum(map(_stable, serial)) == g.n_runs  # every run stable: the comparison covers them all
     def exact(row):  # inputs, counts and flags
         return {k: v for k, v in row.items() if not isinstance(v, float) and k not in ("rms_per_trial_mm",
-                                                                                     "diverged_reason")}
+                                                                                     "diverged_reason", "batch_arms")}
 
     for a, b in zip(serial, batched):
         assert exact(a) == exact(b)
         if _stable(a):  # an unstable run is chaotic: last-bit differences grow (docs/sweep.md)
-            for k in METRIC_COLUMNS:
-                if isinstance(a[k], float) and k != "wall_time_s":
+            for k in (c.name for c in METRIC_COLUMNS):
+                if isinstance(a[k], float) and k not in WALL:
                     np.testing.assert_allclose(b[k], a[k], rtol=1e-9, atol=0, err_msg=k)
             np.testing.assert_allclose(b["rms_per_trial_mm"], a["rms_per_trial_mm"], rtol=1e-9, atol=0)
 
@@ -320,10 +324,12 @@ def test_metric_row_marks_non_finite_results_diverged():
 
     good = TrialMetrics(1.0, 2.0, 0.01, 0.5, 3.0, 1.0)
     bad = TrialMetrics(float("nan"), 2.0, 0.01, 0.5, 3.0, 1.0)
-    assert not metric_row([good], pd=good, alpha_used=1.0, error=None, wall_time_s=0.0)["diverged"]
-    row = metric_row([good, bad], pd=None, alpha_used=None, error=None, wall_time_s=0.0)
+    assert not metric_row([good], pd=good, error=None, wall_time_s=0.0)["diverged"]
+    row = metric_row([good, bad], pd=None, error=None, wall_time_s=0.0)
     assert row["diverged"] and row["diverged_reason"] == "non-finite result: pen_error_rms_mm of trial 1"
-    assert math.isnan(row["pct_of_pd_last"]) and math.isnan(row["alpha_used"])
+    assert row["pct_of_pd_last"] is None and row["pd_rms_mm"] is None  # no baseline: null, not NaN
+    none = metric_row([], pd=None, error=None, wall_time_s=0.0)
+    assert none["diverged"] and none["rms_last_mm"] is None and none["diverged_reason"] == "no trial finished"
 
 
 def test_runners_by_name_and_by_import_path():
@@ -373,7 +379,7 @@ def test_interrupted_sweep_resumes_without_redoing_finished_chunks(tmp_path):
     assert again.calls == [[2, 3], [4, 5]]  # chunk 0 was not run again
     assert (r.chunks_run, r.chunks_skipped) == (2, 1)
     fresh = run_sweep(grid, tmp_path / "fresh", chunk_size=2, min_chunk=1, workers=1, maps=False, runner="serial")
-    assert read_table(r.path).drop(["wall_time_s"]).equals(read_table(fresh.path).drop(["wall_time_s"]))
+    assert read_table(r.path).drop(WALL).equals(read_table(fresh.path).drop(WALL))
     # resuming a finished sweep runs nothing and rewrites the same table
     none = _Counting()
     assert run_sweep(grid, out, chunk_size=2, min_chunk=1, runner=none, workers=1, resume=True,
@@ -443,7 +449,7 @@ def test_local_worker_processes_give_the_same_rows(tmp_path):
     assert manifest["engine"] == "processes" and r.chunks_run == 2
     inline = run_sweep(grid, tmp_path / "inline", chunk_size=2, min_chunk=1, workers=1, maps=False)
     assert json.loads((inline.path / "manifest.json").read_text())["engine"] == "inline"
-    assert read_table(r.path).drop(["wall_time_s"]).equals(read_table(inline.path).drop(["wall_time_s"]))
+    assert read_table(r.path).drop(WALL).equals(read_table(inline.path).drop(WALL))
 
 
 # -------------------------------------------------------------- the cluster

@@ -211,7 +211,7 @@ class _Batch:
         stages = ArmStages([p for p, _ in resolved], [s for _, s in resolved],
                            [np.random.default_rng(c.seed) for c in configs], dt,
                            [a.torque_limits for a in arms], [a.model.dof_frictionloss for a in arms])
-        physics = ManyArms(arms, nthread, friction_per_step=stages.stribeck.size > 0)
+        physics = ManyArms(arms, nthread, friction_per_step=stages.stribeck is not None)
         self.engine = Engine(physics, groups, [build_feedback(c) for c in configs], stages)
         self.watch = supervisor.watch(dt, physics.limits, physics.link_lengths, len(configs))
         self.sup = supervisor

@@ -258,7 +258,6 @@ class Engine:
         """Run one segment of every arm (``watch`` after every ``stride`` steps); its arrays."""
         seg = self._plan(reference, phase, learn)
         n = reference.n_steps
-        self.stages.begin(n)
         stride = n if stride is None or stride < 1 else int(stride)
         k = 0
         while k < n:
@@ -314,6 +313,7 @@ class Engine:
                                                seg.TAU)
         for g in groups:
             self._flags(g)
+        st.block(k0, k1)                                       # the block's draws, every arm
         learning = [g for g in groups if g.online]
         dead = ~self.alive if not self.alive.all() else None
         norms, stride = seg.NORM, self.norm_stride

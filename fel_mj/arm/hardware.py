@@ -328,6 +328,14 @@ PRESETS: dict[str, HardwareProfile] = {
 }
 
 
+def _subset(mask: np.ndarray):
+    """The arms of a stage: None (no arm), ``slice(None)`` (every arm: views, no copies) or their indices."""
+    mask = np.asarray(mask, dtype=bool)
+    if not mask.any():
+        return None
+    return slice(None) if mask.all() else np.flatnonzero(mask)
+
+
 def profile_names() -> tuple[str, ...]:
     return tuple(PRESETS)
 
@@ -378,12 +386,12 @@ class ArmStages:
     The engine (:mod:`fel_mj.arm.engine`) calls, per control step k, :meth:`sense` (what the
     controller measures of the state the physics left), :meth:`drive` (what torque the
     motors make of the command) and :meth:`friction` (the Stribeck frictionloss of the
-    step); per segment :meth:`begin` (one draw per arm). Every stage follows the
+    step); per block of steps :meth:`block` (one draw per arm). Every stage follows the
     module docstring's model; an arm without a stage gets its identity (no profile: the
     ideal arm, a delay and white noise only). Every array is ``(N, ...)``; a stage no arm
     has is skipped whole, so an ideal batch pays nothing for it.
 
-    Draws, per arm and segment, from the arm's own generator (so an arm's run is the same
+    Draws, per arm and block of steps (:meth:`block`), from the arm's own generator (so an arm's run is the same
     in a batch of any size): an ideal arm with noise ``(n, 4)`` standard normals (angle
     noise 0, 1, velocity noise 0, 1), as the single-arm fast path draws them; an arm on a
     profile that draws anything ``(n, 6)`` (angle noise 0, 1, velocity noise 0, 1, jitter,
@@ -435,8 +443,10 @@ class ArmStages:
         self.count = per_arm(lambda p: p.count_rad or 0.0)                                # [rad], 0: exact
         self.a = per_arm(lambda p: 1.0 - math.exp(-2.0 * math.pi * p.velocity_filter_hz * dt)
                          if p.velocity_filter_hz is not None else 1.0, 1.0)
-        self.est = np.flatnonzero(est)
-        self.counted = np.flatnonzero(self.count > 0)
+        self.est = _subset(est)                          # arms whose velocity is estimated
+        self.counted = _subset(self.count > 0)           # arms with an encoder
+        self._cnt = None if self.counted is None else self.count[self.counted][:, None]
+        self._a = None if self.est is None else self.a[self.est][:, None]
         self.z_drop = per_arm(lambda p: statistics.NormalDist().inv_cdf(1.0 - p.drop_rate)
                               if p.drop_rate > 0 else math.inf, math.inf)
         # driving
@@ -449,12 +459,13 @@ class ArmStages:
         self.rk = per_arm(lambda p: p.ripple_cycles * p.gear_ratio)[:, None]               # per joint radian
         # friction: constant Coulomb on the model; a Stribeck curve per step where breakaway > Coulomb
         self.coulomb = base + per_arm(lambda p: p.coulomb_nm, 0.0, (2,))
-        self.stribeck = np.flatnonzero([p is not None and p.breakaway != p.coulomb_nm for p in prof])
-        fc = per_arm(lambda p: p.coulomb_nm, 0.0, (2,))
-        fs = per_arm(lambda p: p.breakaway, 0.0, (2,))
-        vs = per_arm(lambda p: p.stribeck_velocity, 1.0)
-        s = self.stribeck
-        self._fl0, self._dfs, self._vs = base[s] + fc[s], fs[s] - fc[s], vs[s, None]
+        self.stribeck = _subset(np.array([p is not None and p.breakaway != p.coulomb_nm for p in prof]))
+        if self.stribeck is not None:
+            fc = per_arm(lambda p: p.coulomb_nm, 0.0, (2,))
+            fs = per_arm(lambda p: p.breakaway, 0.0, (2,))
+            vs = per_arm(lambda p: p.stribeck_velocity, 1.0)
+            s = self.stribeck
+            self._fl0, self._dfs, self._vs = base[s] + fc[s], fs[s] - fc[s], vs[s][:, None]
         self.draw6 = [p is not None and (p.random or sv > 0) for p, sv in zip(prof, self.sv)]
         self.draw4 = [p is None and s.noisy for p, s in zip(prof, sensors)]
         self.hardware = any(p is not None for p in prof)
@@ -466,13 +477,15 @@ class ArmStages:
         self.plain = not self.hardware and not self.d.any() and not any(self.draw4)
         self.ring = np.zeros((int(self.d.max()) + 1, n_arms, 4))
         self._ar = np.arange(n_arms)
+        self._one_delay = bool((self.d == self.d[0]).all())  # every arm the same delay: one row, a view
         self.mq, self.mv = np.zeros((n_arms, 2)), np.zeros((n_arms, 2))   # the measurement (held)
         self._s, self._v = np.zeros((n_arms, 2)), np.zeros((n_arms, 2))
         self.cmd, self.cur = np.zeros((n_arms, 2)), np.zeros((n_arms, 2))   # last command, current
         self._c, self._j = np.zeros((n_arms, 2)), np.zeros((n_arms, 2))
         self.last = np.zeros(n_arms, dtype=np.int64)                        # step of the last sample received
         self.i = self.step = 0
-        self.dropped: np.ndarray | None = None  # the step's lost cycles (N,) (None: none this segment)
+        self.dropped: np.ndarray | None = None  # the step's lost cycles (N,) (None: none this step)
+        self.block(0, 0)
 
     # ---------------------------------------------------------------- per run / segment
     def start(self, q0, qd0) -> None:
@@ -484,17 +497,22 @@ class ArmStages:
         self.mq[:] = q0
         self.mv[:] = qd0
         c = self.counted
-        if c.size:
-            self.mq[c] = self.count[c, None] * np.round(q0[c] / self.count[c, None])
+        if c is not None:
+            self.mq[c] = self._cnt * np.round(q0[c] / self._cnt)
         self.cmd[:] = 0.0
         self.cur[:] = 0.0
         self.i = self.step = 0
         self.last[:] = -1
 
-    def begin(self, n: int) -> None:
-        """A segment of ``n`` steps: every arm's draws for it, and what they make of them."""
-        n_arms = self.n_arms
-        self.NQ = self.NV = self.DROP = self.JF = None
+    def block(self, k0: int, k1: int) -> None:
+        """Steps [k0, k1) of a segment: every arm's draws for them, and what they make of them.
+
+        A segment is drawn block by block (the engine's blocks of ``check_ms``); a generator
+        gives the same numbers in blocks of rows as in one draw, so the single-arm fast path,
+        which draws a segment at once, gets the same noise."""
+        n, n_arms = k1 - k0, self.n_arms
+        self.k0 = k0
+        self.NQ = self.NV = self.DROP = self.JF = self.drop_steps = None
         if not (any(self.draw4) or any(self.draw6)):
             return
         z = np.zeros((n, n_arms, 6))
@@ -509,6 +527,7 @@ class ArmStages:
             self.NV = z[:, :, 2:4] * self.sv[None, :, None]      # velocity noise [rad/s]
         if self.drops:
             self.DROP = z[:, :, 5] > self.z_drop[None, :]         # lost cycles (sensor and command frame)
+            self.drop_steps = self.DROP.any(axis=1).tolist()
         if self.jitters:
             delta = self.jitter[None, :] * np.abs(z[:, :, 4])     # half-normal lateness [s]
             jf = np.minimum(delta / self.dt, 1.0)                 # the old command's share of the step
@@ -523,16 +542,18 @@ class ArmStages:
         self.dropped = None
         if self.plain:
             return qt, qdt
-        if self.ring.shape[0] > 1:  # the sample of step k - d per arm
-            i = self.i
-            self.ring[i, :, :2] = qt
-            self.ring[i, :, 2:] = qdt
-            raw = self.ring[(i - self.d) % self.ring.shape[0], self._ar]
-            self.i = (i + 1) % self.ring.shape[0]
+        ring = self.ring
+        if ring.shape[0] > 1:  # the sample of step k - d per arm
+            i, size = self.i, ring.shape[0]
+            ring[i, :, :2] = qt
+            ring[i, :, 2:] = qdt
+            raw = ring[(i - self.d[0]) % size] if self._one_delay else ring[(i - self.d) % size, self._ar]
+            self.i = (i + 1) % size
             q, qd = raw[:, :2], raw[:, 2:]
         else:
             q, qd = qt, qdt
         s, v = self._s, self._v
+        k -= self.k0
         if self.NQ is not None:
             np.add(q, self.NQ[k], out=s)
         else:
@@ -546,14 +567,14 @@ class ArmStages:
         if not self.hardware:
             return s, v
         c = self.counted
-        if c.size:  # encoder: the nearest count
-            s[c] = self.count[c, None] * np.round(s[c] / self.count[c, None])
+        if c is not None:  # encoder: the nearest count
+            s[c] = self._cnt * np.round(s[c] / self._cnt)
         e = self.est
-        if e.size:  # backward difference of the last sample received, first-order low-pass
-            h = ((step - self.last[e]) * self.dt)[:, None]
+        if e is not None:  # backward difference of the last sample received, first-order low-pass
+            h = ((step - self.last[e]) * self.dt)[:, None] if self.drops else self.dt
             mv = self.mv[e]
-            v[e] = mv + self.a[e, None] * ((s[e] - self.mq[e]) / h - mv)
-        if self.DROP is not None and self.DROP[k].any():
+            v[e] = mv + self._a * ((s[e] - self.mq[e]) / h - mv)
+        if self.drop_steps is not None and self.drop_steps[k]:
             keep = ~self.DROP[k]
             self.dropped = self.DROP[k]
             self.mq[keep] = s[keep]
@@ -580,7 +601,7 @@ class ArmStages:
         if self.JF is not None:                 # the new command arrives late: the step's mean command
             j = self._j
             np.subtract(self.cmd, c, out=j)
-            j *= self.JF[k]
+            j *= self.JF[k - self.k0]
             j += c
         self.cmd[:] = c
         a = out
@@ -600,5 +621,5 @@ class ArmStages:
     def friction(self, qdt: np.ndarray, frictionloss: np.ndarray | None) -> None:
         """The Stribeck frictionloss of the step from the true joint speed (arms with stiction)."""
         s = self.stribeck
-        if s.size:
+        if s is not None:
             frictionloss[s] = self._fl0 + self._dfs * np.exp(-np.square(qdt[s] / self._vs))

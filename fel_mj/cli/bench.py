@@ -7,13 +7,16 @@
 
 Rows, all measured in one process, interleaved (A B C ... A B C ...), medians reported:
 
-- single arm: a raw ``mj_step`` loop (no controller), then one write trial of each
-  learner of :data:`LEARNER_ROWS` through the real loop (sensors, K_fb, u_ff and learn,
-  apply, mj_step, per-segment metrics and TrialData), then a 10-trial MIMO-FEL run with
-  and without the MCAP writer;
-- batched: :func:`fel_mj.arm.batch.run_batch` of N MIMO-FEL arms (one write trial each,
-  with metrics, no MCAP) beside a bare ``mujoco.rollout`` of the same model for the same
-  steps on the same threads (``nthread = os.cpu_count()``), as arm-steps per second.
+- single arm: a raw ``mj_step`` loop (no controller) of as many steps as a run, then a whole
+  run of each learner of :data:`LEARNER_ROWS` (``run_trials`` of :data:`ROW_TRIALS` trials with
+  their returns: sensors, K_fb, u_ff and learn, apply, mj_step, every segment's prepare,
+  the trial-wise learners' ``end_trial``, metrics, TrialData, the supervisor), per simulated
+  step of the run; then a 10-trial MIMO-FEL run with and without the MCAP writer;
+- batched: :func:`fel_mj.arm.batch.run_batch` of N MIMO-FEL arms (one write trial each, with
+  metrics, no MCAP) on the ideal arm and on the ``desktop`` profile, beside a bare
+  ``mujoco.rollout`` of the same model for the same steps on the same threads
+  (``nthread = os.cpu_count()``), and of the model with the desktop profile's Coulomb
+  friction (the physics a desktop arm steps), as arm-steps per second.
 
 Wall-clock numbers on a shared machine move with the other jobs; the ratios measured in
 one run, on CPU time, are what to compare. Everything is also callable from Python
@@ -32,6 +35,10 @@ from typing import Any, NamedTuple
 
 #: Trials of the logging on/off comparison (the scripts' default run)
 RUN_TRIALS = 10
+#: Trials of each learner row's whole run (with the returns between them)
+ROW_TRIALS = 3
+#: The profile of the batched rows beside the ideal arm
+BATCH_PROFILE = "desktop"
 #: Arms of the batched rows
 BATCH_N: tuple[int, ...] = (16, 64, 256, 512, 1024)
 #: Steps per ``mujoco.rollout`` call of the bare rows (its state output is preallocated per call)
@@ -52,7 +59,7 @@ LEARNER_ROWS: tuple[LearnerRow, ...] = (
     LearnerRow("mimo-fel", "mimo-fel"),
     LearnerRow("mimo-fel 001", "mimo-fel", {"variant": "001"}),
     LearnerRow("regressor-fel", "regressor-fel"),
-    LearnerRow("nl-mimo-fel", "nl-mimo-fel"),          # trial-wise: its end-of-trial fit is in the row
+    LearnerRow("nl-mimo-fel", "nl-mimo-fel"),          # trial-wise: its end-of-trial work is in the row
     LearnerRow("nl-mimo-fel-online", "nl-mimo-fel-online"),
     LearnerRow("ilc", "ilc"),                          # trial-wise, likewise
     LearnerRow("oracle", "oracle"),
@@ -83,21 +90,43 @@ def _raw(arm, n: int) -> tuple[float, float]:
     return _since(t)
 
 
-def _trial(arm, row: LearnerRow, ref, cache: dict) -> tuple[tuple[float, float], Any]:
-    from fel_mj.arm.feedback import PDFeedback
+def _learner_run(arm, row: LearnerRow, ref, trials: int) -> tuple[tuple[float, float], Any]:
+    """A whole run of one learner (built before the clock starts): its trials, returns and end-of-trial work."""
     from fel_mj.arm.learners import make_learner
-    from fel_mj.arm.loop import SensorOptions, Sensors, run_segment
+    from fel_mj.arm.loop import run_trials
+    from fel_mj.arm.supervisor import Supervisor
 
-    if row.label not in cache:
-        cache[row.label] = make_learner(row.kind, model=arm, **row.options)
-    learner = cache[row.label]
-    learner.reset(ref.dt)
-    arm.reset(ref.q[0], ref.qd[0])
-    sens = Sensors(SensorOptions(), ref.dt, None)
-    sens.start(ref.q[0], ref.qd[0])
+    learner = make_learner(row.kind, model=arm, **row.options)
+    keep = _LastWrite()
+    # the supervisor checks as in every run, but a learner that grows worse on a short task is timed, not stopped
+    sup = Supervisor(rms_growth=None)
     t = _clock()
-    seg = run_segment(arm, learner, PDFeedback(), ref, sens, index=0, phase="write", t0=0.0, learn=learner.learns)
-    return _since(t), seg
+    run_trials(arm, learner, ref, trials=trials, listeners=[keep], info=_info(arm, ref), supervisor=sup)
+    return _since(t), keep.segment
+
+
+class _LastWrite:
+    """Keeps the last write segment of a run (its applied torques feed the bare rollout)."""
+
+    segment = None
+
+    def on_run_start(self, info) -> None: ...
+
+    def on_segment(self, seg) -> None:
+        if seg.phase == "write":
+            self.segment = seg
+
+    def on_event(self, t, level, message) -> None: ...
+
+    def on_run_end(self, summary, error) -> None: ...
+
+
+def _info(arm, ref, config=None, run_dir: str = ""):
+    from fel_mj.arm.types import RunInfo
+
+    return RunInfo(run_dir=run_dir, task="bench", controller="bench", config=config or {},
+                   model_xml_path=str(arm.xml_path), joint_names=tuple(arm.joint_names),
+                   link_lengths=tuple(arm.link_lengths), dt=ref.dt, seed=None, version="bench", git_commit=None)
 
 
 def _run(arm, ref, mcap: bool, tmp: str, i: int) -> tuple[float, float]:
@@ -108,25 +137,22 @@ def _run(arm, ref, mcap: bool, tmp: str, i: int) -> tuple[float, float]:
     listeners = []
     info = None
     if mcap:
-        from fel_mj.arm.types import RunInfo
         from fel_mj.record.mcap_writer import McapRunWriter
 
         listeners = [McapRunWriter(f"{tmp}/bench-{i}.mcap")]
-        info = RunInfo(run_dir=tmp, task="bench", controller="mimo-fel", config=RunConfig().resolved(),
-                       model_xml_path=str(arm.xml_path), joint_names=tuple(arm.joint_names),
-                       link_lengths=tuple(arm.link_lengths), dt=ref.dt, seed=None, version="bench",
-                       git_commit=None)
+        info = _info(arm, ref, RunConfig().resolved(), tmp)
     learner = make_learner("mimo-fel")
     t = _clock()
     run_trials(arm, learner, ref, trials=RUN_TRIALS, listeners=listeners, info=info)
     return _since(t)
 
 
-def _batch(ref, n_arms: int, nthread: int) -> tuple[float, float]:
+def _batch(ref, n_arms: int, nthread: int, hardware=None) -> tuple[float, float]:
+    """run_batch of N MIMO-FEL arms, one write trial each (every arm its own seed on a random profile)."""
     from fel_mj.arm.api import RunConfig
     from fel_mj.arm.batch import run_batch
 
-    configs = [RunConfig(controller="mimo-fel", trials=1)] * n_arms
+    configs = [RunConfig(controller="mimo-fel", trials=1, hardware=hardware, seed=j) for j in range(n_arms)]
     t = _clock()
     res = run_batch(ref, configs, nthread=nthread)
     took = _since(t)
@@ -152,12 +178,13 @@ def _bare_batch(arm, ref, tau, n_arms: int, nthread: int) -> tuple[float, float]
     return _since(t)
 
 
-def _rollout(arm, ref, tau, n_arms: int, nthread: int, pool) -> tuple[float, float]:
-    """The bare model, no controller: the torques of a MIMO-FEL trial replayed open loop by every arm."""
+def _rollout(arm, ref, tau, n_arms: int, nthread: int, pool, model=None) -> tuple[float, float]:
+    """The bare model (or ``model``), no controller: the torques of a MIMO-FEL trial replayed open loop
+    by every arm."""
     import mujoco
     import numpy as np
 
-    m = arm.model
+    m = arm.model if model is None else model
     d = mujoco.MjData(m)
     d.qpos[:2] = ref.q[0]
     d.qvel[:2] = ref.qd[0]
@@ -180,16 +207,17 @@ def _rollout(arm, ref, tau, n_arms: int, nthread: int, pool) -> tuple[float, flo
 
 
 def measure_single(char: str = "8", reps: int = 5, mcap: bool = True,
-                   rows: tuple[LearnerRow, ...] = LEARNER_ROWS) -> dict[str, Any]:
+                   rows: tuple[LearnerRow, ...] = LEARNER_ROWS, trials: int = ROW_TRIALS) -> dict[str, Any]:
     """The single-arm rows: medians of ``reps`` interleaved repetitions.
 
     Returns
     -------
     dict
-        ``steps`` (per trial), ``dt`` [s], ``rows``: label -> (wall, cpu) seconds per step,
+        ``steps`` (of a learner row's run: ``trials`` trials and the returns between), ``dt`` [s],
+        ``rows``: label -> (wall, cpu) seconds per simulated step of the whole run,
         ``run_steps`` and ``runs``: "mcap off"/"mcap on" -> (wall, cpu) seconds per step
         of the 10-trial run (absent without ``mcap``), ``tau``: the applied torque of the
-        MIMO-FEL trial, (N, 2) [N m].
+        MIMO-FEL run's last trial, (N, 2) [N m].
     """
     from fel_mj.arm.api import RunConfig
     from fel_mj.arm.model import ArmModel
@@ -197,53 +225,61 @@ def measure_single(char: str = "8", reps: int = 5, mcap: bool = True,
 
     arm = ArmModel()
     ref = character_reference(char)
-    n = ref.n_steps
+    ret_steps = int(round(RunConfig().return_duration / ref.dt)) + 1
+    n = trials * ref.n_steps + (trials - 1) * ret_steps
     times: dict[str, list] = {k: [] for k in ("raw mj_step", *(r.label for r in rows))}
     runs: dict[str, list] = {"mcap off": [], "mcap on": []}
-    cache: dict = {}
     tau = None
     with tempfile.TemporaryDirectory() as tmp:
         for r in rows:  # warm-up, not timed: first calls load modules and fill caches
-            _trial(arm, r, ref, cache)
+            _learner_run(arm, r, ref, 1)
         for rep in range(reps):
             times["raw mj_step"].append(_raw(arm, n))
             for r in rows:
-                took, seg = _trial(arm, r, ref, cache)
+                took, seg = _learner_run(arm, r, ref, trials)
                 times[r.label].append(took)
                 if r.kind == "mimo-fel" and not r.options:
                     tau = seg.tau
             if mcap:
                 for mode in ("mcap off", "mcap on"):
                     runs[mode].append(_run(arm, ref, mode == "mcap on", tmp, rep))
-    out: dict[str, Any] = {"name": ref.name, "steps": n, "dt": ref.dt, "reps": reps, "tau": tau,
+    out: dict[str, Any] = {"name": ref.name, "steps": n, "trials": trials, "dt": ref.dt, "reps": reps, "tau": tau,
                            "rows": {k: _med(v, n) for k, v in times.items()}}
     if mcap:
-        ret_steps = int(round(RunConfig().return_duration / ref.dt)) + 1
-        steps = RUN_TRIALS * n + (RUN_TRIALS - 1) * ret_steps
+        steps = RUN_TRIALS * ref.n_steps + (RUN_TRIALS - 1) * ret_steps
         out["run_steps"] = steps
         out["runs"] = {k: _med(v, steps) for k, v in runs.items()}
     return out
 
 
+#: The batched cases of :func:`measure_batch`, in print order.
+BATCH_CASES: tuple[str, ...] = ("batch", f"batch {BATCH_PROFILE}", "bare batch", "rollout",
+                                f"rollout {BATCH_PROFILE} friction")
+
+
 def measure_batch(char: str = "8", sizes: tuple[int, ...] = BATCH_N, reps: int = 3,
                   nthread: int | None = None, tau=None) -> dict[str, Any]:
-    """The batched rows: run_batch of N MIMO-FEL arms beside a bare rollout, per N.
+    """The batched rows: run_batch of N MIMO-FEL arms on the ideal arm and on :data:`BATCH_PROFILE`,
+    beside a bare rollout of the model and of the model with that profile's Coulomb friction, per N.
 
     Parameters
     ----------
     tau : (N, 2) ndarray [N m], optional
-        The torques the bare rollout replays (default: zeros).
+        The torques the bare rollouts replay (default: zeros).
 
     Returns
     -------
     dict
-        ``nthread``, ``steps``, ``rows``: N -> {"batch": ..., "bare batch": ..., "rollout": ...},
-        each (wall, cpu) seconds per arm-step (medians); "bare batch" is ``Batch.step`` with
-        the torques written and nothing else, the batched engine's floor.
+        ``nthread``, ``steps``, ``profile``, ``rows``: N -> {case: (wall, cpu) seconds per arm-step}
+        for each case of :data:`BATCH_CASES` (medians); "bare batch" is ``Batch.step`` with the
+        torques written and nothing else, the batched engine's floor.
     """
+    import copy
+
     import mujoco.rollout
     import numpy as np
 
+    from fel_mj.arm.hardware import load_profile
     from fel_mj.arm.model import ArmModel
     from fel_mj.arm.references import character_reference
 
@@ -253,17 +289,23 @@ def measure_batch(char: str = "8", sizes: tuple[int, ...] = BATCH_N, reps: int =
     n = ref.n_steps
     if tau is None:
         tau = np.zeros((n, 2))
-    got: dict[int, dict[str, list]] = {s: {"batch": [], "bare batch": [], "rollout": []} for s in sizes}
+    rough = copy.copy(arm.model)  # the physics of the profile: its Coulomb friction in the model
+    rough.dof_frictionloss[:] = arm.model.dof_frictionloss + np.asarray(load_profile(BATCH_PROFILE).coulomb_nm)
+    got: dict[int, dict[str, list]] = {s: {k: [] for k in BATCH_CASES} for s in sizes}
     with mujoco.rollout.Rollout(nthread=nthread) as pool:
         _batch(ref, 2, nthread)  # warm-up, not timed
+        _batch(ref, 2, nthread, BATCH_PROFILE)
         _rollout(arm, ref, tau, 2, nthread, pool)
         for _ in range(reps):
             for s in sizes:
-                got[s]["batch"].append(_batch(ref, s, nthread))
-                got[s]["bare batch"].append(_bare_batch(arm, ref, tau, s, nthread))
-                got[s]["rollout"].append(_rollout(arm, ref, tau, s, nthread, pool))
+                g = got[s]
+                g["batch"].append(_batch(ref, s, nthread))
+                g[f"batch {BATCH_PROFILE}"].append(_batch(ref, s, nthread, BATCH_PROFILE))
+                g["bare batch"].append(_bare_batch(arm, ref, tau, s, nthread))
+                g["rollout"].append(_rollout(arm, ref, tau, s, nthread, pool))
+                g[f"rollout {BATCH_PROFILE} friction"].append(_rollout(arm, ref, tau, s, nthread, pool, rough))
     rows = {s: {k: _med(v, n * s) for k, v in got[s].items()} for s in sizes}
-    return {"nthread": nthread, "steps": n, "reps": reps, "rows": rows}
+    return {"nthread": nthread, "steps": n, "reps": reps, "profile": BATCH_PROFILE, "rows": rows}
 
 
 def _med(v: list, steps: int) -> tuple[float, float]:
@@ -271,11 +313,12 @@ def _med(v: list, steps: int) -> tuple[float, float]:
 
 
 def single_table(res: dict[str, Any]) -> str:
-    """The single-arm table (us per step, x real time, ratios to raw mj_step and to the PD loop)."""
+    """The single-arm table (us per simulated step of a whole run, x real time, ratios to raw mj_step and PD)."""
     n, dt = res["steps"], res["dt"]
-    lines = [f"{res['name']}: {n} steps of {dt * 1e3:g} ms, median of {res['reps']} interleaved repetitions",
+    lines = [f"{res['name']}: a whole run of {res['trials']} trials with their returns ({n} steps of {dt * 1e3:g} ms, "
+             f"every prepare and end_trial), median of {res['reps']} interleaved repetitions",
              "(wall: elapsed time; cpu: this process's CPU time, steadier when other jobs share the cores)",
-             f"{'loop':>19} {'wall us/step':>13} {'x real time':>12} {'cpu us/step':>12} {'x real time':>12} "
+             f"{'run':>19} {'wall us/step':>13} {'x real time':>12} {'cpu us/step':>12} {'x real time':>12} "
              f"{'cpu vs raw':>11} {'cpu vs pd':>10}"]
     raw = res["rows"]["raw mj_step"][1]
     pd = res["rows"].get("pd", (None, None))[1]
@@ -294,18 +337,23 @@ def single_table(res: dict[str, Any]) -> str:
 
 
 def batch_table(res: dict[str, Any], single: tuple[float, float] | None = None) -> str:
-    """The batched table: arm-steps/s of run_batch, of bare Batch.step and of bare rollout; run_batch / rollout."""
+    """The batched table: arm-steps/s of each case; run_batch / rollout on the ideal arm and on the profile."""
+    p = res["profile"]
     lines = [f"batched MIMO-FEL (run_batch, one write trial of {res['steps']} steps per arm, metrics, no MCAP) "
-             f"beside bare Batch.step and bare mujoco.rollout, nthread = {res['nthread']}, median of {res['reps']}",
-             "(arm-steps/s on wall time, then per CPU-second of this process; ratio = run_batch / rollout)"]
+             f"on the ideal arm and on the {p} profile, beside bare Batch.step and bare mujoco.rollout "
+             f"(of the model, and of the model with {p}'s Coulomb friction), nthread = {res['nthread']}, "
+             f"median of {res['reps']}",
+             f"(arm-steps/s on wall time, then per CPU-second of this process; ideal = run_batch / rollout, "
+             f"{p} = run_batch {p} / rollout, {p} / fr = run_batch {p} / rollout with {p}'s friction)"]
     for j, what in ((0, "wall"), (1, "cpu")):
-        lines.append(f"{what:>5} {'N':>5} {'run_batch':>11} {'bare Batch':>11} {'rollout':>11} {'ratio':>6} "
-                     f"{'Batch/rollout':>14}")
+        lines.append(f"{what:>5} {'N':>5} {'run_batch':>10} {p:>10} {'bare Batch':>11} {'rollout':>10} "
+                     f"{'+friction':>10} {'ideal':>6} {p:>8} {p + ' / fr':>12}")
         for s, r in res["rows"].items():
-            b, bb, ro = (1.0 / r[k][j] for k in ("batch", "bare batch", "rollout"))
-            lines.append(f"{'':>5} {s:>5} {b:11.3g} {bb:11.3g} {ro:11.3g} {b / ro:6.2f} {bb / ro:14.2f}")
+            b, bp, bb, ro, rf = (1.0 / r[k][j] for k in BATCH_CASES)
+            lines.append(f"{'':>5} {s:>5} {b:10.3g} {bp:10.3g} {bb:11.3g} {ro:10.3g} {rf:10.3g} {b / ro:6.2f} "
+                         f"{bp / ro:8.2f} {bp / rf:12.2f}")
         if single is not None:
-            lines.append(f"{'':>5} {'1':>5} {1.0 / single[j]:11.3g}   (the single-arm MIMO-FEL loop)")
+            lines.append(f"{'':>5} {'1':>5} {1.0 / single[j]:10.3g}   (the single-arm MIMO-FEL run)")
     return "\n".join(lines)
 
 
@@ -322,8 +370,10 @@ def figure(res: dict[str, Any], single: tuple[float, float] | None, path: str) -
         ax.plot(sizes, [1.0 / res["rows"][s]["rollout"][j] for s in sizes], "s-", label="bare mujoco.rollout")
         ax.plot(sizes, [1.0 / res["rows"][s]["bare batch"][j] for s in sizes], "^:", label="bare Batch.step")
         ax.plot(sizes, [1.0 / res["rows"][s]["batch"][j] for s in sizes], "o-", label="batched MIMO-FEL (run_batch)")
+        ax.plot(sizes, [1.0 / res["rows"][s][f"batch {res['profile']}"][j] for s in sizes], "o--",
+                label=f"batched MIMO-FEL, {res['profile']} profile")
         if single is not None:
-            ax.axhline(1.0 / single[j], color="gray", ls="--", label="single-arm MIMO-FEL loop")
+            ax.axhline(1.0 / single[j], color="gray", ls="--", label="single-arm MIMO-FEL run")
         ax.set_xscale("log", base=2)
         ax.set_yscale("log")
         ax.set_xticks(sizes, [str(s) for s in sizes])
@@ -357,6 +407,8 @@ def main(argv=None, prog: str = "fel-mj bench") -> int:
     p.add_argument("--reps", type=int, default=5, help="interleaved repetitions of the single-arm rows (median)")
     p.add_argument("--batch-reps", type=int, default=3, help="interleaved repetitions of the batched rows (median)")
     p.add_argument("--char", default="8", help="the task")
+    p.add_argument("--trials", type=int, default=ROW_TRIALS,
+                   help="trials of each learner row's whole run (with the returns between them)")
     p.add_argument("--no-mcap", action="store_true", help="skip the 10-trial MCAP off/on rows")
     p.add_argument("--no-batch", action="store_true", help="skip the batched rows")
     p.add_argument("--batch-n", type=_sizes, default=BATCH_N, metavar="N,N,...",
@@ -364,7 +416,7 @@ def main(argv=None, prog: str = "fel-mj bench") -> int:
     p.add_argument("--nthread", type=int, default=None, help="threads of the batched rows (default: os.cpu_count())")
     p.add_argument("--figure", default=None, metavar="PNG", help="save arm-steps/s against N as a PNG")
     args = p.parse_args(argv)
-    for name in ("reps", "batch_reps"):
+    for name in ("reps", "batch_reps", "trials"):
         if getattr(args, name) < 1:
             p.error(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
     if args.nthread is not None and args.nthread < 1:
@@ -378,7 +430,7 @@ def main(argv=None, prog: str = "fel-mj bench") -> int:
         from fel_mj.arm.references import character_reference
 
         character_reference(args.char)  # a bad character fails here, before anything is timed
-        single = measure_single(args.char, args.reps, mcap=not args.no_mcap)
+        single = measure_single(args.char, args.reps, mcap=not args.no_mcap, trials=args.trials)
         print(single_table(single))
         if args.no_batch:
             return 0

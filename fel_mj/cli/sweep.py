@@ -22,20 +22,24 @@ _EXAMPLES = """\
 examples:
   fel-mj sweep --grid controller=mimo-fel,regressor-fel --grid alpha=5,10,20,40 \\
       --grid delay_ms=0,5,10,20 --grid trials=10 --out sweeps/alpha-delay
-  fel-mj sweep --config grid.toml --out sweeps/tool --cluster local
+  fel-mj sweep --grid hardware=desktop --grid hardware.encoder_counts=256,1024,4096 \\
+      --grid noise_std=0,1e-4,3e-4 --grid trials=10 --out sweeps/encoder-noise --cluster local
   fel-mj sweep --config grid.toml --out sweeps/tool --resume      # after Ctrl-C or a kill
 
-a grid field is a RunConfig field ({run}), controller_options.KEY, a model factor
-(mass_scale, damping_scale, armature_scale, tool_mass [kg]) or the task (character, duration [s],
-height [m]); one value is a fixed setting. Gain pairs are a:b (kp=10:2,20:4); none is None.
+a grid field is a RunConfig field ({run}), controller_options.KEY, a hardware profile field
+hardware.FIELD (on hardware, a preset or a TOML file: {hw}), a supervisor field supervisor.FIELD,
+a model factor (mass_scale, damping_scale, armature_scale, tool_mass [kg]) or the task (character,
+duration [s], height [m]); one value is a fixed setting. Pairs are a:b (kp=10:2,20:4); none is None.
+--list-fields prints them all.
 """
 
 
 def parser(prog: str = "fel-mj sweep") -> argparse.ArgumentParser:
-    from fel_mj.sweep.grid import RUN_FIELDS
+    from fel_mj.sweep.grid import HARDWARE_FIELDS, RUN_FIELDS
 
     p = Parser(prog=prog, description="Run a grid of arm-runs; write a Parquet table and heatmaps.",
-                epilog=_EXAMPLES.format(run=", ".join(RUN_FIELDS)),
+                epilog=_EXAMPLES.format(run=", ".join(f for f in RUN_FIELDS if f != "supervisor"),
+                                        hw=", ".join(HARDWARE_FIELDS)),
                 formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--config", metavar="TOML", default=None, help="grid file: a [grid] table (and [sweep] chunk_size)")
     p.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",

@@ -4,13 +4,23 @@ A grid maps a *field* to a list of values; its arm-runs are the Cartesian
 product, the last axis varying fastest. A field is
 
 - a :class:`~fel_mj.arm.api.RunConfig` field (``controller``, ``alpha``,
-  ``delay_ms``, ``noise_std``, ``seed``, ``kp``, ``kd``, ``trials``, ...), or one
+  ``delay_ms``, ``noise_std``, ``seed``, ``kp``, ``kd``, ``trials``, ``hardware``, ...), or one
   controller option as ``controller_options.KEY`` (e.g. ``controller_options.variant``);
+- a field of the hardware profile as ``hardware.FIELD`` (``hardware.encoder_counts``,
+  ``hardware.coulomb_nm``, ``hardware.current_tau_ms``, ...: every
+  :class:`~fel_mj.arm.hardware.HardwareProfile` field but its name, delay and noise, which are
+  ``hardware``, ``delay_ms`` and ``noise_std``), applied to ``hardware`` (a preset or a TOML
+  file; the ideal arm when it is not given);
+- a field of the divergence supervisor as ``supervisor.FIELD`` (``supervisor.action``,
+  ``supervisor.pen_error_mm``, ...: :class:`~fel_mj.arm.supervisor.Supervisor`);
 - a model factor of :class:`~fel_mj.arm.variants.ModelVariant` (``mass_scale``,
   ``damping_scale``, ``armature_scale``, ``tool_mass`` [kg]);
 - the task: ``character`` (``"8"``), ``duration`` (writing time [s]), ``height`` (cap height [m]).
 
-A field with one value is a fixed setting of every run. The grid comes from a
+A field with one value is a fixed setting of every run. ``delay_ms`` and ``noise_std`` are
+the run's: with a profile in the grid they replace the profile's own (0 is 0). A run
+without a ``seed`` gets one derived from the grid and its index (:func:`derived_seed`), so
+every row names its seed and a sweep, resumed or run again, gives the same rows. The grid comes from a
 TOML file (a ``[grid]`` table; nested tables such as ``[grid.controller_options]``
 give dotted names) or from ``key=v1,v2,...`` strings (the command line's ``--grid``).
 
@@ -33,12 +43,15 @@ import tomllib
 from dataclasses import dataclass
 from typing import Any, Iterable, Iterator, Mapping, Sequence
 
-from fel_mj.arm.api import RunConfig
+from fel_mj.arm.api import RunConfig, build_learner
+from fel_mj.arm.hardware import HardwareProfile, load_profile
+from fel_mj.arm.supervisor import Supervisor
 from fel_mj.arm.variants import VARIANT_FIELDS, ModelVariant
 from fel_mj.errors import ConfigError, FelValueError
 
 __all__ = ["GridError", "Grid", "ArmRun", "TaskSpec", "MIN_CHUNK", "plan_chunks", "parse_grid_arg",
-           "RUN_FIELDS", "TASK_FIELDS", "field_names", "load_grid"]
+           "RUN_FIELDS", "TASK_FIELDS", "HARDWARE_FIELDS", "SUPERVISOR_FIELDS", "field_names", "load_grid",
+           "build_controller", "derived_seed"]
 
 #: Fewest arm-runs in a chunk (one task of a distributed engine): scheduling stays small beside it.
 MIN_CHUNK = 100
@@ -56,6 +69,17 @@ _RUN_TYPES: dict[str, str] = {f.name: str(f.type) for f in dataclasses.fields(Ru
 #: The task's fields and their defaults (None: the reference builder's default).
 TASK_FIELDS: dict[str, Any] = {"character": "8", "duration": None, "height": None}
 _OPTION = "controller_options."
+_HW = "hardware."
+_SUP = "supervisor."
+#: The profile fields a grid takes as ``hardware.FIELD`` (name, delay and noise have fields of their own).
+HARDWARE_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(HardwareProfile)
+                                         if f.name not in ("name", "delay_ms", "noise_std"))
+_HW_TYPES: dict[str, str] = {f.name: str(f.type) for f in dataclasses.fields(HardwareProfile)}
+#: The supervisor fields a grid takes as ``supervisor.FIELD``.
+SUPERVISOR_FIELDS: tuple[str, ...] = tuple(f.name for f in dataclasses.fields(Supervisor))
+_SUP_TYPES: dict[str, str] = {f.name: str(f.type) for f in dataclasses.fields(Supervisor)}
+_NOT_HW = {"name": "give the profile as hardware (a preset or a TOML file)",
+           "delay_ms": "the run's sensor delay is delay_ms", "noise_std": "the run's angle noise is noise_std"}
 
 
 class GridError(ConfigError):
@@ -64,7 +88,8 @@ class GridError(ConfigError):
 
 def field_names() -> list[str]:
     """Every accepted field name (controller options as ``controller_options.KEY``)."""
-    return [*RUN_FIELDS, "controller_options.KEY", *VARIANT_FIELDS, *TASK_FIELDS]
+    return [*RUN_FIELDS, "controller_options.KEY", *(_HW + f for f in HARDWARE_FIELDS),
+            *(_SUP + f for f in SUPERVISOR_FIELDS), *VARIANT_FIELDS, *TASK_FIELDS]
 
 
 def _kind(field: str) -> str:
@@ -77,7 +102,17 @@ def _kind(field: str) -> str:
         return "float?"
     if field.startswith(_OPTION):
         return "any"
-    t = _RUN_TYPES[field].replace(" ", "")
+    if field == "hardware":
+        return "str?"
+    if field.startswith(_HW):
+        return _type_kind(_HW_TYPES[field[len(_HW):]])
+    if field.startswith(_SUP):
+        return _type_kind(_SUP_TYPES[field[len(_SUP):]])
+    return _type_kind(_RUN_TYPES[field])
+
+
+def _type_kind(type_text: str) -> str:
+    t = type_text.replace(" ", "")
     optional = "None" in t
     base = t.replace("|None", "").replace("None|", "")
     if base.startswith("tuple"):
@@ -147,6 +182,11 @@ def _coerce(field: str, v: Any) -> Any:
         if not math.isfinite(x):
             raise GridError(f"grid field {field}: expected a finite number, got {v!r}")
         return x
+    if kind == "pair" and field.startswith(_HW) and isinstance(v, (int, float)) and not isinstance(v, bool):
+        x = float(v)  # a profile's per-joint value given once: both joints (a numeric axis of its own)
+        if not math.isfinite(x):
+            raise GridError(f"grid field {field}: expected a finite number, got {v!r}")
+        return x
     if kind == "pair":  # a gain pair: [a, b] or "a:b" (shoulder, elbow), or one number for both
         if isinstance(v, str):
             parts = v.split(":")
@@ -170,7 +210,23 @@ def _coerce(field: str, v: Any) -> Any:
 def _check_field(field: str) -> None:
     if field in _NOT_SWEPT:
         raise GridError(f"grid field {field} is not accepted: {_NOT_SWEPT[field]}")
+    if field == "supervisor":
+        raise GridError(f"grid field supervisor: give one threshold as supervisor.FIELD (e.g. supervisor.action="
+                        f"stop,freeze); accepted: {', '.join(SUPERVISOR_FIELDS)}")
     if field in RUN_FIELDS or field in VARIANT_FIELDS or field in TASK_FIELDS:
+        return
+    if field.startswith(_HW):
+        name = field[len(_HW):]
+        if name in _NOT_HW:
+            raise GridError(f"grid field {field} is not accepted: {_NOT_HW[name]}")
+        if name not in HARDWARE_FIELDS:
+            raise GridError(f"unknown grid field {field!r}; a hardware field is one of "
+                            f"{', '.join(_HW + f for f in HARDWARE_FIELDS)}")
+        return
+    if field.startswith(_SUP):
+        if field[len(_SUP):] not in SUPERVISOR_FIELDS:
+            raise GridError(f"unknown grid field {field!r}; a supervisor field is one of "
+                            f"{', '.join(_SUP + f for f in SUPERVISOR_FIELDS)}")
         return
     if field.startswith(_OPTION) and field[len(_OPTION):].isidentifier():
         return
@@ -255,8 +311,10 @@ class Grid:
 
     def hash(self) -> str:
         """SHA-256 of the canonical axes (a resumed sweep must have the same)."""
-        text = json.dumps(self.canonical(), sort_keys=False, separators=(",", ":"))
-        return hashlib.sha256(text.encode()).hexdigest()
+        if getattr(self, "_hash", None) is None:
+            text = json.dumps(self.canonical(), sort_keys=False, separators=(",", ":"))
+            self._hash = hashlib.sha256(text.encode()).hexdigest()
+        return self._hash
 
     def swept(self) -> list[str]:
         """The fields with more than one value."""
@@ -278,9 +336,12 @@ class Grid:
         return {k: out[k] for k in self.axes}
 
     def run(self, index: int) -> ArmRun:
-        """The :class:`ArmRun` at ``index`` (RunConfig, variant and task built and checked)."""
+        """The :class:`ArmRun` at ``index`` (RunConfig, variant and task built and checked; a seed derived
+        when the grid gives none)."""
         point = self.point(index)
         config, variant, task = _split(point)
+        if config.seed is None:
+            config = dataclasses.replace(config, seed=derived_seed(self.hash(), index))
         return ArmRun(index=index, config=config, variant=variant, task=task, point=point)
 
     def runs(self, start: int = 0, stop: int | None = None) -> list[ArmRun]:
@@ -299,7 +360,7 @@ class Grid:
         """
         if self._validated:
             return self
-        run_axes = [k for k in self.axes if k in RUN_FIELDS or k.startswith(_OPTION)]
+        run_axes = [k for k in self.axes if k in RUN_FIELDS or k.startswith((_OPTION, _HW, _SUP))]
         var_axes = [k for k in self.axes if k in VARIANT_FIELDS]
         task_axes = [k for k in self.axes if k in TASK_FIELDS]
         configs: list[RunConfig] = []
@@ -325,17 +386,61 @@ def _describe(point: Mapping[str, Any]) -> str:
 
 
 def _config(point: Mapping[str, Any]) -> RunConfig:
+    """The RunConfig of a grid point: its RunConfig fields, controller options, profile and supervisor."""
     kw: dict[str, Any] = {"baselines": True}
     opts: dict[str, Any] = {}
+    hw: dict[str, Any] = {}
+    sup: dict[str, Any] = {}
     for k, v in point.items():
         if k.startswith(_OPTION):
             opts[k[len(_OPTION):]] = v
+        elif k.startswith(_HW):
+            hw[k[len(_HW):]] = v
+        elif k.startswith(_SUP):
+            sup[k[len(_SUP):]] = v
         elif k in RUN_FIELDS:
             kw[k] = v
     try:
+        if hw or (kw.get("hardware") is not None and ("delay_ms" in kw or "noise_std" in kw)):
+            kw["hardware"] = _profile(kw.get("hardware"), hw, kw)
+        if sup:
+            kw["supervisor"] = Supervisor(**sup)
         return RunConfig(**kw, controller_options=opts)
     except FelValueError as exc:
         raise GridError(f"grid point {_describe(point)}: {exc}") from None
+
+
+def _profile(base, fields: Mapping[str, Any], kw: Mapping[str, Any]) -> HardwareProfile:
+    """``hardware`` (a preset or file; the ideal arm if None) with the grid's ``hardware.*`` fields, and the
+    grid's own ``delay_ms`` and ``noise_std`` (they replace the profile's: a delay of 0 in the grid is 0)."""
+    profile = load_profile(base if base is not None else "ideal")
+    changes = dict(fields)
+    for k in ("delay_ms", "noise_std"):
+        if k in kw:
+            changes[k] = kw[k]
+    label = ",".join(f"{k}={'none' if v is None else _canonical(v)}" for k, v in fields.items())
+    name = profile.name + (f"+{label}" if label else "")
+    return profile.replace(name=name, **changes)
+
+
+def derived_seed(grid_hash: str, index: int) -> int:
+    """The seed of arm-run ``index`` of a grid that gives none: from the grid's hash and the index, so that
+    every run has its own, and the same grid gives the same seeds (a resumed sweep, a sweep run again)."""
+    return int.from_bytes(hashlib.sha256(f"{grid_hash}:{index}".encode()).digest()[:8], "big") % (2 ** 63)
+
+
+def build_controller(config: RunConfig, arm):
+    """The learner of a run as :func:`fel_mj.arm.api.run_task` builds it, its parameters loaded.
+
+    It is told the sensor delay unless ``delay_compensation`` is off; a default alpha is
+    lowered for the delay the loop really has, told or not (:func:`fel_mj.arm.api.build_learner`).
+    """
+    learner = build_learner(config, arm)
+    if config.load_params:
+        from fel_mj.arm.params import load_into
+
+        load_into(learner, config.load_params, model_path=arm.xml_path)
+    return learner
 
 
 def _variant(point: Mapping[str, Any]) -> ModelVariant:
@@ -385,23 +490,30 @@ def _check_tasks(models, tasks) -> dict:
 
 
 def _check_delays(configs, refs) -> None:
-    from fel_mj.arm.loop import check_delay
+    """Each delay against each task (whole steps, shorter than the trial), each profile against the period."""
+    from fel_mj.arm.api import hardware_profile
+    from fel_mj.arm.sensors import check_delay
 
     seen = set()
     for c in configs:
         for (m, t), ref in refs.items():
-            if m != c.model or (c.delay_ms, m, t) in seen:
+            if m != c.model or (c.delay_ms, m, t, repr(c.hardware)) in seen:
                 continue
-            seen.add((c.delay_ms, m, t))
+            seen.add((c.delay_ms, m, t, repr(c.hardware)))
             try:
                 check_delay(c.delay_ms, ref)
             except FelValueError as exc:
                 raise GridError(f"grid field delay_ms with character {t.character!r}: {exc}") from None
+            profile = hardware_profile(c)
+            if profile is not None:
+                try:
+                    profile.check_period(ref.dt)
+                except FelValueError as exc:
+                    raise GridError(f"grid hardware {profile.name!r}: {exc}") from None
 
 
 def _check_controllers(configs) -> None:
     from fel_mj.arm.model import ArmModel, DEFAULT_MODEL
-    from fel_mj.sweep.runner import build_controller
 
     arms: dict = {}
     seen = set()

@@ -26,7 +26,7 @@ import numpy as np
 from fel_mj._io import write_bytes_atomic
 from fel_mj.arm.learners import DELAY_ALPHA_PRODUCT
 
-__all__ = ["draw_maps", "map_pairs", "cell_values", "stable_mask"]
+__all__ = ["draw_maps", "map_pairs", "cell_values", "stable_mask", "map_figure", "map_columns"]
 
 #: Preferred (x, y) pairs, drawn when both axes are swept.
 PREFERRED: tuple[tuple[str, str], ...] = (("delay_ms", "alpha"), ("tool_mass", "alpha"),
@@ -114,8 +114,51 @@ def _delay_rule(ax, xs, ys) -> None:
     ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
 
 
+def map_columns(table, axes: dict[str, Sequence[Any]]) -> dict[str, np.ndarray]:
+    """The table's columns as arrays for the maps (nulls as NaN), each grid axis as its grid values."""
+    cols = {n: np.asarray(table.column(n).to_numpy(zero_copy_only=False)) for n in table.column_names
+            if n != "rms_per_trial_mm"}
+    cols["diverged"] = cols["diverged"].astype(bool)
+    for k in ("rms_first_mm", "rms_last_mm", "pct_of_pd_last"):  # nulls (no trial, no baseline) as NaN
+        cols[k] = np.array([np.nan if v is None else v for v in cols[k]], dtype=float)
+    cols.update(_grid_columns(axes, cols["grid_index"]))
+    return cols
+
+
+def _grid_columns(axes: dict[str, Sequence[Any]], grid_index: np.ndarray) -> dict[str, np.ndarray]:
+    """Each axis's grid value per row, from the rows' ``grid_index`` (mixed radix, last axis fastest): what a
+    map selects by (a table column holds the resolved value, which for some fields is another thing)."""
+    out: dict[str, np.ndarray] = {}
+    rest = np.asarray(grid_index, dtype=np.int64)
+    for field, vals in reversed(list(axes.items())):
+        rest, i = np.divmod(rest, len(vals))
+        arr = np.empty(len(i), dtype=object)
+        arr[:] = [vals[j] for j in i]
+        out[field] = arr
+    return out
+
+
+def _unit(table, field: str) -> str:
+    """The unit of a grid field from the table's field metadata (a per-joint field: its shoulder column's)."""
+    names = table.schema.names
+    name = field if field in names else f"{field}_shoulder"
+    if name not in names:
+        return ""
+    meta = table.schema.field(name).metadata or {}
+    return meta.get(b"unit", b"").decode()
+
+
+def _label(table, field: str) -> str:
+    u = _unit(table, field)
+    return f"{field} [{u}]" if u else field
+
+
 def draw_maps(table, out_dir: str | pathlib.Path, axes: dict[str, Sequence[Any]]) -> list[pathlib.Path]:
     """Draw the stability and accuracy maps of a sweep's table into ``out_dir``.
+
+    Axes carry their units (from the table's field metadata); the accuracy map's colour bar
+    is in the cells' own unit (% of PD, on a log scale), the stability map's in the share
+    of the cell's runs that stayed stable.
 
     Parameters
     ----------
@@ -130,74 +173,84 @@ def draw_maps(table, out_dir: str | pathlib.Path, axes: dict[str, Sequence[Any]]
     list of pathlib.Path
         ``stability_<y>_x_<x>.png`` and ``accuracy_<y>_x_<x>.png`` per pair.
     """
-    import matplotlib
-    from matplotlib.figure import Figure
-
     out_dir = pathlib.Path(out_dir)
-    cols = {n: np.asarray(table.column(n).to_numpy(zero_copy_only=False)) for n in table.column_names
-            if n != "rms_per_trial_mm"}
-    cols["diverged"] = cols["diverged"].astype(bool)
+    cols = map_columns(table, axes)
     facet_axes = [k for k in axes if len(axes[k]) > 1 and (k in FACETS or not _numeric(axes[k]))]
     facets: list[dict[str, Any]] = [{}]
     for k in facet_axes:
         facets = [{**f, k: v} for f in facets for v in axes[k]]
     paths = []
     for x, y in map_pairs({k: list(v) for k, v in axes.items()}):
-        xs = list(axes[x])
-        ys = list(axes[y]) if y is not None else [None]
-        xs_sorted = sorted(xs)
-        ys_sorted = sorted(ys) if y is not None else ys
+        xs = sorted(axes[x])
+        ys = sorted(axes[y]) if y is not None else [None]
         for kind in ("stability", "accuracy"):
-            n = len(facets)
-            ncol = min(n, 3)
-            nrow = math.ceil(n / ncol)
-            fig = Figure(figsize=(4.6 * ncol + 0.6, 3.8 * nrow), dpi=110, layout="constrained")
-            for k, facet in enumerate(facets):
-                ax = fig.add_subplot(nrow, ncol, k + 1)
-                rows = np.ones(table.num_rows, dtype=bool)
-                for fk, fv in facet.items():
-                    rows &= cols[fk] == fv
-                S, A, N, acc_label = cell_values(cols, rows, x, y, xs_sorted, ys_sorted)
-                if kind == "stability":
-                    M, cmap, vmin, vmax, label, fmt = S, "RdYlGn", 0.0, 1.0, "share stable", "{:.2f}"
-                else:
-                    with np.errstate(divide="ignore", invalid="ignore"):
-                        M = np.log10(A)
-                    finite = M[np.isfinite(M)]
-                    vmin = float(finite.min()) if finite.size else 0.0
-                    vmax = float(finite.max()) if finite.size else 1.0
-                    vmax = vmax if vmax > vmin else vmin + 1.0
-                    cmap, label, fmt = "viridis_r", f"log10 median {acc_label}", None
-                masked = np.ma.masked_invalid(M)
-                cm = matplotlib.colormaps[cmap].with_extremes(bad="0.75")  # grey: no run stayed finite
-                im = ax.imshow(masked, origin="lower", aspect="auto", cmap=cm, vmin=vmin, vmax=vmax,
-                               interpolation="nearest")
-                if M.size <= 400:
-                    for j in range(M.shape[0]):
-                        for i in range(M.shape[1]):
-                            if N[j, i] == 0:
-                                continue
-                            text = fmt.format(S[j, i]) if kind == "stability" else _short(A[j, i])
-                            dark = kind == "accuracy" and np.isfinite(M[j, i]) and \
-                                (M[j, i] - vmin) / (vmax - vmin) > 0.6  # viridis_r: high is dark
-                            ax.text(i, j, text, ha="center", va="center", fontsize=6,
-                                    color="white" if dark else "black")
-                ax.set_xticks(range(len(xs_sorted)), [f"{v:g}" for v in xs_sorted], fontsize=7)
-                ax.set_xlabel(x)
-                if y is not None:
-                    ax.set_yticks(range(len(ys_sorted)), [f"{v:g}" for v in ys_sorted], fontsize=7)
-                    ax.set_ylabel(y)
-                else:
-                    ax.set_yticks([])
-                title = ", ".join(f"{fk} {fv}" for fk, fv in facet.items()) or kind
-                ax.set_title(title, fontsize=9)
-                if (x, y) == ("delay_ms", "alpha"):
-                    _delay_rule(ax, xs_sorted, ys_sorted)
-                fig.colorbar(im, ax=ax, label=label, shrink=0.85)
-            fig.suptitle(f"{kind}: {y + ' x ' if y else ''}{x}", fontsize=10)
-            path = out_dir / f"{kind}_{(y + '_x_') if y else ''}{x}.png"
-            buf = io.BytesIO()
-            fig.savefig(buf, format="png")
-            write_bytes_atomic(path, buf.getvalue())
-            paths.append(path)
+            paths.append(_draw(table, cols, facets, kind, x, y, xs, ys, out_dir))
     return paths
+
+
+def _draw(table, cols, facets, kind: str, x: str, y: str | None, xs, ys, out_dir: pathlib.Path) -> pathlib.Path:
+    """One map (all its panels) as a PNG."""
+    fig = map_figure(table, cols, facets, kind, x, y, xs, ys)
+    path = out_dir / f"{kind}_{(y + '_x_') if y else ''}{x}.png"
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    return write_bytes_atomic(path, buf.getvalue())
+
+
+def map_figure(table, cols, facets, kind: str, x: str, y: str | None, xs, ys):
+    """The matplotlib Figure of one map: a panel per facet, axes with units, a colour bar in the cells' units."""
+    import matplotlib
+    from matplotlib.colors import LogNorm
+    from matplotlib.figure import Figure
+
+    n = len(facets)
+    ncol = min(n, 3)
+    nrow = math.ceil(n / ncol)
+    fig = Figure(figsize=(4.6 * ncol + 0.6, 3.8 * nrow), dpi=110, layout="constrained")
+    for k, facet in enumerate(facets):
+        ax = fig.add_subplot(nrow, ncol, k + 1)
+        rows = np.ones(table.num_rows, dtype=bool)
+        for fk, fv in facet.items():
+            rows &= cols[fk] == fv
+        S, A, N, acc_label = cell_values(cols, rows, x, y, xs, ys)
+        if kind == "stability":
+            M, norm, cmap, label = S, None, "RdYlGn", "share of the cell's runs that stayed stable"
+        else:
+            M = A
+            finite = M[np.isfinite(M) & (M > 0)]
+            lo = float(finite.min()) if finite.size else 1.0
+            hi = float(finite.max()) if finite.size else 10.0
+            norm = LogNorm(vmin=lo, vmax=hi if hi > lo else lo * 10.0)
+            cmap, label = "viridis_r", f"median, {acc_label}"
+        cm = matplotlib.colormaps[cmap].with_extremes(bad="0.75")  # grey: no run stayed finite
+        im = ax.imshow(np.ma.masked_invalid(M), origin="lower", aspect="auto", cmap=cm, norm=norm,
+                       vmin=0.0 if norm is None else None, vmax=1.0 if norm is None else None,
+                       interpolation="nearest")
+        if M.size <= 400:
+            for j in range(M.shape[0]):
+                for i in range(M.shape[1]):
+                    if N[j, i] == 0:
+                        continue
+                    text = f"{S[j, i]:.2f}" if kind == "stability" else _short(A[j, i])
+                    dark = kind == "accuracy" and np.isfinite(M[j, i]) and norm(M[j, i]) > 0.6  # viridis_r: dark
+                    ax.text(i, j, text, ha="center", va="center", fontsize=6, color="white" if dark else "black")
+        ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs], fontsize=7)
+        ax.set_xlabel(_label(table, x))
+        if y is not None:
+            ax.set_yticks(range(len(ys)), [f"{v:g}" for v in ys], fontsize=7)
+            ax.set_ylabel(_label(table, y))
+        else:
+            ax.set_yticks([])
+        if facet:  # a panel's title only names what tells it from the others
+            ax.set_title(", ".join(f"{fk} {fv}" for fk, fv in facet.items()), fontsize=9)
+        if (x, y) == ("delay_ms", "alpha"):
+            _delay_rule(ax, xs, ys)
+        cbar = fig.colorbar(im, ax=ax, label=label, shrink=0.85)
+        if norm is not None:  # a log scale, its ticks written in the cells' own numbers (not 10^x)
+            from matplotlib.ticker import FuncFormatter
+
+            plain = FuncFormatter(lambda v, _: f"{v:.3g}")
+            cbar.ax.yaxis.set_major_formatter(plain)
+            cbar.ax.yaxis.set_minor_formatter(plain)
+    fig.suptitle(f"{kind}: {_label(table, y) + ' x ' if y else ''}{_label(table, x)}", fontsize=10)
+    return fig

@@ -17,18 +17,25 @@ metric) is a row with ``diverged = True`` and the reason; it does not stop the c
 from __future__ import annotations
 
 import dataclasses
+import functools
+import hashlib
 import json
 import math
+import pathlib
 import time
 from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from fel_mj.arm.api import RunConfig, build_feedback, build_learner, character_task, resolve_seed
-from fel_mj.arm.loop import SensorOptions, run_trials
+from fel_mj.arm.api import (RunConfig, _random, build_feedback, build_learner, character_task, hardware_profile,
+                            supervisor_of)
+from fel_mj.arm.hardware import HardwareProfile
+from fel_mj.arm.loop import run_trials
+from fel_mj.arm.sensors import SensorOptions
 from fel_mj.arm.types import Reference, RunInfo, TrialMetrics
 from fel_mj.errors import ConfigError, PhysicsError
-from fel_mj.sweep.grid import RUN_FIELDS, ArmRun, TaskSpec
+from fel_mj.sweep.columns import METRIC_COLUMNS, PAIR_FIELDS
+from fel_mj.sweep.grid import HARDWARE_FIELDS, SUPERVISOR_FIELDS, ArmRun, TaskSpec, build_controller
 
 __all__ = ["Runner", "RUNNERS", "register_runner", "get_runner", "run_chunk", "build_controller",
            "input_row", "metric_row", "METRIC_COLUMNS"]
@@ -37,26 +44,6 @@ Runner = Callable[[Sequence[ArmRun]], list]
 
 #: The chunk runners by name (``--runner NAME``).
 RUNNERS: dict[str, Runner] = {}
-
-#: The metric columns every runner fills, with their Arrow type names.
-METRIC_COLUMNS: dict[str, str] = {
-    "alpha_used": "float64",            # the learner's alpha (the default lowered for a delay); NaN for pd/oracle
-    "trials_done": "int64",             # scored trials finished (fewer than trials if it diverged)
-    "rms_first_mm": "float64",          # pen error RMS of the first trial [mm]
-    "rms_last_mm": "float64",           # ... of the last finished trial [mm]
-    "max_last_mm": "float64",           # pen error max of the last finished trial [mm]
-    "pct_of_pd_first": "float64",       # 100 rms_first / PD's rms (NaN without baselines)
-    "pct_of_pd_last": "float64",        # 100 rms_last / PD's rms
-    "feedback_share_last": "float64",   # ||u_fb|| / (||u_ff|| + ||u_fb||) of the last trial
-    "param_norm_last": "float64",       # norm of the learned parameters after the last trial
-    "torque_peak_last": "float64",      # [N m]
-    "joint_error_rms_last_rad": "float64",
-    "pd_rms_mm": "float64",             # the PD-only trial of the same arm, task, sensors and seed [mm]
-    "rms_per_trial_mm": "list<float64>",
-    "diverged": "bool",
-    "diverged_reason": "string",
-    "wall_time_s": "float64",           # of this arm-run (with the PD baseline when this run made it)
-}
 
 
 def register_runner(name: str) -> Callable[[Runner], Runner]:
@@ -92,54 +79,103 @@ def get_runner(runner: str | Runner) -> Runner:
 
 
 # ------------------------------------------------------------------ the rows
-def input_row(run: ArmRun) -> dict[str, Any]:
-    """Every input of an arm-run as flat columns (the RunConfig, the options, the model, the task)."""
+_PROJECT = pathlib.Path(__file__).resolve().parents[2]
+
+
+def _project_path(path) -> str | None:
+    """A file relative to the project when it is inside it (the table travels), else its absolute path."""
+    if path is None:
+        return None
+    p = pathlib.Path(path).expanduser().resolve()
+    try:
+        return str(p.relative_to(_PROJECT))
+    except ValueError:
+        return str(p)
+
+
+@functools.lru_cache(maxsize=64)
+def _sha256(path: str) -> str:
+    return hashlib.sha256(pathlib.Path(path).read_bytes()).hexdigest()
+
+
+def input_row(run: ArmRun, *, alpha: float | None = None, reference: Reference | None = None) -> dict[str, Any]:
+    """Every input of an arm-run as flat columns, resolved: what the run used (module :mod:`~fel_mj.sweep.columns`).
+
+    Parameters
+    ----------
+    run : ArmRun
+    alpha : float, optional
+        The adaptation gain the learner used (None: it takes none).
+    reference : Reference, optional
+        The task as built (its writing time and height; default: built here).
+    """
+    from fel_mj.arm.learners import learner_class
     from fel_mj.arm.model import DEFAULT_MODEL
 
     c = run.config
-    row: dict[str, Any] = {"grid_index": int(run.index)}
-    for name in RUN_FIELDS:
-        v = getattr(c, name)
-        if name in ("kp", "kd"):
-            row[f"{name}_shoulder"], row[f"{name}_elbow"] = float(v[0]), float(v[1])
-        elif name == "model":
-            row[name] = str(v or DEFAULT_MODEL)
-        else:
-            row[name] = v
-    row["controller_options"] = json.dumps(dict(c.controller_options), sort_keys=True, default=repr)
+    ref = reference if reference is not None else _task_reference(c.model, run.task)
+    model = str(c.model or DEFAULT_MODEL)
+    profile = hardware_profile(c)
+    sup = supervisor_of(c)
+    row: dict[str, Any] = {
+        "grid_index": int(run.index), "controller": learner_class(c.controller).name, "trials": int(c.trials),
+        "kp": c.kp, "kd": c.kd, "alpha": None if alpha is None else float(alpha), "alpha_given": c.alpha is not None,
+        "delay_ms": float(c.delay_ms), "delay_compensation": bool(c.delay_compensation),
+        "noise_std": float(c.noise_std), "seed": c.seed, "model": _project_path(model),
+        "model_sha256": _sha256(str(pathlib.Path(model).expanduser().resolve())), "freeze": bool(c.freeze),
+        "load_params": _project_path(c.load_params), "return_duration": float(c.return_duration),
+        "baselines": bool(c.baselines),
+        "controller_options": json.dumps(dict(c.controller_options), sort_keys=True, default=repr),
+        "hardware": "ideal" if profile is None else profile.name,
+    }
     for k, v in run.point.items():
         if k.startswith("controller_options."):
             row[k] = v
+    prof = profile if profile is not None else HardwareProfile()
+    for f in HARDWARE_FIELDS:
+        v = getattr(prof, f)
+        row[f"hardware.{f}"] = None if v is None else (tuple(v) if isinstance(v, tuple) else v)
+    if row["hardware.breakaway_nm"] is None:  # null breakaway: equal to Coulomb (no stiction)
+        row["hardware.breakaway_nm"] = prof.coulomb_nm
+    for f in SUPERVISOR_FIELDS:
+        row[f"supervisor.{f}"] = getattr(sup, f)
     row.update(run.variant.as_dict())
-    row.update({"character": run.task.character, "duration": run.task.duration, "height": run.task.height})
+    row.update({"character": run.task.character, "duration": float(ref.duration),
+                "height": float(ref.meta.get("height_m", run.task.height or math.nan))})
+    for name in PAIR_FIELDS:
+        v = row.pop(name)
+        row[f"{name}_shoulder"], row[f"{name}_elbow"] = float(v[0]), float(v[1])
     return row
 
 
-def metric_row(trials: Sequence[TrialMetrics], *, pd: TrialMetrics | None, alpha_used: float | None,
-               error: str | None, wall_time_s: float) -> dict[str, Any]:
+def metric_row(trials: Sequence[TrialMetrics], *, pd: TrialMetrics | None, error: str | None,
+               wall_time_s: float, batch_arms: int = 1, batch_wall_time_s: float | None = None) -> dict[str, Any]:
     """The metric columns (:data:`METRIC_COLUMNS`) of one arm-run from its per-trial metrics.
 
     Parameters
     ----------
     trials : sequence of TrialMetrics
-        The finished trials (all of them, or those before it diverged).
+        The finished trials (all of them, or those before it was stopped).
     pd : TrialMetrics or None
         The PD-only baseline trial (None: no baselines).
-    alpha_used : float or None
     error : str or None
         Why it diverged (None: it did not). A non-finite metric also marks it diverged.
     wall_time_s : float [s]
+        This arm-run's wall time (its share of its batch's).
+    batch_arms : int
+        Arm-runs stepped together with it (1: on its own).
+    batch_wall_time_s : float [s], optional
+        The whole batch's wall time (default: ``wall_time_s * batch_arms``).
     """
-    nan = float("nan")
     first = trials[0] if trials else None
     last = trials[-1] if trials else None
-    pd_rms = pd.pen_error_rms_mm if pd is not None else nan
+    pd_rms = pd.pen_error_rms_mm if pd is not None else None
 
     def pct(m):
-        return 100.0 * m.pen_error_rms_mm / pd_rms if (m is not None and pd is not None and pd_rms > 0) else nan
+        return 100.0 * m.pen_error_rms_mm / pd_rms if (m is not None and pd is not None and pd_rms > 0) else None
 
     def get(m, name):
-        return float(getattr(m, name)) if m is not None else nan
+        return float(getattr(m, name)) if m is not None else None  # null: no trial finished
 
     if error is None:
         bad = [f"{name} of trial {i}" for i, m in enumerate(trials) for name, v in m.as_dict().items()
@@ -149,7 +185,6 @@ def metric_row(trials: Sequence[TrialMetrics], *, pd: TrialMetrics | None, alpha
         elif not trials:
             error = "no trial finished"
     return {
-        "alpha_used": nan if alpha_used is None else float(alpha_used),
         "trials_done": len(trials),
         "rms_first_mm": get(first, "pen_error_rms_mm"),
         "rms_last_mm": get(last, "pen_error_rms_mm"),
@@ -158,46 +193,35 @@ def metric_row(trials: Sequence[TrialMetrics], *, pd: TrialMetrics | None, alpha
         "pct_of_pd_last": pct(last),
         "feedback_share_last": get(last, "feedback_share"),
         "param_norm_last": get(last, "param_norm"),
-        "torque_peak_last": get(last, "torque_peak"),
+        "torque_peak_last_nm": get(last, "torque_peak"),
         "joint_error_rms_last_rad": get(last, "joint_error_rms_rad"),
-        "pd_rms_mm": pd_rms,
+        "pd_rms_mm": pd_rms if pd is not None else None,
         "rms_per_trial_mm": [float(m.pen_error_rms_mm) for m in trials],
         "diverged": error is not None,
         "diverged_reason": error or "",
         "wall_time_s": float(wall_time_s),
+        "batch_arms": int(batch_arms),
+        "batch_wall_time_s": float(wall_time_s * batch_arms if batch_wall_time_s is None else batch_wall_time_s),
     }
 
 
 # ----------------------------------------------------- the single-arm runner
-def build_controller(config: RunConfig, arm):
-    """The learner of a run as :func:`fel_mj.arm.api.run_task` builds it, its parameters loaded.
-
-    It is told the sensor delay unless ``delay_compensation`` is off; a default alpha is
-    lowered for the delay the loop really has, told or not (:func:`fel_mj.arm.api.build_learner`).
-    """
-    learner = build_learner(config, arm)
-    if config.load_params:
-        from fel_mj.arm.params import load_into
-
-        load_into(learner, config.load_params, model_path=arm.xml_path)
-    return learner
-
-
-def _alpha_of(learner) -> float | None:
-    a = getattr(learner, "alpha", None)
-    return None if a is None else float(np.asarray(a).reshape(-1)[0])
+@functools.lru_cache(maxsize=32)
+def _task_reference(model, task: TaskSpec) -> Reference:
+    return character_task(task.character, duration=task.duration, height=task.height, config=RunConfig(model=model))
 
 
 class _Trials:
-    """A listener that keeps the metrics of finished trials (those before a divergence too)."""
+    """A listener that keeps the metrics of the finished (complete) trials, those before a trip too."""
 
-    def __init__(self) -> None:
+    def __init__(self, n_steps: int) -> None:
+        self.n_steps = n_steps
         self.trials: list[TrialMetrics] = []
 
     def on_run_start(self, info) -> None: ...
 
     def on_segment(self, seg) -> None:
-        if seg.metrics is not None:
+        if seg.metrics is not None and seg.n_steps == self.n_steps:
             self.trials.append(seg.metrics)
 
     def on_event(self, t, level, message) -> None: ...
@@ -214,12 +238,32 @@ def _info(arm, config: RunConfig, ref: Reference) -> RunInfo:
                    seed=config.seed, version=__version__, git_commit=None)
 
 
+def _pd_key(run: ArmRun) -> tuple:
+    """What a run's PD baseline depends on: the arm, the task, the gains, the sensors and hardware, the
+    supervisor, and the seed where anything is random."""
+    c = run.config
+    return (c.model, run.variant, run.task, c.kp, c.kd, c.delay_ms, c.delay_compensation, c.noise_std,
+            repr(hardware_profile(c)), supervisor_of(c), c.seed if _random(c) else None)
+
+
+def _pd_config(c: RunConfig) -> RunConfig:
+    return dataclasses.replace(c, controller="pd", alpha=None, controller_options={}, trials=1, freeze=False,
+                               load_params=None)
+
+
+def _single(arm, c: RunConfig, ref: Reference, learner, listeners=()):
+    """One run of the single-arm loop with every field of its config (as run_task runs it)."""
+    return run_trials(arm, learner, ref, trials=c.trials, feedback=build_feedback(c), listeners=listeners,
+                      info=_info(arm, c, ref), sensors=SensorOptions(delay_ms=c.delay_ms, noise_std=c.noise_std),
+                      rng=c.seed, learn=not c.freeze, return_duration=c.return_duration,
+                      hardware=hardware_profile(c), supervisor=supervisor_of(c))
+
+
 class _Cache:
-    """Arms, references and PD baselines shared by the arm-runs of one chunk."""
+    """Arms and PD baselines shared by the arm-runs of one chunk."""
 
     def __init__(self) -> None:
         self.arms: dict = {}
-        self.refs: dict = {}
         self.pd: dict = {}
 
     def arm(self, run: ArmRun):
@@ -231,61 +275,57 @@ class _Cache:
             self.arms[key] = variant_arm(run.config.model or DEFAULT_MODEL, run.variant)
         return self.arms[key]
 
-    def ref(self, run: ArmRun) -> Reference:
-        t: TaskSpec = run.task
-        key = (run.config.model, t)
-        if key not in self.refs:
-            self.refs[key] = character_task(t.character, duration=t.duration, height=t.height,
-                                            config=RunConfig(model=run.config.model))
-        return self.refs[key]
-
-    def baseline(self, run: ArmRun, arm, ref: Reference, sensors: SensorOptions) -> tuple[TrialMetrics, float]:
-        """The PD-only trial of this arm, task, gains and sensors (one per distinct key) and the wall
-        time spent on it now (0 when it was made for an earlier arm-run of the chunk)."""
-        c = run.config
-        key = (c.model, run.variant, run.task, c.kp, c.kd, c.delay_ms, c.delay_compensation, c.noise_std, c.seed)
+    def baseline(self, run: ArmRun, arm, ref: Reference) -> tuple[TrialMetrics | None, str | None, float]:
+        """The PD-only trial of this arm-run's arm, task, gains, sensors and hardware (one per distinct key):
+        (metrics or None, why it failed or None, the wall time spent on it now)."""
+        key = _pd_key(run)
         if key in self.pd:
-            return self.pd[key], 0.0
+            return (*self.pd[key], 0.0)
         t0 = time.perf_counter()
-        pd = build_learner(c, arm, spec="pd", options={})  # as run_task's baseline trial
-        self.pd[key] = run_trials(arm, pd, ref, trials=1, feedback=build_feedback(c), sensors=sensors,
-                                  rng=c.seed).trials[0]
-        return self.pd[key], time.perf_counter() - t0
+        c = _pd_config(run.config)
+        keep = _Trials(ref.n_steps)
+        try:
+            _single(arm, c, ref, build_learner(c, arm, spec="pd", options={}), [keep])
+            self.pd[key] = (keep.trials[0], None)
+        except PhysicsError as exc:
+            self.pd[key] = (None, f"the PD baseline diverged: {exc}")
+        return (*self.pd[key], time.perf_counter() - t0)
 
 
 def run_one(run: ArmRun, cache: _Cache | None = None) -> dict[str, Any]:
-    """One arm-run in memory with the single-arm loop: its row (inputs and metrics)."""
+    """One arm-run in memory with the single-arm loop, every field of its RunConfig applied: its row."""
+    from fel_mj.arm.api import resolve_seed
+
     cache = cache or _Cache()
     c = resolve_seed(run.config)  # noise without a seed: one is drawn, and the row records it
     if c is not run.config:
         run = dataclasses.replace(run, config=c)
     t0 = time.perf_counter()
     arm = cache.arm(run)
-    ref = cache.ref(run)
-    sensors = SensorOptions(delay_ms=c.delay_ms, noise_std=c.noise_std)
-    pd, pd_wall = (None, 0.0)
-    error = None
+    ref = _task_reference(c.model, run.task)
+    pd, error = None, None
     if c.baselines:
-        try:
-            pd, pd_wall = cache.baseline(run, arm, ref, sensors)
-        except PhysicsError as exc:
-            error = f"the PD baseline diverged: {exc}"
+        pd, error, _ = cache.baseline(run, arm, ref)
     ctrl = build_controller(c, arm)
     alpha = _alpha_of(ctrl)
-    keep = _Trials()
+    keep = _Trials(ref.n_steps)
     if error is None:
         try:
             # a diverging learner overflows: the row says so (non-finite metric), no warning per arm
             with np.errstate(over="ignore", invalid="ignore"):
-                run_trials(arm, ctrl, ref, trials=c.trials, feedback=build_feedback(c), listeners=[keep],
-                           info=_info(arm, c, ref), sensors=sensors, rng=c.seed, learn=not c.freeze,
-                           return_duration=c.return_duration)
+                _single(arm, c, ref, ctrl, [keep])
         except PhysicsError as exc:
             error = f"{type(exc).__name__}: {exc}"
         except FloatingPointError as exc:
             error = f"non-finite arithmetic: {exc}"
-    wall = time.perf_counter() - t0 + pd_wall
-    return {**input_row(run), **metric_row(keep.trials, pd=pd, alpha_used=alpha, error=error, wall_time_s=wall)}
+    wall = time.perf_counter() - t0  # with the PD baseline when this run made it
+    return {**input_row(run, alpha=alpha, reference=ref),
+            **metric_row(keep.trials, pd=pd, error=error, wall_time_s=wall)}
+
+
+def _alpha_of(learner) -> float | None:
+    a = getattr(learner, "alpha", None)
+    return None if a is None else float(np.asarray(a).reshape(-1)[0])
 
 
 @register_runner("serial")
@@ -307,23 +347,22 @@ def run_chunk(runs: Sequence[ArmRun]) -> list[dict[str, Any]]:
 
 # ------------------------------------------------------------- the batched runner
 def _batch_key(run: ArmRun) -> tuple:
-    """Runs that share one batch: one task, one model layout (a tool adds a body: another layout)."""
+    """Runs that share one batch: one task, one model layout (a tool adds a body: another layout), one
+    trial count, return path and supervisor."""
     c = run.config
-    return (c.model, run.variant.tool_mass > 0, run.task, c.trials, c.return_duration)
+    return (c.model, run.variant.tool_mass > 0, run.task, c.trials, c.return_duration, supervisor_of(c))
 
 
 @register_runner("batch")
 def run_chunk_batched(runs: Sequence[ArmRun], *, nthread: int | None = None) -> list[dict[str, Any]]:
     """Run a chunk's arm-runs in ``mujoco.batch.Batch``\\ es (:func:`fel_mj.arm.batch.run_batch`).
 
-    The runs of one task and model layout (model file, tool or not, character, trials,
-    return path) go into one batch,
-    each arm with its own model variant, learner, gains, delay, noise and seed; their PD
-    baselines into another (one arm per distinct arm, task, gains and sensors). Runs that
-    load parameters or replay them frozen run on the single-arm loop (:func:`run_one`).
-    The rows equal :func:`run_chunk`'s (the batch equals single-arm runs to 1e-9 relative;
-    ``tests/test_sweep.py``) but for ``wall_time_s``, which is the batch's wall time per arm,
-    and the wording of ``diverged_reason``.
+    The runs of one task, model layout, trial count, return path and supervisor go into one
+    batch, each arm with its own model variant, learner, gains, delay, noise, seed and hardware
+    profile; their PD baselines into another (one arm per distinct arm, task, gains, sensors and
+    hardware). Runs that load parameters or replay them frozen run on the single-arm loop
+    (:func:`run_one`). The rows equal :func:`run_chunk`'s (the batch equals single-arm runs to
+    1e-9 relative; ``tests/test_sweep.py``) but for the wall times, which are the batch's per arm.
 
     Parameters
     ----------
@@ -333,11 +372,11 @@ def run_chunk_batched(runs: Sequence[ArmRun], *, nthread: int | None = None) -> 
     """
     import os
 
+    from fel_mj.arm.api import resolve_seed
     from fel_mj.arm.batch import run_batch
 
     if nthread is None:
         nthread = int(os.environ.get("FEL_MJ_BATCH_THREADS", "0") or 0)
-
     cache = _Cache()
     rows: list[dict[str, Any] | None] = [None] * len(runs)
     resolved = [r if resolve_seed(r.config) is r.config else dataclasses.replace(r, config=resolve_seed(r.config))
@@ -350,32 +389,27 @@ def run_chunk_batched(runs: Sequence[ArmRun], *, nthread: int | None = None) -> 
             groups.setdefault(_batch_key(r), []).append(i)
     for members in groups.values():
         group = [resolved[i] for i in members]
-        ref = cache.ref(group[0])
-        arms = [cache.arm(r) for r in group]
+        ref = _task_reference(group[0].config.model, group[0].task)
         t0 = time.perf_counter()
         pd_of: dict[tuple, Any] = {}
-        if any(r.config.baselines for r in group):  # one PD arm per distinct arm, gains and sensors
-            keys = []
-            for r in group:
-                c = r.config
-                k = (r.variant, c.kp, c.kd, c.delay_ms, c.delay_compensation, c.noise_std, c.seed)
-                if r.config.baselines and k not in pd_of:
-                    pd_of[k] = None
-                    keys.append((k, r))
-            pd_cfgs = [dataclasses.replace(r.config, controller="pd", alpha=None, controller_options={}, trials=1)
-                       for _, r in keys]
+        firsts = []  # one PD arm per distinct arm, task, gains, sensors and hardware
+        for r in group:
+            if r.config.baselines and _pd_key(r) not in pd_of:
+                pd_of[_pd_key(r)] = None
+                firsts.append(r)
+        if firsts:
             with np.errstate(over="ignore", invalid="ignore"):
-                pd_res = run_batch(ref, pd_cfgs, models=[cache.arm(r) for _, r in keys], nthread=nthread)
-            for (k, _), res in zip(keys, pd_res):
-                pd_of[k] = res
+                pd_res = run_batch(ref, [_pd_config(r.config) for r in firsts], models=[cache.arm(r) for r in firsts],
+                                   nthread=nthread)
+            pd_of.update({_pd_key(r): res for r, res in zip(firsts, pd_res)})
         with np.errstate(over="ignore", invalid="ignore"):
-            results = run_batch(ref, [r.config for r in group], models=arms, nthread=nthread)
-        wall = (time.perf_counter() - t0) / len(group)
+            results = run_batch(ref, [r.config for r in group], models=[cache.arm(r) for r in group],
+                                nthread=nthread)
+        batch_wall = time.perf_counter() - t0
         for i, r, res in zip(members, group, results):
-            c = r.config
             pd, error = None, None
-            if c.baselines:
-                p = pd_of[(r.variant, c.kp, c.kd, c.delay_ms, c.delay_compensation, c.noise_std, c.seed)]
+            if r.config.baselines:
+                p = pd_of[_pd_key(r)]
                 if p.diverged or not p.trials:
                     error = f"the PD baseline diverged: {p.reason}"
                 else:
@@ -383,8 +417,9 @@ def run_chunk_batched(runs: Sequence[ArmRun], *, nthread: int | None = None) -> 
             trials = res.trials if error is None else []
             if error is None and res.diverged:
                 error = res.reason or "diverged"
-            rows[i] = {**input_row(r), **metric_row(trials, pd=pd, alpha_used=res.alpha, error=error,
-                                                    wall_time_s=wall)}
+            rows[i] = {**input_row(r, alpha=res.alpha, reference=ref),
+                       **metric_row(trials, pd=pd, error=error, wall_time_s=batch_wall / len(group),
+                                    batch_arms=len(group), batch_wall_time_s=batch_wall)}
     return rows  # type: ignore[return-value]
 
 

@@ -26,8 +26,8 @@ import pyarrow.parquet as pq
 
 from fel_mj._io import write_bytes_atomic, write_text_atomic
 from fel_mj.errors import ConfigError
-from fel_mj.sweep.grid import RUN_FIELDS, Grid, _kind
-from fel_mj.sweep.runner import METRIC_COLUMNS
+from fel_mj.sweep.columns import table_schema
+from fel_mj.sweep.grid import Grid
 
 __all__ = ["SweepFolder", "row_schema", "rows_to_table", "read_table", "MANIFEST", "TABLE"]
 
@@ -35,36 +35,10 @@ MANIFEST = "manifest.json"
 TABLE = "results.parquet"
 _FORMAT = "fel_mj.sweep"
 
-_ARROW = {"float64": pa.float64(), "int64": pa.int64(), "bool": pa.bool_(), "string": pa.string(),
-          "list<float64>": pa.list_(pa.float64())}
-
-
-def _option_type(values: Sequence[Any]) -> str:
-    vals = [v for v in values if v is not None]
-    if vals and all(isinstance(v, bool) for v in vals):
-        return "bool"
-    if vals and all(isinstance(v, int) and not isinstance(v, bool) for v in vals):
-        return "int64"
-    if vals and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals):
-        return "float64"
-    return "string"
-
-
 def row_schema(grid: Grid) -> pa.Schema:
-    """The table's columns: every input (RunConfig, options, model factors, task), then the metrics."""
-    cols: list[tuple[str, str]] = [("grid_index", "int64")]
-    for name in RUN_FIELDS:
-        kind = _kind(name).rstrip("?")
-        if kind == "pair":
-            cols += [(f"{name}_shoulder", "float64"), (f"{name}_elbow", "float64")]
-        else:
-            cols.append((name, {"bool": "bool", "int": "int64", "float": "float64"}.get(kind, "string")))
-    cols.append(("controller_options", "string"))
-    cols += [(k, _option_type(v)) for k, v in grid.axes.items() if k.startswith("controller_options.")]
-    cols += [(k, "float64") for k in ("mass_scale", "damping_scale", "armature_scale", "tool_mass")]
-    cols += [("character", "string"), ("duration", "float64"), ("height", "float64")]
-    cols += list(METRIC_COLUMNS.items())
-    return pa.schema([pa.field(n, _ARROW[t]) for n, t in cols])
+    """The table's columns: every input (resolved), then the metrics, units in each field's metadata
+    (:mod:`fel_mj.sweep.columns`)."""
+    return table_schema(grid)
 
 
 def rows_to_table(rows: Sequence[Mapping[str, Any]], schema: pa.Schema) -> pa.Table:
