@@ -92,33 +92,18 @@ def _raw(arm, n: int) -> tuple[float, float]:
 
 def _learner_run(arm, row: LearnerRow, ref, trials: int) -> tuple[tuple[float, float], Any]:
     """A whole run of one learner (built before the clock starts): its trials, returns and end-of-trial work."""
+    from fel_mj.arm.api import _SegmentKeeper
     from fel_mj.arm.learners import make_learner
     from fel_mj.arm.loop import run_trials
     from fel_mj.arm.supervisor import Supervisor
 
     learner = make_learner(row.kind, model=arm, **row.options)
-    keep = _LastWrite()
+    keep = _SegmentKeeper()  # the last write segment: its torques feed the bare rollout
     # the supervisor checks as in every run, but a learner that grows worse on a short task is timed, not stopped
     sup = Supervisor(rms_growth=None)
     t = _clock()
     run_trials(arm, learner, ref, trials=trials, listeners=[keep], info=_info(arm, ref), supervisor=sup)
     return _since(t), keep.segment
-
-
-class _LastWrite:
-    """Keeps the last write segment of a run (its applied torques feed the bare rollout)."""
-
-    segment = None
-
-    def on_run_start(self, info) -> None: ...
-
-    def on_segment(self, seg) -> None:
-        if seg.phase == "write":
-            self.segment = seg
-
-    def on_event(self, t, level, message) -> None: ...
-
-    def on_run_end(self, summary, error) -> None: ...
 
 
 def _info(arm, ref, config=None, run_dir: str = ""):
