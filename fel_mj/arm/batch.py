@@ -90,7 +90,7 @@ def _group_key(config) -> tuple:
 
 def run_batch(reference: Reference, configs: Sequence, *, models: Sequence | None = None,
               trials: int | None = None, nthread: int = 0, return_duration: float | None = None,
-              learn: bool = True, supervisor=None) -> list[BatchArmResult]:
+              learn: bool = True, supervisor=None, params: Sequence | None = None) -> list[BatchArmResult]:
     """Run N arm-runs of one task in one ``mujoco.batch.Batch``.
 
     Parameters
@@ -113,6 +113,10 @@ def run_batch(reference: Reference, configs: Sequence, *, models: Sequence | Non
         False replays the learners' (loaded) parameters frozen.
     supervisor : Supervisor or mapping, optional
         The divergence thresholds and action (default: the configs').
+    params : sequence of mapping, optional
+        One per arm: the parameters its learner starts from (as :meth:`Learner.arm_params`
+        gives them, e.g. a BatchArmResult's ``params``), or None for the learner's own start;
+        with ``learn=False`` they are replayed frozen.
 
     Returns
     -------
@@ -149,6 +153,10 @@ def run_batch(reference: Reference, configs: Sequence, *, models: Sequence | Non
     for c in configs:
         check_delay(c.delay_ms, reference)
     order, groups = _groups(configs, arms)
+    if params is not None:
+        if len(params) != n_arms:
+            raise ConfigError(f"a batch of {n_arms} arms needs {n_arms} parameter sets, got {len(params)}")
+        _load(groups, [params[m] for m in order])
     batch = _Batch(reference, [configs[m] for m in order], [arms[m] for m in order], groups, nthread=nthread,
                    supervisor=sup, trials=int(trials), return_duration=float(return_duration))
     results = batch.run(learn)
@@ -192,6 +200,26 @@ def _groups(configs, arms) -> tuple[list[int], list[Group]]:
         groups.append(Group(slice(i, j), learner))
         i = j
     return order, groups
+
+
+def _load(groups: list[Group], params: Sequence) -> None:
+    """Each arm's start parameters into its row of its group's learner (None: the learner's own)."""
+    from fel_mj.errors import ParameterError
+
+    for g in groups:
+        L = g.learner
+        rows = params[g.arms]
+        if all(p is None for p in rows):
+            continue
+        full = L.params()
+        for r, p in enumerate(rows):
+            if p is None:
+                continue
+            for name in full:
+                if name not in p:
+                    raise ParameterError(f"{L.name} parameters need the key {name!r}, got {sorted(p)}")
+                full[name][r] = np.asarray(p[name], dtype=float)
+        L.load_params(full)
 
 
 class _Batch:

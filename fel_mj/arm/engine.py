@@ -77,6 +77,9 @@ class OneArm:
         self.frictionloss[:] = friction
         self.arm.reset(q0, qd0)
 
+    def only(self, alive: np.ndarray) -> None:
+        """Step only the arms that are ``alive`` (one arm: nothing to choose)."""
+
     def step(self) -> list[tuple[int, str]]:
         try:
             self.arm.step()
@@ -120,6 +123,7 @@ class ManyArms:
         self.limits = np.array([a.torque_limits for a in self.arms], dtype=float)
         self.link_lengths = np.array([a.link_lengths for a in self.arms], dtype=float)
         self._warned = None
+        self._ids = None  # the arms stepped (None: every arm)
 
     def start(self, q0, qd0, friction: np.ndarray) -> None:
         b = self.batch
@@ -133,13 +137,22 @@ class ManyArms:
         b.forward()
         self._warned = b.warning[:, :, 1].sum(axis=1).copy()
 
+    def only(self, alive: np.ndarray) -> None:
+        """Step only the arms that are ``alive``: a stopped arm costs no physics."""
+        self._ids = None if alive.all() else np.flatnonzero(alive).astype(np.int32)
+
     def step(self) -> list[tuple[int, str]]:
         b = self.batch
-        b.step()
+        b.step(self._ids)
         st = b.status
         if not st.any():
             return []
-        return [(int(j), f"MuJoCo stopped the simulation: {b.error(int(j))}") for j in np.flatnonzero(st != 0)]
+        bad = st != 0
+        if self._ids is not None:  # the status of the arms not stepped is stale
+            keep = np.zeros_like(bad)
+            keep[self._ids] = True
+            bad &= keep
+        return [(int(j), f"MuJoCo stopped the simulation: {b.error(int(j))}") for j in np.flatnonzero(bad)]
 
     def diverged(self) -> list[tuple[int, str]]:
         """Arms whose MuJoCo warning counters rose since the last call (a silent reset of a huge state)."""
@@ -316,6 +329,7 @@ class Engine:
         st.block(k0, k1)                                       # the block's draws, every arm
         learning = [g for g in groups if g.online]
         dead = ~self.alive if not self.alive.all() else None
+        ph.only(self.alive)
         norms, stride = seg.NORM, self.norm_stride
         for k in range(k0, k1):
             QT[k] = qt
@@ -352,6 +366,7 @@ class Engine:
                 return k + 1
             if bad:
                 dead = ~self.alive
+                ph.only(self.alive)
         return k1
 
     def _learn(self, g: Group, k: int, fb: np.ndarray, u: np.ndarray) -> None:
@@ -381,6 +396,7 @@ class Engine:
         if self._stop(seg, k, reasons):
             return True
         u[~self.alive] = 0.0
+        self.physics.only(self.alive)
         return False
 
     def _stop(self, seg: Segment, k: int, reasons) -> bool:

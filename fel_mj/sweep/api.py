@@ -18,7 +18,7 @@ import pickle
 import sys
 import time
 from dataclasses import dataclass, field
-from typing import Any, Mapping, TextIO
+from typing import Any, Mapping, Sequence, TextIO
 
 from fel_mj.errors import ConfigError
 from fel_mj.sweep.engines import make_engine
@@ -121,7 +121,9 @@ def _picklable(fn) -> bool:
 def run_sweep(grid: Grid | Mapping[str, Any] | str | pathlib.Path, out: str | pathlib.Path, *,
               chunk_size: int | None = None, min_chunk: int = MIN_CHUNK, runner: str | Runner = "batch",
               cluster: str | None = None, workers: int | None = None, resume: bool = False,
-              overwrite: bool = False, progress: bool | TextIO = False, maps: bool = True) -> SweepResult:
+              overwrite: bool = False, progress: bool | TextIO = False, maps: bool = True,
+              pairs: Sequence[tuple[str, str | None]] | None = None,
+              tags: Mapping[str, Any] | None = None) -> SweepResult:
     """Run every arm-run of a grid; write the table and the maps into ``out``.
 
     Parameters
@@ -150,6 +152,11 @@ def run_sweep(grid: Grid | Mapping[str, Any] | str | pathlib.Path, out: str | pa
         A progress bar on stderr (or the stream).
     maps : bool
         Draw the heatmaps.
+    pairs : sequence of (x, y), optional
+        The axes of the maps (y None: one row); default: the preferred pairs of the swept axes
+        (:func:`fel_mj.sweep.maps.map_pairs`).
+    tags : mapping, optional
+        JSON-serializable labels kept in the manifest (e.g. the atlas map it belongs to).
 
     Returns
     -------
@@ -165,9 +172,9 @@ def run_sweep(grid: Grid | Mapping[str, Any] | str | pathlib.Path, out: str | pa
     g.validate()
     size = chunk_size if chunk_size is not None else settings.get("chunk_size", MIN_CHUNK)
     chunks = plan_chunks(g.n_runs, size, min_chunk=min_chunk)
-    folder = SweepFolder(out, g, chunks)
-    folder.check(resume=resume, overwrite=overwrite)
     fn = get_runner(runner)
+    folder = SweepFolder(out, g, chunks, columns=getattr(fn, "columns", ()), tags=tags)
+    folder.check(resume=resume, overwrite=overwrite)
     runner_name = (runner if isinstance(runner, str)
                    else f"{getattr(fn, '__module__', '?')}.{getattr(fn, '__qualname__', fn)}")
     if workers is None and cluster is None and getattr(fn, "uses_all_cores", False):
@@ -203,7 +210,7 @@ def run_sweep(grid: Grid | Mapping[str, Any] | str | pathlib.Path, out: str | pa
     if maps:
         from fel_mj.sweep.maps import draw_maps
 
-        pngs = tuple(draw_maps(table, folder.path, g.axes))
+        pngs = tuple(draw_maps(table, folder.path, g.axes, pairs))
     diverged = int(sum(table.column("diverged").to_pylist()))
     return SweepResult(path=folder.path, table_path=table_path, n_runs=g.n_runs, n_chunks=len(chunks),
                        chunks_run=ran, chunks_skipped=skipped, diverged=diverged, maps=pngs,

@@ -133,8 +133,8 @@ def _split_pairs(cols: list[Column]) -> list[Column]:
     return out
 
 
-def table_columns(grid: Grid) -> list[Column]:
-    """Every column of a sweep's table: the run's resolved inputs, then the metrics."""
+def table_columns(grid: Grid, extra: Sequence[Column] = ()) -> list[Column]:
+    """Every column of a sweep's table: the run's resolved inputs, the metrics, then a runner's ``extra``."""
     from fel_mj.arm.supervisor import Supervisor
 
     cols = [Column("grid_index", "int64", "", "the arm-run's place in the grid (last axis fastest)")]
@@ -155,12 +155,13 @@ def table_columns(grid: Grid) -> list[Column]:
              Column("duration", "float64", "s", "the task's writing time"),
              Column("height", "float64", "m", "the character's cap height")]
     cols += METRIC_COLUMNS
+    cols += extra
     return _split_pairs(cols)
 
 
-def table_schema(grid: Grid) -> pa.Schema:
+def table_schema(grid: Grid, extra: Sequence[Column] = ()) -> pa.Schema:
     """The table's Arrow schema: every column with its unit and meaning; the grid in the metadata."""
-    cols = table_columns(grid)
+    cols = table_columns(grid, extra)
     meta = {"fel_mj.grid": json.dumps(grid.canonical()), "fel_mj.grid_hash": grid.hash(),
             "fel_mj.columns": json.dumps({c.name: {"unit": c.unit, "description": c.description} for c in cols})}
     return pa.schema([c.field() for c in cols], metadata=meta)

@@ -105,8 +105,11 @@ class DaskEngine:
         self.address = address
         try:
             if address == "local":
+                # each worker's batches thread over its share of the cores (the runner reads the variable)
+                share = max(1, (os.cpu_count() or 1) // workers)
                 self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                            dashboard_address=None, silence_logs=40)
+                                            dashboard_address=None, silence_logs=40,
+                                            env={"FEL_MJ_BATCH_THREADS": str(share)})
                 self.client = Client(self.cluster)
             else:
                 self.client = Client(address, timeout=CONNECT_TIMEOUT_S)

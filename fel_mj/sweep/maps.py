@@ -153,7 +153,8 @@ def _label(table, field: str) -> str:
     return f"{field} [{u}]" if u else field
 
 
-def draw_maps(table, out_dir: str | pathlib.Path, axes: dict[str, Sequence[Any]]) -> list[pathlib.Path]:
+def draw_maps(table, out_dir: str | pathlib.Path, axes: dict[str, Sequence[Any]],
+              pairs: Sequence[tuple[str, str | None]] | None = None) -> list[pathlib.Path]:
     """Draw the stability and accuracy maps of a sweep's table into ``out_dir``.
 
     Axes carry their units (from the table's field metadata); the accuracy map's colour bar
@@ -167,6 +168,9 @@ def draw_maps(table, out_dir: str | pathlib.Path, axes: dict[str, Sequence[Any]]
     out_dir : path-like
     axes : mapping
         The grid's axes (field -> values), in order.
+    pairs : sequence of (x, y), optional
+        The maps' axes (default :func:`map_pairs`); the other numeric axes (seeds) are the
+        cells' runs, a non-numeric one a panel.
 
     Returns
     -------
@@ -180,7 +184,7 @@ def draw_maps(table, out_dir: str | pathlib.Path, axes: dict[str, Sequence[Any]]
     for k in facet_axes:
         facets = [{**f, k: v} for f in facets for v in axes[k]]
     paths = []
-    for x, y in map_pairs({k: list(v) for k, v in axes.items()}):
+    for x, y in (pairs if pairs is not None else map_pairs({k: list(v) for k, v in axes.items()})):
         xs = sorted(axes[x])
         ys = sorted(axes[y]) if y is not None else [None]
         for kind in ("stability", "accuracy"):

@@ -35,10 +35,10 @@ MANIFEST = "manifest.json"
 TABLE = "results.parquet"
 _FORMAT = "fel_mj.sweep"
 
-def row_schema(grid: Grid) -> pa.Schema:
-    """The table's columns: every input (resolved), then the metrics, units in each field's metadata
-    (:mod:`fel_mj.sweep.columns`)."""
-    return table_schema(grid)
+def row_schema(grid: Grid, extra=()) -> pa.Schema:
+    """The table's columns: every input (resolved), then the metrics (and a runner's ``extra``), units in
+    each field's metadata (:mod:`fel_mj.sweep.columns`)."""
+    return table_schema(grid, extra)
 
 
 def rows_to_table(rows: Sequence[Mapping[str, Any]], schema: pa.Schema) -> pa.Table:
@@ -80,11 +80,13 @@ class SweepFolder:
     chunks : list of (start, stop)
     """
 
-    def __init__(self, path, grid: Grid, chunks: Sequence[tuple[int, int]]) -> None:
+    def __init__(self, path, grid: Grid, chunks: Sequence[tuple[int, int]], columns=(),
+                 tags: Mapping[str, Any] | None = None) -> None:
         self.path = pathlib.Path(path).expanduser()
         self.grid = grid
         self.chunks = [tuple(c) for c in chunks]
-        self.schema = row_schema(grid)
+        self.schema = row_schema(grid, columns)
+        self.tags = dict(tags or {})
         self.parts = self.path / "parts"
 
     # --------------------------------------------------------------- checks
@@ -148,7 +150,7 @@ class SweepFolder:
                    "grid_hash": self.grid.hash(), "n_runs": self.grid.n_runs, "chunk_size": chunk_size,
                    "chunks": [list(c) for c in self.chunks], "runner": runner, "engine": engine,
                    "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-                   "fel_mj_version": __version__, "git_commit": git_commit()}
+                   "fel_mj_version": __version__, "git_commit": git_commit(), "tags": self.tags}
             write_text_atomic(self.path / MANIFEST, json.dumps(doc, indent=2) + "\n")
         (self.path / TABLE).unlink(missing_ok=True)  # a table is only ever the complete one
         return [i for i in range(len(self.chunks)) if not self._part_ok(i)]

@@ -1,0 +1,361 @@
+"""The robustness atlas: where each learner holds, over the hardware a real arm brings.
+
+One map is one sweep (:func:`fel_mj.sweep.run_sweep`) per learner, over two axes of
+:data:`MAPS`, on the batched engine, locally or on Dask distributed:
+
+- ``encoder-noise``: encoder counts per motor turn x angle noise, on the desktop profile;
+- ``coulomb-alpha``: Coulomb friction x alpha (pure Coulomb: no stiction);
+- ``delay-alpha``: sensor delay x alpha, the delay told and untold;
+- ``tool-alpha``: tool mass at the pen x alpha;
+- ``lag-jitter``: current-loop time constant x control-period jitter, on the desktop profile;
+- ``zero-shot-<map>``: the same axes, each learner trained on the 8 for its trials, then
+  frozen, writing every other digit once (the zero-shot runner, :func:`run_zero_shot`).
+
+A learner that takes no alpha (trial-wise learners) gets the map without its alpha axis.
+Noisy maps repeat every cell over seeds; a cell is the median of its runs. :func:`envelope`
+reads the maps back and states, per learner and map, the region in which the learner stays
+at most 5 % of PD (``scripts/atlas.py`` is the command line; docs/sweep.md the sizes).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import pathlib
+import time
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from fel_mj.errors import ConfigError
+from fel_mj.sweep.columns import Column
+from fel_mj.sweep.grid import ArmRun, Grid
+from fel_mj.sweep.runner import _batch_key, _Cache, _pd_config, _pd_key, _task_reference, input_row, metric_row, \
+    register_runner
+
+__all__ = ["AtlasMap", "MAPS", "SIZES", "DEFAULT_LEARNERS", "atlas_grid", "run_atlas_map", "run_zero_shot",
+           "envelope", "envelope_markdown", "ENVELOPE_PCT", "ZERO_SHOT_COLUMNS", "TEST_CHARACTERS"]
+
+#: The learners of an atlas unless told otherwise (each gets its own sweep per map).
+DEFAULT_LEARNERS: tuple[str, ...] = ("mimo-fel", "regressor-fel", "nl-mimo-fel", "ilc")
+#: The sizes of a map: ``small`` proves the command, ``full`` is the atlas.
+SIZES: tuple[str, ...] = ("small", "full")
+#: The envelope's bound: the region where a learner's error stays at most this [% of PD].
+ENVELOPE_PCT = 5.0
+#: The digits a zero-shot map writes after training on the 8.
+TEST_CHARACTERS: str = "012345679"
+
+_ALPHA_FULL = [0.625, 1.25, 2.5, 5.0, 10.0, 20.0, 40.0, 80.0, 160.0]
+_SEEDS_FULL = list(range(10))
+
+
+@dataclass(frozen=True)
+class AtlasMap:
+    """One map of the atlas: its two axes (x, y), their values per size, the settings it fixes.
+
+    Attributes
+    ----------
+    name : str
+    title : str
+    x, y : str
+        Grid fields of the map's axes (y may be ``alpha``: dropped for a learner without one).
+    axes : mapping of size to mapping of field to values
+        Every swept field per size (``seed`` repeats a cell; ``delay_compensation`` splits panels).
+    fixed : mapping
+        Fields every run of the map has (besides ``controller``, the learner).
+    """
+
+    name: str
+    title: str
+    x: str
+    y: str
+    axes: Mapping[str, Mapping[str, Sequence[Any]]]
+    fixed: Mapping[str, Any] = field(default_factory=dict)
+
+
+MAPS: dict[str, AtlasMap] = {m.name: m for m in (
+    AtlasMap("encoder-noise", "encoder counts x angle noise (desktop profile)", "hardware.encoder_counts",
+             "noise_std",
+             {"small": {"hardware.encoder_counts": [256, 4096], "noise_std": [0.0, 3e-4], "seed": [0]},
+              "full": {"hardware.encoder_counts": [128, 256, 512, 1024, 2048, 4096, 16384, 65536],
+                       "noise_std": [0.0, 1e-5, 3e-5, 1e-4, 3e-4, 1e-3], "seed": _SEEDS_FULL}},
+             {"hardware": "desktop"}),
+    AtlasMap("coulomb-alpha", "Coulomb friction x alpha (no stiction)", "hardware.coulomb_nm", "alpha",
+             {"small": {"hardware.coulomb_nm": [0.0, 0.05], "alpha": [5.0, 20.0]},
+              "full": {"hardware.coulomb_nm": [0.0, 0.005, 0.01, 0.02, 0.03, 0.05, 0.1, 0.2], "alpha": _ALPHA_FULL}}),
+    AtlasMap("delay-alpha", "sensor delay x alpha, the delay told and untold", "delay_ms", "alpha",
+             {"small": {"delay_compensation": [True, False], "delay_ms": [0.0, 10.0], "alpha": [5.0, 20.0]},
+              "full": {"delay_compensation": [True, False], "delay_ms": [float(d) for d in range(0, 21, 2)],
+                       "alpha": _ALPHA_FULL}}),
+    AtlasMap("tool-alpha", "tool mass x alpha", "tool_mass", "alpha",
+             {"small": {"tool_mass": [0.0, 0.2], "alpha": [5.0, 20.0]},
+              "full": {"tool_mass": [0.0, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4], "alpha": _ALPHA_FULL}}),
+    AtlasMap("lag-jitter", "current-loop lag x jitter (desktop profile)", "hardware.jitter_ms",
+             "hardware.current_tau_ms",
+             {"small": {"hardware.current_tau_ms": [0.0, 2.0], "hardware.jitter_ms": [0.0, 0.5], "seed": [0]},
+              "full": {"hardware.current_tau_ms": [0.0, 0.2, 0.5, 1.0, 2.0, 5.0],
+                       "hardware.jitter_ms": [0.0, 0.02, 0.05, 0.1, 0.2, 0.5, 0.9], "seed": _SEEDS_FULL}},
+             {"hardware": "desktop"}),
+)}
+for _m in list(MAPS.values()):  # the zero-shot error of the 8-trained learners over the same axes
+    MAPS[f"zero-shot-{_m.name}"] = dataclasses.replace(_m, name=f"zero-shot-{_m.name}",
+                                                       title=f"zero-shot after the 8: {_m.title}")
+
+
+def _takes_alpha(learner: str) -> bool:
+    """Whether the learner has an adaptation gain (a trial-wise learner has none)."""
+    from fel_mj.arm.learners import make_learner
+    from fel_mj.arm.model import ArmModel
+
+    return make_learner(learner, model=ArmModel()).alpha is not None
+
+
+def atlas_grid(name: str, learner: str, size: str = "full", *, trials: int = 10) -> tuple[Grid, list]:
+    """The grid of one map for one learner, and the map's (x, y) pair (y None: a learner without alpha).
+
+    Raises
+    ------
+    ConfigError
+        An unknown map or size (one line).
+    """
+    if name not in MAPS:
+        raise ConfigError(f"unknown atlas map {name!r}; the maps: {', '.join(MAPS)}")
+    if size not in SIZES:
+        raise ConfigError(f"atlas size must be one of {', '.join(SIZES)}, got {size!r}")
+    m = MAPS[name]
+    axes = {k: list(v) for k, v in m.axes[size].items()}
+    y: str | None = m.y
+    if m.y == "alpha" and not _takes_alpha(learner):
+        del axes["alpha"]  # a trial-wise learner takes no alpha: its map is one row over x
+        y = None
+    grid = Grid({"controller": learner, "trials": trials, **m.fixed, **axes})
+    return grid.validate(), [(m.x, y)]
+
+
+def run_atlas_map(name: str, out: str | pathlib.Path, *, learners: Sequence[str] = DEFAULT_LEARNERS,
+                  size: str = "full", trials: int = 10, cluster: str | None = "local", workers: int | None = None,
+                  chunk_size: int | None = None, resume: bool = False, progress=False) -> dict[str, Any]:
+    """Run one atlas map: a sweep per learner into ``out/<learner>/``, on Dask distributed by default.
+
+    Every learner's grid is validated before the first sweep starts. ``cluster="local"`` starts one
+    real ``LocalCluster`` for the whole map (``workers`` processes, default one per core, each
+    batch threading over its share of the cores); an address uses a running scheduler; None runs
+    in this process. Chunks hold at most 100 arm-runs, and at least two chunks keep two workers busy.
+
+    Returns
+    -------
+    dict
+        ``results``: learner -> SweepResult; ``runs``: arm-runs in all; ``wall_time_s``; ``per_run_s``.
+    """
+    import os
+
+    from fel_mj.sweep.api import run_sweep
+    from fel_mj.sweep.engines import ClusterError
+
+    grids = {L: atlas_grid(name, L, size, trials=trials) for L in learners}  # every grid before any runs
+    runner = "zero-shot" if name.startswith("zero-shot-") else "batch"
+    out = pathlib.Path(out)
+    local = None
+    t0 = time.perf_counter()
+    try:
+        if cluster == "local":
+            try:
+                from dask.distributed import LocalCluster
+            except ImportError:
+                raise ClusterError("the atlas runs on Dask distributed: pip install 'fel_mj[sweep]'") from None
+            n = workers or os.cpu_count() or 1
+            local = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                                 silence_logs=40, env={"FEL_MJ_BATCH_THREADS": str(max(1, (os.cpu_count() or 1) // n))})
+            cluster = local.scheduler_address
+        out.mkdir(parents=True, exist_ok=True)
+        results = {}
+        for L, (grid, pairs) in grids.items():
+            size_ = chunk_size or max(1, min(100, math.ceil(grid.n_runs / 2)))
+            results[L] = run_sweep(grid, out / L, chunk_size=size_, min_chunk=1, runner=runner, cluster=cluster,
+                                   workers=workers, resume=resume, progress=progress, pairs=pairs,
+                                   tags={"atlas_map": name, "atlas_size": size})
+    finally:
+        if local is not None:
+            local.close()
+    wall = time.perf_counter() - t0
+    runs = sum(r.n_runs for r in results.values())
+    return {"results": results, "runs": runs, "wall_time_s": wall, "per_run_s": wall / runs}
+
+
+# ---------------------------------------------------------------- the zero-shot runner
+#: The columns the zero-shot runner adds to the table.
+ZERO_SHOT_COLUMNS: tuple[Column, ...] = (
+    Column("zero_shot_mean_pct", "float64", "% of PD", "mean over the test digits of the frozen learner's RMS "
+           "pen error in % of that digit's PD"),
+    Column("zero_shot_max_pct", "float64", "% of PD", "the worst test digit's, likewise"),
+    Column("zero_shot_worst", "string", "", "the worst test digit"),
+    Column("zero_shot_pct", "list<float64>", "% of PD", f"every test digit's, in the order {TEST_CHARACTERS}"),
+)
+
+
+@register_runner("zero-shot")
+def run_zero_shot(runs: Sequence[ArmRun], *, nthread: int | None = None) -> list[dict[str, Any]]:
+    """Each arm-run trains on its task (the 8), is frozen, then writes every test digit once, batched.
+
+    The training is the batched runner's (its row's metrics are the training's); each test digit
+    is one frozen trial of the trained parameters (``run_batch(..., params=, learn=False)``) beside
+    the PD trial of that digit on the same arm, gains, sensors and hardware.
+    """
+    import os
+
+    from fel_mj.arm.api import resolve_seed
+    from fel_mj.arm.batch import run_batch
+
+    if nthread is None:
+        nthread = int(os.environ.get("FEL_MJ_BATCH_THREADS", "0") or 0)
+    cache = _Cache()
+    runs = [r if resolve_seed(r.config) is r.config else dataclasses.replace(r, config=resolve_seed(r.config))
+            for r in runs]
+    groups: dict[tuple, list[int]] = {}
+    for i, r in enumerate(runs):
+        groups.setdefault(_batch_key(r), []).append(i)
+    rows: list[Any] = [None] * len(runs)
+    for members in groups.values():
+        group = [runs[i] for i in members]
+        arms = [cache.arm(r) for r in group]
+        t0 = time.perf_counter()
+        ref = _task_reference(group[0].config.model, group[0].task)
+        pd = _pd_trials(run_batch, ref, group, arms, nthread)
+        trained = run_batch(ref, [r.config for r in group], models=arms, nthread=nthread)
+        tests: list[list[float]] = [[] for _ in group]
+        for ch in TEST_CHARACTERS:
+            task = dataclasses.replace(group[0].task, character=ch)
+            ref_c = _task_reference(group[0].config.model, task)
+            pd_c = _pd_trials(run_batch, ref_c, group, arms, nthread)
+            frozen = run_batch(ref_c, [dataclasses.replace(r.config, trials=1) for r in group], models=arms,
+                               nthread=nthread, learn=False, params=[t.params for t in trained])
+            for j, (f, p) in enumerate(zip(frozen, pd_c)):
+                ok = not f.diverged and f.trials and p is not None
+                tests[j].append(100 * f.trials[0].pen_error_rms_mm / p.pen_error_rms_mm if ok else math.nan)
+        wall = time.perf_counter() - t0
+        for i, r, res, p, zs in zip(members, group, trained, pd, tests):
+            error = None if p is not None else "the PD baseline diverged"
+            if error is None and res.diverged:
+                error = res.reason or "diverged"
+            z = np.asarray(zs, dtype=float)
+            bad = not np.isfinite(z).all() or error is not None
+            rows[i] = {**input_row(r, alpha=res.alpha, reference=ref),
+                       **metric_row(res.trials if error is None else [], pd=p, error=error,
+                                    wall_time_s=wall / len(group), batch_arms=len(group), batch_wall_time_s=wall),
+                       "zero_shot_mean_pct": None if bad else float(z.mean()),
+                       "zero_shot_max_pct": None if bad else float(z.max()),
+                       "zero_shot_worst": None if bad else TEST_CHARACTERS[int(np.argmax(z))],
+                       "zero_shot_pct": [None if not math.isfinite(v) else float(v) for v in zs]}
+    return rows
+
+
+run_zero_shot.uses_all_cores = True  # type: ignore[attr-defined]
+run_zero_shot.columns = ZERO_SHOT_COLUMNS  # type: ignore[attr-defined]
+
+
+def _pd_trials(run_batch, ref, group, arms, nthread) -> list:
+    """The PD trial of each arm-run on ``ref`` (one batch arm per distinct PD key); None where it diverged."""
+    firsts: dict[tuple, int] = {}
+    for j, r in enumerate(group):
+        firsts.setdefault(_pd_key(r), j)
+    order = list(firsts.values())
+    res = run_batch(ref, [_pd_config(group[j].config) for j in order], models=[arms[j] for j in order],
+                    nthread=nthread)
+    by_key = {_pd_key(group[j]): (None if (x.diverged or not x.trials) else x.trials[0]) for j, x in zip(order, res)}
+    return [by_key[_pd_key(r)] for r in group]
+
+
+# ---------------------------------------------------------------- the envelope
+def _cells(table, grid: Grid, x: str, y: str | None, metric: str):
+    """Median of ``metric`` per (x, y) cell over its runs, the share of them stable, the axis values."""
+    from fel_mj.sweep.maps import map_columns, stable_mask
+
+    cols = map_columns(table, grid.axes)
+    vals = np.array([np.nan if v is None else v for v in table.column(metric).to_pylist()], dtype=float)
+    xs = sorted(grid.axes[x])
+    ys = sorted(grid.axes[y]) if y is not None else [None]
+    stable = stable_mask(cols)
+    panels = {}
+    split = [k for k in grid.axes if k not in (x, y, "seed") and len(grid.axes[k]) > 1]
+    keys = [dict(zip(split, v)) for v in _product([grid.axes[k] for k in split])]
+    for key in keys:
+        rows = np.ones(table.num_rows, dtype=bool)
+        for k, v in key.items():
+            rows &= cols[k] == v
+        M = np.full((len(ys), len(xs)), np.nan)
+        S = np.zeros_like(M)
+        for j, yv in enumerate(ys):
+            for i, xv in enumerate(xs):
+                sel = rows & (cols[x] == xv)
+                if y is not None:
+                    sel &= cols[y] == yv
+                if sel.any():
+                    S[j, i] = stable[sel].mean()
+                    ok = sel & np.isfinite(vals)
+                    M[j, i] = np.median(vals[ok]) if ok.any() else np.nan
+        panels[tuple(key.items())] = (M, S)
+    return panels, xs, ys
+
+
+def _product(lists):
+    import itertools
+
+    return list(itertools.product(*lists))
+
+
+def envelope(folders: Sequence[str | pathlib.Path], bound: float = ENVELOPE_PCT) -> list[dict[str, Any]]:
+    """Per sweep folder of an atlas map (one learner): the cells where it stays at most ``bound`` % of PD.
+
+    A cell holds when its runs' median error (the last trial's, or the worst unseen digit's on a
+    zero-shot map) is at most ``bound`` and every run of it stayed stable. For each value of the
+    map's x axis the y values that hold are listed, and the largest x at which any cell holds.
+
+    Returns
+    -------
+    list of dict
+        ``learner``, ``map``, ``panel`` (the split, e.g. the delay told or untold), ``metric``, ``x``,
+        ``y``, ``cells``, ``holding``, ``by_x`` (x -> list of y that hold), ``x_max`` (or None).
+    """
+    import json
+
+    from fel_mj.sweep.store import read_table
+
+    out = []
+    for folder in folders:
+        folder = pathlib.Path(folder)
+        manifest = json.loads((folder / "manifest.json").read_text())
+        grid = Grid(manifest["grid"])
+        table = read_table(folder)
+        learner = grid.axes["controller"][0]
+        name = (manifest.get("tags") or {}).get("atlas_map")
+        m = MAPS.get(name)
+        if m is None:
+            raise ConfigError(f"{folder}: not the sweep folder of an atlas map (its manifest names none)")
+        y = m.y if m.y in grid.axes else None
+        metric = "zero_shot_max_pct" if name.startswith("zero-shot-") else "pct_of_pd_last"
+        panels, xs, ys = _cells(table, grid, m.x, y, metric)
+        for key, (M, S) in panels.items():
+            hold = (M <= bound) & (S == 1.0)
+            by_x = {xv: [ys[j] for j in range(len(ys)) if hold[j, i]] for i, xv in enumerate(xs)}
+            passing = [xv for xv, yl in by_x.items() if yl]
+            out.append({"learner": learner, "map": name, "panel": dict(key), "metric": metric, "x": m.x, "y": y,
+                        "cells": int(M.size), "holding": int(hold.sum()), "by_x": by_x,
+                        "x_max": max(passing) if passing else None})
+    return out
+
+
+def envelope_markdown(rows: Sequence[Mapping[str, Any]], bound: float = ENVELOPE_PCT) -> str:
+    """The envelope as a Markdown table: per learner and map, where the learner stays <= ``bound`` % of PD."""
+    lines = [f"| learner | map | panel | cells at most {bound:g} % of PD | largest x that holds | y that hold there |",
+             "|---|---|---|---|---|---|"]
+    for r in rows:
+        panel = ", ".join(f"{k}={v}" for k, v in r["panel"].items()) or "-"
+        if r["x_max"] is None:
+            there = "none"
+        else:
+            yl = r["by_x"][r["x_max"]]
+            there = "-" if r["y"] is None else f"{r['y']} in [{min(yl):g}, {max(yl):g}]"
+        xm = "none" if r["x_max"] is None else f"{r['x']} = {r['x_max']:g}"
+        lines.append(f"| {r['learner']} | {r['map']} | {panel} | {r['holding']} / {r['cells']} | {xm} | {there} |")
+    return "\n".join(lines)

@@ -1,0 +1,95 @@
+#!/usr/bin/env python
+"""The robustness atlas, one command per map (:mod:`fel_mj.sweep.atlas`), on a real local Dask cluster.
+
+    python scripts/atlas.py list                                   # the maps, their axes and sizes
+    python scripts/atlas.py coulomb-alpha --out logs/atlas         # one map, every default learner
+    python scripts/atlas.py encoder-noise --size small --learners mimo-fel,ilc --out logs/atlas-small
+    python scripts/atlas.py all --out logs/atlas                   # every map, one after the other
+    python scripts/atlas.py envelope logs/atlas                    # where each learner stays <= 5 % of PD
+
+Each map writes ``<out>/<map>/<learner>/`` (a sweep folder: manifest, Parquet table, maps); a map
+that was interrupted goes on with ``--resume``. ``--cluster local`` (the default) starts a real
+``dask.distributed.LocalCluster``; ``--cluster tcp://HOST:8786`` uses a running scheduler;
+``--cluster none`` runs in this process.
+"""
+
+import argparse
+import sys
+
+from fel_mj.cli.common import EXIT_OK, Parser, guarded
+
+
+def parser() -> argparse.ArgumentParser:
+    from fel_mj.sweep.atlas import DEFAULT_LEARNERS, ENVELOPE_PCT, MAPS, SIZES
+
+    p = Parser(prog="atlas.py", description=__doc__.splitlines()[0],
+               epilog="maps: " + ", ".join(MAPS) + "; 'all' runs every map", formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("map", help="a map (see 'list'), 'all', 'list' or 'envelope'")
+    p.add_argument("folders", nargs="*", help="with 'envelope': atlas folders to read (default: --out)")
+    p.add_argument("--out", default="logs/atlas", help="the atlas folder (default logs/atlas)")
+    p.add_argument("--size", default="full", choices=SIZES, help="the map's size: small proves the command")
+    p.add_argument("--learners", default=",".join(DEFAULT_LEARNERS),
+                   help=f"comma-separated learners (default {','.join(DEFAULT_LEARNERS)})")
+    p.add_argument("--trials", type=int, default=10, help="trials of every arm-run (default 10)")
+    p.add_argument("--cluster", default="local",
+                   help="local (a LocalCluster, default), tcp://HOST:PORT (a running scheduler) or none")
+    p.add_argument("--workers", type=int, default=None, help="worker processes of a local cluster (default: 1, "
+                   "the batched engine threads itself)")
+    p.add_argument("--resume", action="store_true", help="go on with an interrupted map")
+    p.add_argument("--bound", type=float, default=ENVELOPE_PCT, help="with 'envelope': the bound [%% of PD]")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    return p
+
+
+def main(argv=None) -> int:
+    import pathlib
+
+    from fel_mj.sweep.atlas import MAPS, atlas_grid, envelope, envelope_markdown, run_atlas_map
+
+    p = parser()
+    args = p.parse_args(argv)
+    if args.trials < 1:
+        p.error(f"--trials must be >= 1, got {args.trials}")
+    learners = [s.strip() for s in args.learners.split(",") if s.strip()]
+
+    def body() -> int:
+        if args.map == "list":
+            for name, m in MAPS.items():
+                counts = {s: sum(atlas_grid(name, L, s, trials=args.trials)[0].n_runs for L in learners)
+                          for s in m.axes}
+                print(f"{name:>26}: {m.title}; y = {m.y}, x = {m.x}; arm-runs for {','.join(learners)}: "
+                      + ", ".join(f"{s} {n}" for s, n in counts.items()))
+            return EXIT_OK
+        if args.map == "envelope":
+            roots = [pathlib.Path(f) for f in (args.folders or [args.out])]
+            found = sorted({m.parent for r in roots for m in r.rglob("manifest.json")})
+            if not found:
+                raise FileNotFoundError(f"no sweep folder under {', '.join(map(str, roots))}")
+            print(envelope_markdown(envelope(found, args.bound), args.bound))
+            return EXIT_OK
+        names = list(MAPS) if args.map == "all" else [args.map]
+        for name in names:  # an unknown map or learner fails here, before anything runs
+            for L in learners:
+                atlas_grid(name, L, args.size, trials=args.trials)
+        cluster = None if args.cluster == "none" else args.cluster
+        for name in names:
+            r = run_atlas_map(name, pathlib.Path(args.out) / name, learners=learners, size=args.size,
+                              trials=args.trials, cluster=cluster, workers=args.workers, resume=args.resume,
+                              progress=not args.quiet)
+            print(f"{name}: {r['runs']} arm-runs in {r['wall_time_s']:.1f} s ({r['per_run_s'] * 1e3:.0f} ms per "
+                  f"arm-run; 10,000 would take {r['per_run_s'] * 1e4 / 60:.1f} min at this rate)")
+            for L, res in r["results"].items():
+                print(f"  {L}: {res.n_runs} runs, {res.diverged} diverged, table {res.table_path}")
+                for m in res.maps:
+                    print(f"    map: {m}")
+        return EXIT_OK
+
+    try:
+        return guarded("atlas.py", body, kept="finished chunks are kept: rerun with --resume")
+    except FileNotFoundError as exc:
+        print(f"atlas.py: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # the guard a LocalCluster's worker processes need
+    sys.exit(main())
