@@ -258,8 +258,9 @@ def _steps_fast(arm, learner, feedback, targets, ff_rows, online, n, rows, norms
     ring, d, i = sensors.ring, sensors.d, sensors._i
     size = 4 * (d + 1)
     noise = sensors.noise(n)
-    q_at, qd_at = arm.q.item, arm.qd.item
-    ctrl = arm.data.ctrl
+    # the state and the torques through memoryviews of MjData's own arrays: a float read or write
+    # each, cheaper than numpy's item() and item assignment (docs/speed.md)
+    qpos, qvel, ctrl = memoryview(arm.data.qpos), memoryview(arm.data.qvel), memoryview(arm.data.ctrl)
     phys = arm.step
     try:
         for k in range(n):
@@ -269,7 +270,7 @@ def _steps_fast(arm, learner, feedback, targets, ff_rows, online, n, rows, norms
                 online = online and learner.learning
                 fused = fused and online
                 nxt = watch.next
-            qt0, qt1, qd0, qd1 = q_at(0), q_at(1), qd_at(0), qd_at(1)
+            qt0, qt1, qd0, qd1 = qpos[0], qpos[1], qvel[0], qvel[1]
             q0, q1 = qt0, qt1
             if d:  # sensing: the true state into the ring, the controller reads the row d steps old
                 ring[i: i + 4] = q0, q1, qd0, qd1

@@ -7,7 +7,8 @@
 
 Rows, all measured in one process, interleaved (A B C ... A B C ...), medians reported:
 
-- single arm: a raw ``mj_step`` loop (no controller) of as many steps as a run, then a whole
+- single arm: raw ``mj_step`` of a run's motion (a PD run's torques replayed open loop, no
+  controller), then a whole
   run of each learner of :data:`LEARNER_ROWS` (``run_trials`` of :data:`ROW_TRIALS` trials with
   their returns: sensors, K_fb, u_ff and learn, apply, mj_step, every segment's prepare,
   the trial-wise learners' ``end_trial``, metrics, TrialData, the supervisor), per simulated
@@ -79,15 +80,38 @@ def _since(t0: tuple[float, float]) -> tuple[float, float]:
     return w - t0[0], c - t0[1]
 
 
-def _raw(arm, n: int) -> tuple[float, float]:
+def _raw(arm, ref, tau) -> tuple[float, float]:
+    """Raw ``mj_step`` of the same motion as a run, no controller: a PD run's applied torques replayed open
+    loop from the task's start (the torques written through a memoryview, the loop's own way). At rest
+    the physics costs about a fifth less than along the path (docs/speed.md): the row steps the path."""
     import mujoco
 
     m, d = arm.model, arm.data
-    arm.reset((0.3, 1.5))
+    arm.reset(ref.q[0], ref.qd[0])
+    ctrl = memoryview(d.ctrl)
+    rows = tau.tolist()
     t = _clock()
-    for _ in range(n):
+    for c0, c1 in rows:
+        ctrl[0] = c0
+        ctrl[1] = c1
         mujoco.mj_step(m, d)
     return _since(t)
+
+
+class _Torques:
+    """Keeps every segment's applied torques (the open-loop replay of the raw row)."""
+
+    def __init__(self) -> None:
+        self.tau: list = []
+
+    def on_run_start(self, info) -> None: ...
+
+    def on_segment(self, seg) -> None:
+        self.tau.append(seg.tau)
+
+    def on_event(self, t, level, message) -> None: ...
+
+    def on_run_end(self, summary, error) -> None: ...
 
 
 def _learner_run(arm, row: LearnerRow, ref, trials: int) -> tuple[tuple[float, float], Any]:
@@ -104,6 +128,18 @@ def _learner_run(arm, row: LearnerRow, ref, trials: int) -> tuple[tuple[float, f
     t = _clock()
     run_trials(arm, learner, ref, trials=trials, listeners=[keep], info=_info(arm, ref), supervisor=sup)
     return _since(t), keep.segment
+
+
+def _pd_torques(arm, ref, trials: int):
+    """The applied torques of a PD run of ``trials`` trials with its returns, (steps, 2) [N m]."""
+    import numpy as np
+
+    from fel_mj.arm.learners import make_learner
+    from fel_mj.arm.loop import run_trials
+
+    keep = _Torques()
+    run_trials(arm, make_learner("pd"), ref, trials=trials, listeners=[keep], info=_info(arm, ref))
+    return np.concatenate(keep.tau)
 
 
 def _info(arm, ref, config=None, run_dir: str = ""):
@@ -218,8 +254,9 @@ def measure_single(char: str = "8", reps: int = 5, mcap: bool = True,
     with tempfile.TemporaryDirectory() as tmp:
         for r in rows:  # warm-up, not timed: first calls load modules and fill caches
             _learner_run(arm, r, ref, 1)
+        tau_run = _pd_torques(arm, ref, trials)
         for rep in range(reps):
-            times["raw mj_step"].append(_raw(arm, n))
+            times["raw mj_step"].append(_raw(arm, ref, tau_run))
             for r in rows:
                 took, seg = _learner_run(arm, r, ref, trials)
                 times[r.label].append(took)

@@ -421,31 +421,35 @@ class MimoFel(_OnlineFel):
         self._x[...] = 0.0
         self._pending = False
 
+    def _plan(self, reference):
+        """What the plan alone gives a segment, computed once per reference: a run's trials share it.
+
+        Returns the filter states D (N, k+1, 2), eta's reference-only entries (N, l) and a dict for the
+        learning parts (Gamma eta, the one-arm rows). A Reference is frozen, so one object is one plan.
+        """
+        memo = getattr(self, "_plan_memo", None)
+        if memo is None or memo[0] is not reference or memo[1] != (self.dt, self.delay):
+            D = self.prefilter.filter_states(np.asarray(reference.q), reference.dt)  # (N, k+1, 2)
+            memo = self._plan_memo = (reference, (self.dt, self.delay), D, self._eta_of(D), {})
+        return memo[2], memo[3], memo[4]
+
     def prepare(self, reference, *, learn):
         super().prepare(reference, learn=learn)
-        D = self.prefilter.filter_states(np.asarray(reference.q), reference.dt)  # (N, k+1, 2)
-        eta = self._eta_of(D)  # the reference-only entries of eta (the u-part is 0 here)
+        D, eta, memo = self._plan(reference)  # eta: the reference-only entries (the u-part is 0 here)
         n = eta.shape[0]
         self._r_part = np.ascontiguousarray(eta[:, : self._n_r])
         self._eta = eta
         self._one = False
         if self.learning:
-            idx = np.r_[0:self._n_r, (self.n_eta - 1) if self.bias else []].astype(int)
-            gamma_eta = eta.copy()
-            self._u_gain = 1.0
-            if self.preconditioner == "excitation":
-                # Gamma = (R + eps I)^-1 on the reference-only entries of eta: every excited direction
-                # adapts at the rate alpha [1/s]; the u-part (not known in advance) gets 1/mean(diag R)
-                E = eta[:, idx]
-                gamma_eta[:, idx] = E @ excitation_gain(E, self.regularization)
-                tr = np.trace(E.T @ E / n) / len(idx)
-                self._u_gain = 1.0 / tr if tr > 0 else 0.0
+            if "gamma_eta" not in memo:
+                memo["gamma_eta"] = self._gamma_eta(eta)
+            gamma_eta, self._u_gain = memo["gamma_eta"]
             # Y_Gamma(k) = I_2 kron (Gamma eta(k))^T: Theta += u_fb (Gamma eta)^T as theta += u_fb Y_Gamma
             yg = np.zeros((n, 2, 2 * self.n_eta))
             yg[:, 0, : self.n_eta] = gamma_eta
             yg[:, 1, self.n_eta:] = gamma_eta
             self._set_gained_regressor(yg)
-            self._prepare_one_arm(eta)
+            self._prepare_one_arm(eta, memo)
             if self.u_filter:
                 # the u-part of eta(k - d) along the segment (zeros before d)
                 self._x_hist = np.zeros((n, self.n_arms, self._n_u))
@@ -454,7 +458,22 @@ class MimoFel(_OnlineFel):
                 self._row = np.zeros((self.n_arms, self.n_eta))
         return D[:, 0].copy(), D[:, 1].copy()
 
-    def _prepare_one_arm(self, eta: np.ndarray) -> None:
+    def _gamma_eta(self, eta: np.ndarray) -> tuple[np.ndarray, float]:
+        """(Gamma eta along the plan, the u-part's gain): the preconditioner of the reference-only entries."""
+        n = eta.shape[0]
+        idx = np.r_[0:self._n_r, (self.n_eta - 1) if self.bias else []].astype(int)
+        gamma_eta = eta.copy()
+        u_gain = 1.0
+        if self.preconditioner == "excitation":
+            # Gamma = (R + eps I)^-1 on the reference-only entries of eta: every excited direction
+            # adapts at the rate alpha [1/s]; the u-part (not known in advance) gets 1/mean(diag R)
+            E = eta[:, idx]
+            gamma_eta[:, idx] = E @ excitation_gain(E, self.regularization)
+            tr = np.trace(E.T @ E / n) / len(idx)
+            u_gain = 1.0 / tr if tr > 0 else 0.0
+        return gamma_eta, u_gain
+
+    def _prepare_one_arm(self, eta: np.ndarray, memo: dict) -> None:
         """The one-arm fast path of :meth:`u_ff_learn`: the default preset's layout (l = 4), learning.
 
         Theta is read and written through a flat memoryview of its own memory (no copy:
@@ -464,13 +483,16 @@ class MimoFel(_OnlineFel):
         self._one = self.n_arms == 1 and not self.u_filter and self.n_eta == 4 and self._scale is None
         if self._one:
             self._theta_one = memoryview(self._Theta.reshape(-1))  # [Theta_0., Theta_1.], row-major
-            self._eta_rows = eta.tolist()
-            # Y_Gamma(k) = I_2 kron g(k)^T: both joints' rows hold the same g(k) (see prepare)
-            self._g_rows = self._yg[:, 0, : self.n_eta].tolist()
+            key = ("rows", float(self.alpha[0]))  # the plan's rows as floats, once per reference and alpha
+            if key not in memo:  # (a segment's tolist cost about 1 ms)
+                # Y_Gamma(k) = I_2 kron g(k)^T: both joints' rows hold the same g(k) (see prepare)
+                memo[key] = eta.tolist(), self._yg[:, 0, : self.n_eta].tolist()
+            self._eta_rows, self._g_rows = memo[key]
 
     def __getstate__(self):
         state = self.__dict__.copy()
         state.pop("_theta_one", None)  # a memoryview: rebuilt by the next prepare
+        state.pop("_plan_memo", None)  # the plan's cache: rebuilt by the next prepare
         state["_one"] = False
         return state
 
