@@ -38,7 +38,6 @@ import numpy as np
 
 from fel_mj.arm.engine import Engine, Group, ManyArms, Segment
 from fel_mj.arm.hardware import ArmStages
-from fel_mj.arm.kinematics import forward
 from fel_mj.arm.learners import learner_class
 from fel_mj.arm.metrics import arms_trial_metrics
 from fel_mj.arm.sensors import SensorOptions, check_delay
@@ -233,9 +232,17 @@ class _Batch:
 
         self.reference, self.configs, self.groups, self.trials = reference, configs, groups, trials
         dt = reference.dt
-        # each arm's profile and sensors exactly as run_task hands them to run_trials
-        resolved = [resolve_hardware(hardware_profile(c), SensorOptions(delay_ms=c.delay_ms, noise_std=c.noise_std))
-                    for c in configs]
+        # each arm's profile and sensors exactly as run_task hands them to run_trials (once per distinct one)
+        memo: dict = {}
+
+        def resolved_of(c):
+            key = (repr(c.hardware), c.delay_ms, c.noise_std)
+            if key not in memo:
+                memo[key] = resolve_hardware(hardware_profile(c), SensorOptions(delay_ms=c.delay_ms,
+                                                                                noise_std=c.noise_std))
+            return memo[key]
+
+        resolved = [resolved_of(c) for c in configs]
         stages = ArmStages([p for p, _ in resolved], [s for _, s in resolved],
                            [np.random.default_rng(c.seed) for c in configs], dt,
                            [a.torque_limits for a in arms], [a.model.dof_frictionloss for a in arms])
@@ -294,12 +301,12 @@ class _Batch:
         """Every arm's metrics of a write segment at once (time-major arrays), and the trial-end checks."""
         e, ref, n = self.engine, self.reference, seg.m
         QT = seg.QT[:n]
-        geoms: dict = {}
-        for j, L in enumerate(map(tuple, self.link_lengths)):
-            geoms.setdefault(L, []).append(j)
+        l1, l2 = self.link_lengths[:, 0], self.link_lengths[:, 1]  # each arm its own geometry
+        q1 = QT[..., 0]
+        q12 = q1 + QT[..., 1]
         pen = np.empty_like(QT)
-        for L, idx in geoms.items():
-            pen[:, idx] = forward(QT[:, idx].reshape(-1, 2), L).reshape(n, len(idx), 2)
+        pen[..., 0] = l1 * np.cos(q1) + l2 * np.cos(q12)  # forward kinematics (fel_mj.arm.kinematics.forward)
+        pen[..., 1] = l1 * np.sin(q1) + l2 * np.sin(q12)
         norms = np.concatenate([g.learner.param_norm() for g in self.groups])
         metrics = arms_trial_metrics(pen=pen, pen_ref=ref.pen[:n], q=QT, q_ref=ref.q[:n], tau_ff=seg.FF[:n],
                                      tau_fb=seg.FB[:n], tau=seg.TAU[:n], param_norm=norms)
