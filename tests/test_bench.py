@@ -54,3 +54,11 @@ def test_learner_rows_are_registered_learners():
     assert len(set(labels)) == len(labels)
     for r in bench.LEARNER_ROWS:
         make_learner(r.kind, model=arm, **r.options)
+
+
+def test_the_paths_rows_compare_the_fast_path_with_the_engine(capsys):
+    assert bench.main(["--paths", "--char", "1", "--reps", "1", "--trials", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "the fast path against the engine with one arm" in out
+    rows = [ln.split() for ln in out.splitlines()[2:]]
+    assert [r[0] for r in rows] == list(bench.PATH_ROWS) and all(float(x) > 0 for r in rows for x in r[1:])

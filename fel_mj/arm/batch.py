@@ -275,7 +275,7 @@ class _Batch:
     def _segment(self, ref: Reference, phase: str, trial: int, learn: bool) -> None:
         """One segment of every arm, watched every ``check_ms``; then its end-of-segment checks."""
         e, w = self.engine, self.watch
-        w.begin(ref, index=trial, phase=phase, t0=0.0)
+        w.begin(ref, index=trial, phase=phase, t0=0.0, keep_pen_error=phase == "write")
 
         def block(s: Segment, k0: int, k1: int) -> bool:
             if w.checks:
@@ -299,17 +299,21 @@ class _Batch:
 
     def _score(self, seg: Segment, trial: int, learn: bool) -> None:
         """Every arm's metrics of a write segment at once (time-major arrays), and the trial-end checks."""
-        e, ref, n = self.engine, self.reference, seg.m
+        e, w, ref, n = self.engine, self.watch, self.reference, seg.m
         QT = seg.QT[:n]
-        l1, l2 = self.link_lengths[:, 0], self.link_lengths[:, 1]  # each arm its own geometry
-        q1 = QT[..., 0]
-        q12 = q1 + QT[..., 1]
-        pen = np.empty_like(QT)
-        pen[..., 0] = l1 * np.cos(q1) + l2 * np.cos(q12)  # forward kinematics (fel_mj.arm.kinematics.forward)
-        pen[..., 1] = l1 * np.sin(q1) + l2 * np.sin(q12)
+        pen = dist = None
+        if w.pen_error is not None and w.k0 == n:  # the supervisor's checks computed every pen error
+            dist = w.pen_error[:n]
+        else:
+            l1, l2 = self.link_lengths[:, 0], self.link_lengths[:, 1]  # each arm its own geometry
+            q1 = QT[..., 0]
+            q12 = q1 + QT[..., 1]
+            pen = np.empty_like(QT)
+            pen[..., 0] = l1 * np.cos(q1) + l2 * np.cos(q12)  # forward kinematics (kinematics.forward)
+            pen[..., 1] = l1 * np.sin(q1) + l2 * np.sin(q12)
         norms = np.concatenate([g.learner.param_norm() for g in self.groups])
         metrics = arms_trial_metrics(pen=pen, pen_ref=ref.pen[:n], q=QT, q_ref=ref.q[:n], tau_ff=seg.FF[:n],
-                                     tau_fb=seg.FB[:n], tau=seg.TAU[:n], param_norm=norms)
+                                     tau_fb=seg.FB[:n], tau=seg.TAU[:n], param_norm=norms, dist=dist)
         for j, m in enumerate(metrics):
             if not e.alive[j]:
                 continue

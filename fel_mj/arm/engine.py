@@ -288,9 +288,10 @@ class Engine:
         n, n_arms, dt = reference.n_steps, self.physics.n_arms, reference.dt
         e = lambda: np.empty((n, n_arms, 2))  # noqa: E731
         stride = self.norm_stride
-        seg = Segment(reference=reference, phase=phase, TW=e(), TV=e(), QT=e(),
+        TW, TV, QT, TAU = self._pooled(n)
+        seg = Segment(reference=reference, phase=phase, TW=TW, TV=TV, QT=QT,
                       QM=e() if self.measured else None, QDM=e() if self.measured else None,
-                      E=e(), FB=e(), FF=e(), TAU=e(), m=n,
+                      E=e(), FB=e(), FF=e(), TAU=TAU, m=n,
                       NORM=np.empty(((n + stride - 1) // stride, n_arms)) if stride else None)
         for g in self.groups:
             L = g.learner
@@ -308,6 +309,19 @@ class Engine:
             self._flags(g)
             seg.online.append(g.online)
         return seg
+
+    def _pooled(self, n: int) -> tuple[np.ndarray, ...]:
+        """The targets, true angles and torques of a segment of n steps: arrays the engine reuses from
+        segment to segment in a batch (hundreds of MB of fresh pages a segment otherwise); a single arm's,
+        and what a learner is handed (e, u_ff, u_fb, the measurements), are new each segment."""
+        shape = (n, self.physics.n_arms, 2)
+        if self.physics.n_arms == 1:
+            return tuple(np.empty(shape) for _ in range(4))
+        pool = getattr(self, "_pool", {})
+        if n not in pool:
+            pool[n] = tuple(np.empty(shape) for _ in range(4))
+            self._pool = pool
+        return pool[n]
 
     def _flags(self, g: Group) -> None:
         """A group's learning flags and masked rows now (per segment, and after every watch)."""

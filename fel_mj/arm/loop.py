@@ -594,8 +594,7 @@ class _Run:
                 raise PhysicsError(s.stops[0].reason)
             w.physics(s.stops[0].step, s.stops[0].reason)
             _act(w, L)  # a non-finite physics state always stops the run
-        a = {name: np.ascontiguousarray(getattr(s, name)[:s.m, 0]) for name in ("QM", "QDM", "QT", "E", "FB", "FF",
-                                                                               "TAU")}
+        a = {name: np.array(getattr(s, name)[:s.m, 0]) for name in ("QM", "QDM", "QT", "E", "FB", "FF", "TAU")}
         return _segment_data(self.arm, L, ref, w, index=index, phase=phase, t0=self.t_run, Q=a["QM"], QD=a["QDM"],
                              QT=a["QT"], E=a["E"], FB=a["FB"], FF=a["FF"], TAU=a["TAU"],
                              norms=s.NORM[:, 0] if s.online[0] else None, stride=NORM_STRIDE, norm0=norm0)

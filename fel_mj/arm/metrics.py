@@ -62,9 +62,9 @@ def trial_metrics(*, pen: np.ndarray, pen_ref: np.ndarray, q: np.ndarray, q_ref:
     )
 
 
-def arms_trial_metrics(*, pen: np.ndarray, pen_ref: np.ndarray, q: np.ndarray, q_ref: np.ndarray,
+def arms_trial_metrics(*, pen: np.ndarray | None, pen_ref: np.ndarray, q: np.ndarray, q_ref: np.ndarray,
                        tau_ff: np.ndarray, tau_fb: np.ndarray, tau: np.ndarray,
-                       param_norm: np.ndarray) -> list[TrialMetrics]:
+                       param_norm: np.ndarray, dist: np.ndarray | None = None) -> list[TrialMetrics]:
     """:func:`trial_metrics` of N arms of one task at once, from time-major arrays (the batched engine).
 
     The same definitions, reduced over the time (and joint) axes, so a batch needs no per-arm
@@ -72,21 +72,24 @@ def arms_trial_metrics(*, pen: np.ndarray, pen_ref: np.ndarray, q: np.ndarray, q
 
     Parameters
     ----------
-    pen : (n, N, 2) ndarray [m]
+    pen : (n, N, 2) ndarray [m], or None with ``dist``
     pen_ref : (n, 2) ndarray [m]
         The intended pen path, shared by the arms.
     q : (n, N, 2) ndarray [rad]
     q_ref : (n, 2) ndarray [rad]
     tau_ff, tau_fb, tau : (n, N, 2) ndarray [N m]
     param_norm : (N,) array_like
+    dist : (n, N) ndarray [m], optional
+        The pen error itself, when it is known already (the supervisor's checks computed it).
 
     Returns
     -------
     list of TrialMetrics, one per arm.
     """
     # sums of squares as einsum (one pass, no temporary): 6x faster than square().sum(axis=(0, 2)) at N = 256
-    pr = np.asarray(pen_ref, float)
-    dist = np.hypot(pen[..., 0] - pr[:, None, 0], pen[..., 1] - pr[:, None, 1])   # (n, N)
+    if dist is None:
+        pr = np.asarray(pen_ref, float)
+        dist = np.hypot(pen[..., 0] - pr[:, None, 0], pen[..., 1] - pr[:, None, 1])   # (n, N)
     ej = np.asarray(q_ref, float)[:, None, :] - q
     nff = np.sqrt(np.einsum("knj,knj->n", tau_ff, tau_ff))
     nfb = np.sqrt(np.einsum("knj,knj->n", tau_fb, tau_fb))

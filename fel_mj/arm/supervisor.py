@@ -184,8 +184,11 @@ class SupervisorWatch:
         self.stop = False  # a trip that ends the run
 
     # ---------------------------------------------------------------- per segment
-    def begin(self, reference, *, index: int, phase: str, t0: float) -> int:
-        """Start a segment; returns the step of the first in-segment check (-1: none)."""
+    def begin(self, reference, *, index: int, phase: str, t0: float, keep_pen_error: bool = False) -> int:
+        """Start a segment; returns the step of the first in-segment check (-1: none).
+
+        ``keep_pen_error``: keep the pen error [m] the checks compute, (n, N) in :attr:`pen_error`
+        (the batch's metrics reuse it rather than computing the arms' pens twice)."""
         pen = np.asarray(reference.pen)
         self.ref_x, self.ref_y = np.ascontiguousarray(pen[:, 0]), np.ascontiguousarray(pen[:, 1])
         self.n = reference.n_steps
@@ -197,6 +200,8 @@ class SupervisorWatch:
         self.peak = np.zeros(self.n_arms)
         self.sat_max = None if self.sup.saturation_fraction is None else self.sup.saturation_fraction * self.n
         self.next = self.stride if self.checks else -1
+        keep = keep_pen_error and self.sup.pen_error_mm is not None
+        self.pen_error = np.empty((self.n, self.n_arms)) if keep else None
         return self.next
 
     @property
@@ -250,6 +255,8 @@ class SupervisorWatch:
             x = self.l1 * np.cos(q1) + self.l2 * np.cos(q12) - self.ref_x[k0:k, None]
             y = self.l1 * np.sin(q1) + self.l2 * np.sin(q12) - self.ref_y[k0:k, None]
             err = np.hypot(x, y)  # pen error [m], (m, N)
+            if self.pen_error is not None:
+                self.pen_error[k0:k] = err
             over = err > sup.pen_error_mm * 1e-3
             hit = over.any(axis=0)
             self.carry[~hit] = 0

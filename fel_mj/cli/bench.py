@@ -410,6 +410,52 @@ def figure(res: dict[str, Any], single: tuple[float, float] | None, path: str) -
     plt.close(fig)
 
 
+#: The learners of the paths comparison (:func:`measure_paths`).
+PATH_ROWS: tuple[str, ...] = ("pd", "mimo-fel", "regressor-fel")
+
+
+def measure_paths(char: str = "8", reps: int = 5, trials: int = ROW_TRIALS,
+                  learners: tuple[str, ...] = PATH_ROWS) -> dict[str, Any]:
+    """What the single arm's fast path saves: the same ideal run on it and on the engine with one arm.
+
+    The engine is made to take the ideal arm by a profile whose only stage is a torque-constant
+    error of 1e-300 (1 + 1e-300 is 1.0: every stage is its identity, the results the same), beside the
+    desktop profile on the engine. Medians of ``reps`` interleaved repetitions, (wall, cpu) s per step.
+    """
+    from fel_mj.arm.api import RunConfig
+    from fel_mj.arm.hardware import HardwareProfile
+    from fel_mj.arm.learners import make_learner
+    from fel_mj.arm.loop import run_trials
+    from fel_mj.arm.model import ArmModel
+    from fel_mj.arm.references import character_reference
+
+    arm, ref = ArmModel(), character_reference(char)
+    n = trials * ref.n_steps + (trials - 1) * (int(round(RunConfig().return_duration / ref.dt)) + 1)
+    paths = {"fast path": None, "engine, 1 arm": HardwareProfile(name="ideal-on-the-engine", kt_error=(1e-300, 0.0)),
+             "engine, desktop": "desktop"}
+    got: dict[tuple[str, str], list] = {(L, p): [] for L in learners for p in paths}
+    for rep in range(reps + 1):  # the first round is a warm-up
+        for L in learners:
+            for p, hw in paths.items():
+                learner = make_learner(L, sensor_delay=0.002 if hw == "desktop" else 0.0)
+                t = _clock()
+                run_trials(arm, learner, ref, trials=trials, hardware=hw, rng=rep)
+                if rep:
+                    got[(L, p)].append(_since(t))
+    return {"steps": n, "reps": reps, "trials": trials, "paths": list(paths),
+            "rows": {k: _med(v, n) for k, v in got.items()}}
+
+
+def paths_table(res: dict[str, Any]) -> str:
+    lines = [f"the fast path against the engine with one arm: a whole run of {res['trials']} trials "
+             f"({res['steps']} steps), CPU us per step, median of {res['reps']} interleaved repetitions",
+             f"{'learner':>15} " + " ".join(f"{p:>16}" for p in res["paths"]) + f" {'engine / fast':>14}"]
+    for L in dict.fromkeys(k[0] for k in res["rows"]):
+        c = [res["rows"][(L, p)][1] for p in res["paths"]]
+        lines.append(f"{L:>15} " + " ".join(f"{x * 1e6:16.2f}" for x in c) + f" {c[1] / c[0]:14.2f}")
+    return "\n".join(lines)
+
+
 def _sizes(text: str) -> tuple[int, ...]:
     import argparse
 
@@ -437,6 +483,8 @@ def main(argv=None, prog: str = "fel-mj bench") -> int:
                    help=f"arm counts of the batched rows (default {','.join(map(str, BATCH_N))})")
     p.add_argument("--nthread", type=int, default=None, help="threads of the batched rows (default: os.cpu_count())")
     p.add_argument("--figure", default=None, metavar="PNG", help="save arm-steps/s against N as a PNG")
+    p.add_argument("--paths", action="store_true",
+                   help="only the single arm's fast path against the engine with one arm (what the fast path saves)")
     args = p.parse_args(argv)
     for name in ("reps", "batch_reps", "trials"):
         if getattr(args, name) < 1:
@@ -452,6 +500,9 @@ def main(argv=None, prog: str = "fel-mj bench") -> int:
         from fel_mj.arm.references import character_reference
 
         character_reference(args.char)  # a bad character fails here, before anything is timed
+        if args.paths:
+            print(paths_table(measure_paths(args.char, args.reps, args.trials)))
+            return 0
         single = measure_single(args.char, args.reps, mcap=not args.no_mcap, trials=args.trials)
         print(single_table(single))
         if args.no_batch:
