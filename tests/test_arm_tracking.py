@@ -6,16 +6,19 @@ and learners; ``python scripts/write_char.py 8 --compare`` prints them):
 ==========  ======  ========  =============  ========
 task        PD mm   oracle %  regressor %    MIMO %
 ==========  ======  ========  =============  ========
-8           4.52    0.79      0.90           2.6
-0           1.75    0.97      1.95           3.2
-ellipse     5.9     0.94      0.94           3.5
-8 (heavy)   7.68    0.47      0.63           2.1
+8           4.56    1e-12     0.0096         2.6
+0           1.77    3e-12     0.0074         3.2
+ellipse     6.0     8e-13     0.036          3.5
+8 (heavy)   7.71    6e-13     0.017          2.1
 ==========  ======  ========  =============  ========
 
 (% = RMS pen error as a percentage of PD's; MIMO = the default variant. The
-printed variant, ``MimoFel(variant="001")``, measured 2.14 / 2.89 / 2.54 /
-1.14% at trial 9 on the same four tasks, but diverged in the first trial on the
-1.5 s eight at every alpha tried, 100-800, where the default reaches 4.2%.)
+oracle is the exact inverse dynamics of the plan on the control grid
+(``Reference.sampled``), so it is exact to rounding; the feedback tracks that
+sampled plan too. The printed variant, ``MimoFel(variant="001")``, measured
+2.14 / 2.89 / 2.54 / 1.14% at trial 9 on the same four tasks, but diverged in
+the first trial on the 1.5 s eight at every alpha tried, 100-800, where the
+default reaches 4.2%.)
 The thresholds below sit above
 these with a margin for platform differences; they are the targets of the brief
 where it states one (regressor < 1% of PD on the 8, MIMO < 20%).
@@ -93,9 +96,11 @@ def test_learners_reach_a_fraction_of_pd(results, task, learner, fraction):
 
 @pytest.mark.parametrize("task", ["8", "0", "ellipse"])
 def test_regressor_approaches_the_oracle(results, task):
+    pd = results[task]["pd"].pen_error_rms_mm
     reg = results[task]["regressor-fel"][-1].pen_error_rms_mm
     oracle = results[task]["oracle"].pen_error_rms_mm
-    assert reg < 2.5 * oracle  # measured ratios 1.14 (8), 2.0 (0), 1.0 (ellipse)
+    assert oracle < 1e-9 * pd  # exact to rounding (measured 1e-14 of PD): the sampled plan's inverse dynamics
+    assert reg < 1e-3 * pd     # measured 0.0096 % (8), 0.0074 % (0), 0.036 % (ellipse) of PD
 
 
 def test_the_same_learners_learn_the_heavy_arm():

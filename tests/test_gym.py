@@ -174,9 +174,9 @@ def test_observation_layout_and_preview():
         np.testing.assert_array_equal(qd, env.arm.qd)
         rows = np.minimum(k + s * np.arange(H), n - 1)  # past the end: the last sample repeated
         np.testing.assert_array_equal(q_d, ref.q[rows])
-        np.testing.assert_array_equal(qd_d, ref.qd[rows])
+        np.testing.assert_array_equal(qd_d, ref.sampled.qd[rows])
         np.testing.assert_array_equal(obs[4:4 + 2 * H], ref.q[rows].ravel())  # row by row
-        np.testing.assert_array_equal(obs[4 + 2 * H:], ref.qd[rows].ravel())
+        np.testing.assert_array_equal(obs[4 + 2 * H:], ref.sampled.qd[rows].ravel())
         assert info["t"] == pytest.approx(k * env.dt)
         if truncated:
             break

@@ -100,7 +100,7 @@ def test_the_loop_applies_the_pd_law_and_records_it():
     run_trials(arm, RegressorFel(), ref, trials=1, feedback=fb, listeners=[Keep()], info=info)
     seg = s[0]
     e = ref.q - seg.q
-    ed = ref.qd - seg.qd
+    ed = ref.sampled.qd - seg.qd  # the target velocity is the plan on the control grid (Reference.sampled)
     np.testing.assert_allclose(seg.e, e, rtol=1e-12, atol=1e-15)
     np.testing.assert_allclose(seg.tau_fb, np.array([10.0, 2.0]) * e + np.array([1.0, 0.5]) * ed,
                                rtol=1e-10, atol=1e-13)
@@ -186,7 +186,9 @@ def test_oracle_feedforward_is_the_inverse_dynamics():
     c = make_learner("oracle", model=arm)
     c.reset(DT)
     c.prepare(ref, learn=False)
-    np.testing.assert_allclose(c.static_plan()[:, 0], arm.inverse_dynamics(ref.q, ref.qd, ref.qdd), rtol=1e-12)
+    s = ref.sampled  # the plan on the control grid, the damping at the step's end (implicitfast)
+    expected = arm.inverse_dynamics(ref.q, s.qd, s.qdd) + arm.timestep * arm.model.dof_damping[:2] * s.qdd
+    np.testing.assert_allclose(c.static_plan()[:, 0], expected, rtol=1e-12)
     assert OracleFeedforward.needs_model and not any(learner_class(n).needs_model
                                                      for n in learner_names() if n != "oracle")
 

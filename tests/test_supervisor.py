@@ -216,3 +216,18 @@ def test_supervisor_from_a_mapping(arm, ref):
     with pytest.raises(ConfigError, match="supervisor has no option pen_mm"):
         run_trials(arm, make_learner("pd"), ref, trials=1, supervisor={"pen_mm": 3})
     assert Supervisor().as_dict()["pen_error_mm"] == 50.0
+
+
+def test_growth_of_micrometre_errors_does_not_trip():
+    """rms_floor_mm: below it, a ratio of two tiny RMS errors is no divergence (an exact inverse tracks to 1e-12 mm)."""
+    class M:
+        def __init__(self, rms):
+            self.pen_error_rms_mm = rms
+
+    w = Supervisor().watch(1e-3, (3.0, 1.5), (0.25, 0.22))
+    events, trip = w.end_trial(1, M(5e-4), [M(1e-12)], np.zeros((10, 2)), learning=True, t=1.0)
+    assert trip is None and not events
+    events, trip = w.end_trial(1, M(0.05), [M(1e-3)], np.zeros((10, 2)), learning=True, t=1.0)
+    assert trip is not None and "grew" in trip.reason  # above the floor the 4x rule holds as before
+    with pytest.raises(ConfigError, match="rms_floor_mm"):
+        Supervisor(rms_floor_mm=-1.0)

@@ -488,6 +488,26 @@ class ArmModel:
             out[i] = s.qfrc_inverse
         return out[0] if single else out
 
+    def step_inverse_dynamics(self, q: Any, qd: Any, qdd: Any) -> np.ndarray:
+        r"""The torque held over one control step that takes the state (q, qd) to qd + dt qdd.
+
+        .. math:: \tau = M(q)\,\ddot q + c(q, \dot q) + B\,(\dot q + \Delta t\,\ddot q)
+
+        :meth:`inverse_dynamics` with the joint damping B taken at the step's end velocity, as
+        MuJoCo's implicit integrators (``implicit``, ``implicitfast``) apply it; with the Euler
+        integrator it is :meth:`inverse_dynamics` itself. For the oracle baseline and analysis ONLY.
+
+        Parameters
+        ----------
+        q, qd, qdd : (2,) or (N, 2) array_like
+            The sampled state and the acceleration over the step (:class:`~fel_mj.arm.types.SampledPlan`)
+            [rad], [rad/s], [rad/s^2].
+        """
+        tau = self.inverse_dynamics(q, qd, qdd)
+        if self.model.opt.integrator in (mujoco.mjtIntegrator.mjINT_IMPLICIT, mujoco.mjtIntegrator.mjINT_IMPLICITFAST):
+            tau = tau + self.timestep * self.model.dof_damping[:2] * np.asarray(qdd, dtype=float)
+        return tau
+
     def mass_matrix(self, q: Any) -> np.ndarray:
         """Joint-space inertia ``M(q)`` including rotor armature [kg m^2], shape (2, 2).
 

@@ -70,7 +70,11 @@ class Supervisor:
         Trip when more than this fraction of a segment's steps has a motor at its limit.
     rms_growth : float or None
         Trip when a learning trial's RMS pen error exceeds this factor times the previous
-        trial's (and the first trial's).
+        trial's (and the first trial's, and ``rms_floor_mm``).
+    rms_floor_mm : float [mm]
+        A trial whose RMS pen error stays below this neither trips nor warns for growth: a
+        learner near the exact inverse tracks to micrometres, where a ratio of two tiny errors
+        says nothing (default 1 um, well below an encoder count at the pen).
     nonfinite : bool
         Trip (instead of raising PhysicsError with nothing logged) on non-finite values.
     action : {"stop", "freeze"}
@@ -88,6 +92,7 @@ class Supervisor:
     pen_error_ms: float = 100.0
     saturation_fraction: float | None = 0.25
     rms_growth: float | None = 4.0
+    rms_floor_mm: float = 1e-3
     nonfinite: bool = True
     action: str = "stop"
     check_ms: float = 500.0
@@ -103,6 +108,10 @@ class Supervisor:
                               "pen_error_mm=None)")
         put("saturation_fraction", _opt_positive("saturation_fraction", self.saturation_fraction, upper=1.0))
         put("rms_growth", _opt_positive("rms_growth", self.rms_growth))
+        floor = self.rms_floor_mm
+        if floor is not None and floor != 0:
+            floor = _opt_positive("rms_floor_mm", floor)
+        put("rms_floor_mm", float(floor or 0.0))
         put("warn_rms_growth", _opt_positive("warn_rms_growth", self.warn_rms_growth))
         put("warn_saturation_fraction", _opt_positive("warn_saturation_fraction", self.warn_saturation_fraction,
                                                       upper=1.0))
@@ -255,7 +264,9 @@ class SupervisorWatch:
         if learning and trial > 0 and history:
             prev, first = history[-1].pen_error_rms_mm, history[0].pen_error_rms_mm
             now = metrics.pen_error_rms_mm
-            if sup.rms_growth is not None and now > sup.rms_growth * prev and now > first:
+            if not now > sup.rms_floor_mm:
+                pass  # micrometre tracking: no ratio of two tiny errors is a divergence
+            elif sup.rms_growth is not None and now > sup.rms_growth * prev and now > first:
                 trip = Trip(reason=f"the RMS pen error grew {now / prev:.1f}x trial over trial "
                                    f"({prev:.3f} -> {now:.3f} mm; limit {sup.rms_growth:g}x)",
                             trial=trial, phase="write", step=int(np.shape(seg_tau)[0]), t=t)

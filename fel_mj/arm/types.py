@@ -15,12 +15,14 @@ looks down -z with x right and y up).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any, Literal, Mapping, Protocol, runtime_checkable
 
 import numpy as np
 
 __all__ = [
     "Reference",
+    "SampledPlan",
     "TrialMetrics",
     "TrialData",
     "RunInfo",
@@ -91,10 +93,66 @@ class Reference:
     def n_steps(self) -> int:
         return int(self.t.size)
 
+    @cached_property
+    def sampled(self) -> "SampledPlan":
+        """The plan on the control grid: what the sampled arm does when it follows ``q`` exactly.
+
+        See :class:`SampledPlan`. Computed once per reference (read-only arrays).
+        """
+        return SampledPlan.of(self.q, self.qd, self.qdd, self.dt)
+
     @property
     def duration(self) -> float:
         """Duration of the segment [s]."""
         return float(self.t[-1] - self.t[0])
+
+
+@dataclass(frozen=True)
+class SampledPlan:
+    r"""The plan as the sampled loop sees it: velocities and accelerations on the control grid.
+
+    A digital controller holds its torque over each control period dt, and measures the velocity
+    as a backward difference of the angle (an encoder), or as MuJoCo's ``qvel``, which its
+    semi-implicit integrator (q(k+1) = q(k) + dt v(k+1)) makes exactly that difference. An arm that
+    follows the plan q(k) exactly therefore has, at sample k,
+
+    .. math::
+
+        v(k) = \frac{q(k) - q(k-1)}{\Delta t}, \qquad
+        a(k) = \frac{v(k+1) - v(k)}{\Delta t} = \frac{q(k+1) - 2 q(k) + q(k-1)}{\Delta t^2},
+
+    v(k) lagging the continuous q_d'(k) by dt/2 and a(k) the acceleration over the step the torque
+    of sample k must produce. A feedback that compares the measured velocity with q_d'(k) fights
+    that half-sample lag at every step (on the 8: about 0.8 % of the PD error, the floor of an
+    exact continuous-time inverse model); compared with v(k) it sees zero at exact tracking.
+    The first and last samples are extended with the continuous derivatives (q(-1) = q(0) - dt
+    q_d'(0), v(N) = v(N-1) + dt q_d''(N-1)), so a plan that starts or ends at rest stays at rest.
+
+    Attributes
+    ----------
+    qd : (N, 2) ndarray [rad/s]
+        v(k), the backward difference.
+    qdd : (N, 2) ndarray [rad/s^2]
+        a(k), the central second difference.
+    qd_next : (N, 2) ndarray [rad/s]
+        v(k+1) = v(k) + dt a(k): the velocity at the end of step k.
+    """
+
+    qd: np.ndarray
+    qdd: np.ndarray
+    qd_next: np.ndarray
+
+    @classmethod
+    def of(cls, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, dt: float) -> "SampledPlan":
+        q = np.asarray(q, dtype=float)
+        prev = q[0] - dt * np.asarray(qd, dtype=float)[0]
+        v = np.diff(q, axis=0, prepend=prev[None]) / dt          # v(k), k = 0..N-1
+        v_end = v[-1] + dt * np.asarray(qdd, dtype=float)[-1]
+        vn = np.concatenate([v[1:], v_end[None]])                # v(k + 1)
+        a = (vn - v) / dt
+        for x in (v, a, vn):
+            x.setflags(write=False)
+        return cls(qd=v, qdd=a, qd_next=vn)
 
 
 @dataclass(frozen=True)

@@ -26,7 +26,8 @@ Observation, shape (4 + 4 H,), float64
     ``obs[2:4]``                  measured qd [rad/s]
     ``obs[4 : 4+2H]``             preview of q_d: samples ``k, k+s, ..., k+(H-1)s``,
                                   row by row (``q_d[k,0], q_d[k,1], q_d[k+s,0], ...``) [rad]
-    ``obs[4+2H : 4+4H]``          the same samples of qd_d [rad/s]
+    ``obs[4+2H : 4+4H]``          the same samples of qd_d on the control grid (the backward
+                                  difference of q_d, :attr:`Reference.sampled`) [rad/s]
     ============================  ==================================================
 
     ``H`` is ``preview`` and ``s`` is ``preview_stride``; samples past the end
@@ -181,7 +182,10 @@ class TwoLinkWriteEnv(gymnasium.Env):
         pad = H * s
         # the reference padded with its last sample, so every preview is a slice (no per-step branching)
         self._q_pad = np.vstack([ref.q, np.repeat(ref.q[-1:], pad, axis=0)])
-        self._qd_pad = np.vstack([ref.qd, np.repeat(ref.qd[-1:], pad, axis=0)])
+        # qd_d on the control grid (Reference.sampled: the backward difference, what a measured
+        # velocity is compared with), as the project's own feedback takes it
+        qd = ref.sampled.qd
+        self._qd_pad = np.vstack([qd, np.repeat(qd[-1:], pad, axis=0)])
         self._pen_ref = ref.pen.tolist()  # Python floats for the per-step error
         self._n = n
         self._obs = np.empty(4 + 4 * H)

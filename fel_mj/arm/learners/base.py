@@ -102,6 +102,13 @@ class TrialSignals:
         The fed-back error (delayed target minus measurement) [rad].
     u_ff, u_fb : ndarray
         The feedforward and feedback torques applied [N m].
+    kp, kd : (n_arms, 2) ndarray, optional
+        The gains of the fixed feedback K_fb that made u_fb [N m/rad], [N m s/rad]: a design
+        quantity the controller's designer knows (not the plant), for a learner that models
+        how u_fb answers a change of its feedforward (000's L0 = K1 (G + K1)^-1).
+    phase : {"write", "return"}
+        The segment: a scored trial, or the return path (only for a learner with
+        ``learns_returns``).
     """
 
     reference: Any
@@ -112,6 +119,9 @@ class TrialSignals:
     e: np.ndarray
     u_ff: np.ndarray
     u_fb: np.ndarray
+    kp: np.ndarray | None = None
+    kd: np.ndarray | None = None
+    phase: str = "write"
 
 
 class Learner:
@@ -137,6 +147,11 @@ class Learner:
         True only for the oracle: it is given the ArmModel. No other learner may read the model.
     default_alpha : float or None
         The adaptation gain at zero delay; None: the learner takes no alpha.
+    learns_returns : bool
+        True: the return path between trials is learned too (``prepare(return, learn=True)``, and
+        ``end_trial`` after it, with ``signals.phase == "return"``), e.g. an ILC that keeps a
+        sequence for the way back, so that every trial starts where its plan does. False
+        (default): the return path is run with the learned feedforward, frozen.
     freeze_on_saturation : bool
         True: the loop does not call :meth:`learn` on a step where a motor's command
         reached its torque limit (the applied torque is then not u_ff + u_fb). Read by
@@ -162,6 +177,7 @@ class Learner:
     online: ClassVar[bool] = True
     needs_model: ClassVar[bool] = False
     default_alpha: ClassVar[float | None] = None
+    learns_returns: ClassVar[bool] = False
     freeze_on_saturation: bool = False
 
     def __init__(self, *, n_arms: int = 1, alpha=None, sensor_delay: float = 0.0,
@@ -190,9 +206,15 @@ class Learner:
         return {}
 
     def prepare(self, reference, *, learn: bool) -> tuple[np.ndarray, np.ndarray]:
-        """Precompute what depends on the plan alone; return the feedback's target (q_t, qd_t), (N, 2)."""
+        """Precompute what depends on the plan alone; return the feedback's target (q_t, qd_t), (N, 2).
+
+        The default target is the plan on the control grid (:attr:`Reference.sampled
+        <fel_mj.arm.types.Reference.sampled>`): the angles q_d(k) and the velocity the sampled arm
+        has when it follows them exactly, the backward difference of q_d, which is what a measured
+        velocity (an encoder's difference, MuJoCo's ``qvel``) is compared with.
+        """
         self.learning = bool(learn) and self.learns
-        return reference.q, reference.qd
+        return reference.q, reference.sampled.qd
 
     def static_plan(self) -> np.ndarray | None:
         """The segment's u_ff as one (N, n_arms, 2) array if it cannot change within it, else None."""

@@ -36,15 +36,20 @@ class NoFeedforward(Learner):
 
 @register_learner
 class OracleFeedforward(Learner):
-    """ORACLE: the exact inverse dynamics of the reference, plus the same PD.
+    """ORACLE: the exact inverse dynamics of the sampled plan, plus the same PD.
 
     .. math::
 
-        u_{ff} = M(q_d) \\ddot q_d + c(q_d, \\dot q_d) + \\tau_{damping}(\\dot q_d)
+        u_{ff}(k) = M(q_d) a(k) + c(q_d, v(k)) + B\\,(v(k) + \\Delta t\\, a(k))
 
-    computed by ``ArmModel.inverse_dynamics`` (MuJoCo's mj_inverse). It reads
-    the model, which no real controller could: it is the yardstick of what a
-    perfect inverse model would achieve, used only for comparison.
+    with v(k), a(k) the plan on the control grid (:class:`~fel_mj.arm.types.SampledPlan`),
+    computed by ``ArmModel.step_inverse_dynamics`` (MuJoCo's mj_inverse, the damping at the
+    step's end as the implicit integrator applies it): the torque sequence that makes the
+    simulated arm follow the plan sample by sample. It reads the model, which no real
+    controller could: it is the yardstick of what a perfect inverse model achieves, used only
+    for comparison. (Before, the oracle took the continuous q_d', q_d'' and the feedback the
+    continuous velocity: its floor on the 8 was 0.8 % of the PD error, all of it the half-sample
+    lag of the velocity target.)
 
     Parameters
     ----------
@@ -60,7 +65,7 @@ class OracleFeedforward(Learner):
 
     def __init__(self, *, model, **kw) -> None:
         models = list(model) if isinstance(model, (list, tuple)) else [model]
-        if not all(hasattr(m, "inverse_dynamics") for m in models):
+        if not all(hasattr(m, "step_inverse_dynamics") for m in models):
             raise ConfigError("OracleFeedforward needs an ArmModel (with inverse_dynamics)")
         super().__init__(**kw)
         if len(models) not in (1, self.n_arms):
@@ -68,12 +73,10 @@ class OracleFeedforward(Learner):
         self._models = models
 
     def prepare(self, reference, *, learn):
-        q, qd, qdd = reference.q, reference.qd, reference.qdd
+        s = reference.sampled
         plan = np.empty((reference.n_steps, self.n_arms, 2))
         for j, m in enumerate(self._models):
-            inv = m.inverse_dynamics
-            for i in range(reference.n_steps):
-                plan[i, j] = inv(q[i], qd[i], qdd[i])
+            plan[:, j] = m.step_inverse_dynamics(reference.q, s.qd, s.qdd)
         if len(self._models) == 1:
             plan[:] = plan[:, :1]
         self._plan = plan
