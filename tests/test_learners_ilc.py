@@ -113,3 +113,21 @@ def test_two_arms_equal_two_single_arm_runs(refs):
     for a, one in enumerate(ones):
         np.testing.assert_allclose(two.params()["u"][a], one.params()["u"][0], rtol=1e-12, atol=1e-15)
     assert not np.allclose(two.params()["u"][0], two.params()["u"][1])
+
+
+def test_ilc_converges_on_a_character_that_does_not_start_where_it_ends(arm):
+    """The 2 ends far from where it starts: the return path has its own sequence (learns_returns).
+
+    With the PD alone on the way back each trial started off its plan by the return's tracking
+    error, and ILC plateaued at 13.5 % of PD on the 2 (17 % on the 7). Measured with the return
+    learned (3 s digits, 10 trials): the 2 at 0.18 %, the 7 at 0.16 % of PD.
+    """
+    ref = character_task("2")
+    start, end = ref.pen[0], ref.pen[-1]
+    assert np.linalg.norm(end - start) > 0.02  # [m]: a character that needs a real return path
+    pd = _rms(arm, make_learner("pd"), ref)[0]
+    ilc = make_learner("ilc")
+    assert ilc.learns_returns
+    e = _rms(arm, ilc, ref, trials=8, learn=True)
+    assert e[-1] < 0.015 * pd, e  # the issue's target (1.5 % of PD within 10 trials), reached by trial 8
+    assert np.abs(ilc.params()["u_return"]).max() > 0  # the way back learned a sequence of its own

@@ -227,7 +227,7 @@ def run_batch(reference: Reference, configs: Sequence, *, models: Sequence | Non
         _segment(reference, "write", trial, learn, groups, arms, feedbacks, kp, kd, lim, delays, sensors, rngs,
                  batch, qpos, qvel, ctrl, ring, state, alive, results, dt, sup)
         if trial + 1 < trials:
-            _segment(return_path, "return", trial, False, groups, arms, feedbacks, kp, kd, lim, delays, sensors,
+            _segment(return_path, "return", trial, learn, groups, arms, feedbacks, kp, kd, lim, delays, sensors,
                      rngs, batch, qpos, qvel, ctrl, ring, state, alive, results, dt, sup)
     for sl, learner in groups:
         for r, j in enumerate(range(sl.start, sl.stop)):
@@ -249,7 +249,7 @@ def _segment(ref, phase, trial, learn, groups, arms, feedbacks, kp, kd, lim, del
     TV = np.empty((n, n_arms, 2))
     plans, online, tgts = [], [], []
     for sl, learner in groups:
-        tq, tqd = learner.prepare(ref, learn=learn)
+        tq, tqd = learner.prepare(ref, learn=learn and (phase == "write" or learner.learns_returns))
         tgts.append((tq, tqd))
         j = sl.start
         while j < sl.stop:  # one broadcast per run of arms whose feedback is told the same delay
@@ -274,7 +274,8 @@ def _segment(ref, phase, trial, learn, groups, arms, feedbacks, kp, kd, lim, del
             z[:, 2:] *= s.velocity_noise
             noise[:, j] = z
     # the measured state is kept only for a trial-wise learner's end_trial (an online one has used it)
-    keep_meas = phase == "write" and any(learner.learning and not learner.online for _, learner in groups)
+    keep_meas = any(learner.learning and not learner.online and (phase == "write" or learner.learns_returns)
+                    for _, learner in groups)
     Q = np.empty((n, n_arms, 4)) if keep_meas else None    # measured q, qd
     QT = np.empty((n, n_arms, 2))   # true q
     E = np.empty((n, n_arms, 2))
@@ -352,10 +353,11 @@ def _segment(ref, phase, trial, learn, groups, arms, feedbacks, kp, kd, lim, del
                 any_dead = True
     state["i"] = i
     for (sl, learner), (tq, tqd) in zip(groups, tgts):
-        if learner.learning and phase == "write" and not learner.online:
+        if learner.learning and (phase == "write" or learner.learns_returns) and not learner.online:
             learner.end_trial(TrialSignals(reference=ref, target_q=tq, target_qd=tqd, q=Q[:, sl, :2],
                                            qd=Q[:, sl, 2:], e=E[:, sl], u_ff=FF[:, sl], u_fb=np.where(
-                                               dead[sl][None, :, None], 0.0, FB[:, sl])))
+                                               dead[sl][None, :, None], 0.0, FB[:, sl]),
+                                           kp=kp[sl], kd=kd[sl], phase=phase))
         ok = learner.finite()
         for r, j in enumerate(range(sl.start, sl.stop)):
             if alive[j] and not ok[r]:
@@ -418,7 +420,7 @@ def _supervise(sup, ref, phase, trial, QT, TAU, lim, arms, alive, results, dt, l
             pen = forward(QT[:, j], arms[j].link_lengths)
             rms = float(np.sqrt(np.mean(np.sum((pen - ref.pen) ** 2, axis=1)))) * 1e3
             prev, first = done[-1].pen_error_rms_mm, done[0].pen_error_rms_mm
-            if rms > sup.rms_growth * prev and rms > first:
+            if rms > sup.rms_growth * prev and rms > first and rms > sup.rms_floor_mm:
                 _stop(one(j), alive, results, trial, f"pen error grew {rms / prev:.1f}x in trial {trial} "
                                                      f"(over {sup.rms_growth:g}x)")
 

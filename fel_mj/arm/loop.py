@@ -227,10 +227,11 @@ def run_segment(arm, learner: Learner, feedback: PDFeedback, reference: Referenc
         block = np.array(rows, dtype=float).reshape(m, 7, 2)
     Q, QD, QT, E, FB, FF, TAU = (np.ascontiguousarray(block[:, j]) for j in range(7))
     complete = m == n
-    if learner.learning and phase == "write" and not learner.online and complete:
+    if learner.learning and (phase == "write" or learner.learns_returns) and not learner.online and complete:
         learner.end_trial(TrialSignals(reference=reference, target_q=target_q, target_qd=target_qd,
                                        q=Q[:, None], qd=QD[:, None], e=E[:, None], u_ff=FF[:, None],
-                                       u_fb=FB[:, None]))
+                                       u_fb=FB[:, None], kp=np.asarray(feedback.kp, float)[None],
+                                       kd=np.asarray(feedback.kd, float)[None], phase=phase))
     if (watch is None or not watch.sup.nonfinite) and not bool(learner.finite().all()):
         raise PhysicsError(f"the learned parameters of {learner.name} became non-finite in "
                            f"{phase} segment {index}")
@@ -743,7 +744,8 @@ def run_trials(arm, learner: Learner, reference: Reference, *, trials: int, feed
                     stop_run(trip)
             if trial + 1 < trials:
                 seg = run_segment(arm, learner, feedback, return_path, sens, index=trial, phase="return",
-                                  t0=t_run, learn=False, hardware=hw, watch=watch)
+                                  t0=t_run, learn=learning and learner.learns_returns and not watch.frozen,
+                                  hardware=hw, watch=watch)
                 if seg is not None:
                     t_run = float(seg.t[-1] + dt)
                     with deferred_signals():

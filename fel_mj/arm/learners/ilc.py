@@ -55,12 +55,21 @@ class PdIlc(Learner):
 
     **Trajectory-specific.** The sequence belongs to the reference it was
     learned on, which it stores with it (the parameter ``q_ref``, its joint
-    path sample by sample). On any other reference (another character, the
-    return path between trials) it applies no feedforward (u_ff = 0: the PD
-    alone), because a torque sequence of one path means nothing on another
-    (resampling it in time would apply the torques of the wrong motion).
-    Asked to *learn* on a different reference, it starts a new sequence
-    there, from zero: it keeps only one.
+    path sample by sample). On any other reference (another character) it
+    applies no feedforward (u_ff = 0: the PD alone), because a torque sequence
+    of one path means nothing on another (resampling it in time would apply the
+    torques of the wrong motion). Asked to *learn* on a different reference, it
+    starts a new sequence there, from zero: it keeps one per kind of segment.
+
+    **The return path is learned too** (``learns_returns``): ILC assumes that
+    every trial starts from the same state (Arimoto et al. 1984; Bristow et al.
+    2006, "the initial conditions are reset"). A character that does not end
+    where it starts (a 2, a 7) is brought back by an unscored return path; with
+    the PD alone on it, each trial started off its plan by the return's
+    tracking error, which no trial-domain update can remove (13.5 % of PD on
+    the 2 after 10 trials, flat after 30). So the way back has its own
+    sequence (``u_return``, ``q_return``), learned by the same law, and every
+    trial starts on its plan.
 
     Parameters
     ----------
@@ -83,6 +92,10 @@ class PdIlc(Learner):
 
     name = "ilc"
     online = False
+    learns_returns = True
+
+    #: The sequence kept per kind of segment: (feedforward, reference path) parameter names.
+    SLOTS = {"task": ("u", "q_ref"), "return": ("u_return", "q_return")}
 
     def __init__(self, *, n_steps: int | None = None, gain: float = 1.0, lead: int = 20, q_cutoff: float = 20.0,
                  q_order: int = 2, lp=None, ld=None, **kw) -> None:
@@ -111,14 +124,27 @@ class PdIlc(Learner):
             if not (np.all(np.isfinite(self.lp)) and np.all(np.isfinite(self.ld)) and np.all(self.lp >= 0)
                     and np.all(self.ld >= 0)):
                 raise ConfigError(f"lp and ld must be finite and >= 0, got {lp!r}, {ld!r}")
+        self._lengths = {"task": self.n_steps, "return": self.n_steps}
         super().__init__(**kw)
-        self._u = self.p["u"]          # (n_arms, n_steps, 2) [N m]
-        self._qref = self.p["q_ref"]   # (n_arms, n_steps, 2) [rad]: the reference the sequence belongs to
+        self._slot = "task"
         self._plan = None
         self.applies = False           # whether the current segment gets the stored sequence
 
     def param_shapes(self):
-        return {"u": (self.n_steps, 2), "q_ref": (self.n_steps, 2)}
+        # per slot: the feedforward sequence (n, 2) [N m] and the path it belongs to (n, 2) [rad]
+        return {name: (self._lengths[slot], 2) for slot, names in self.SLOTS.items() for name in names}
+
+    @property
+    def _u(self):
+        return self.p[self.SLOTS[self._slot][0]]
+
+    @property
+    def _qref(self):
+        return self.p[self.SLOTS[self._slot][1]]
+
+    @staticmethod
+    def _slot_of(reference) -> str:
+        return "return" if dict(getattr(reference, "meta", {}) or {}).get("kind") == "transfer" else "task"
 
     def options(self):
         return {"n_steps": self.n_steps if self.fixed_length else None, "gain": self.gain, "lead": self.lead,
@@ -128,20 +154,28 @@ class PdIlc(Learner):
 
     def structure(self):
         s = super().structure()
-        if not self.fixed_length:  # the length is the task's: any file of this learner loads
+        if not self.fixed_length:  # the lengths are the tasks': any file of this learner loads
             s["params"] = {k: ["n_steps", 2] for k in self.param_shapes()}
         return s
 
     def load_params(self, params):
-        u = params.get("u") if hasattr(params, "get") else None
-        if not self.fixed_length and u is not None and np.ndim(u) in (2, 3):
-            self._resize(int(np.shape(u)[-2]))  # adopt the file's sequence length
+        if hasattr(params, "keys") and "u" in params and "u_return" not in params:
+            # a file of a task sequence alone (written before the return path was learned): no return sequence
+            params = {**params, "u_return": np.zeros((2, 2)), "q_return": np.zeros((2, 2))}
+        if not self.fixed_length and hasattr(params, "get"):
+            for slot, (name, _) in self.SLOTS.items():
+                u = params.get(name)
+                if u is not None and np.ndim(u) in (2, 3):
+                    self._resize(int(np.shape(u)[-2]), slot)  # adopt the file's sequence lengths
         super().load_params(params)
 
-    def _resize(self, n: int) -> None:
-        self.n_steps = int(n)
-        self.p["u"] = self._u = np.zeros((self.n_arms, self.n_steps, 2))
-        self.p["q_ref"] = self._qref = np.zeros((self.n_arms, self.n_steps, 2))
+    def _resize(self, n: int, slot: str | None = None) -> None:
+        slot = self._slot if slot is None else slot
+        self._lengths[slot] = int(n)
+        if slot == "task":
+            self.n_steps = int(n)
+        for name in self.SLOTS[slot]:
+            self.p[name] = np.zeros((self.n_arms, int(n), 2))
 
     def reset(self, dt):
         super().reset(dt)
@@ -151,8 +185,8 @@ class PdIlc(Learner):
         self._q_filter = butter(self.q_order, self.q_cutoff / nyq)  # Q, run zero-phase by filtfilt
 
     def param_norm(self):
-        """Norm of the feedforward sequence of each arm [N m] (not of the stored reference)."""
-        return np.sqrt(np.square(self._u).reshape(self.n_arms, -1).sum(axis=1))
+        """Norm of the task's feedforward sequence of each arm [N m] (not of the paths, nor the return's)."""
+        return np.sqrt(np.square(self.p["u"]).reshape(self.n_arms, -1).sum(axis=1))
 
     def owns(self, reference) -> bool:
         """Whether the stored sequence belongs to ``reference`` (same samples of q, to 1e-9 rad)."""
@@ -162,11 +196,12 @@ class PdIlc(Learner):
     def prepare(self, reference, *, learn):
         target = super().prepare(reference, learn=learn)
         n = reference.n_steps
+        self._slot = self._slot_of(reference)
         self.applies = self.owns(reference)
         if self.learning and not self.applies:
-            if n != self.n_steps and not self.fixed_length:
+            if n != self._lengths[self._slot] and (not self.fixed_length or self._slot == "return"):
                 self._resize(n)
-            elif n != self.n_steps:
+            elif n != self._lengths[self._slot]:
                 raise ConfigError(f"ilc holds a sequence of {self.n_steps} samples; this reference "
                                   f"({reference.name}) has {n}: give the option n_steps={n}")
             self._u[...] = 0.0  # a new task: ILC starts its (one) sequence from zero here
