@@ -37,7 +37,8 @@ from fel_mj.errors import ConfigError, PhysicsError
 
 __all__ = ["RunConfig", "RunResult", "ProgressBar", "write_character", "draw_ellipse", "run_task",
            "compare_controllers", "compare_table", "format_table", "COMPARE_ROWS", "stability_report",
-           "format_stability", "build_learner", "build_feedback", "character_task", "ellipse_task", "resolve_seed"]
+           "format_stability", "build_learner", "build_feedback", "character_task", "ellipse_task", "resolve_seed",
+           "run_config_trials"]
 
 
 def _number(name: str, v, *, strict: bool) -> float:
@@ -335,16 +336,56 @@ class _SegmentKeeper:
     def on_run_end(self, summary, error) -> None: ...
 
 
+def run_config_trials(arm, learner: Learner, reference: Reference, config: RunConfig, *,
+                      trials: int | None = None, learn: bool | None = None,
+                      listeners: Sequence[RunListener] = (), info: RunInfo | None = None,
+                      baselines: Mapping[str, TrialData] | None = None) -> RunSummary:
+    """:func:`~fel_mj.arm.loop.run_trials` under every field of a RunConfig: the one place a config meets the loop.
+
+    The feedback (gains, told delay), the sensors (delay, noise), the hardware profile, the
+    supervisor, the seed, the return path's duration, the trials and ``freeze`` all come from
+    ``config``; ``trials`` and ``learn`` override the config's own. Used by :func:`run_task`, the
+    baselines, and the studies (:mod:`fel_mj.arm.generalize`), so that a study runs what a run would.
+
+    Parameters
+    ----------
+    arm : ArmModel
+    learner : Learner
+        Built for ``config`` (:func:`build_learner`).
+    reference : Reference
+    config : RunConfig
+        With its seed resolved when anything is random (:func:`resolve_seed`).
+    trials : int, optional
+    learn : bool, optional
+        Default ``not config.freeze``.
+    listeners, info, baselines
+        As :func:`~fel_mj.arm.loop.run_trials`; ``info`` defaults to an in-memory one.
+    """
+    from fel_mj.arm.references import transfer_reference
+
+    if info is None:
+        info = RunInfo(run_dir="", task=str(reference.name), controller=learner.name, config={},
+                       model_xml_path=str(arm.xml_path), joint_names=tuple(arm.joint_names),
+                       link_lengths=tuple(arm.link_lengths), dt=reference.dt, seed=config.seed, version="",
+                       git_commit=None)
+    n = config.trials if trials is None else trials
+    return_path = None
+    if n > 1:
+        return_path = transfer_reference(reference.q[-1], reference.q[0], duration=config.return_duration,
+                                         dt=reference.dt)
+    return run_trials(arm, learner, reference, trials=n, feedback=build_feedback(config), return_path=return_path,
+                      listeners=listeners, info=info,
+                      sensors=SensorOptions(delay_ms=config.delay_ms, noise_std=config.noise_std),
+                      rng=config.seed, baselines=baselines, hardware=hardware_profile(config),
+                      supervisor=supervisor_of(config), learn=(not config.freeze) if learn is None else learn,
+                      return_duration=config.return_duration)
+
+
 def _one_trial(arm, kind: str, reference: Reference, config: RunConfig) -> TrialData:
-    """One trial of a baseline (``"pd"`` or ``"oracle"``) under the run's feedback and sensors."""
+    """One trial of a baseline (``"pd"`` or ``"oracle"``) under the run's feedback, sensors and hardware."""
     learner = build_learner(config, arm, spec=kind, options={})
-    sens = SensorOptions(delay_ms=config.delay_ms, noise_std=config.noise_std)
     keep = _SegmentKeeper()
-    info = RunInfo(run_dir="", task=kind, controller=kind, config={}, model_xml_path=str(arm.xml_path),
-                   joint_names=tuple(arm.joint_names), link_lengths=tuple(arm.link_lengths), dt=reference.dt,
-                   seed=config.seed, version="", git_commit=None)
-    run_trials(arm, learner, reference, trials=1, feedback=build_feedback(config), sensors=sens, rng=config.seed,
-               listeners=[keep], info=info, hardware=hardware_profile(config), supervisor=supervisor_of(config))
+    run_config_trials(arm, learner, reference, config, trials=1, learn=False, listeners=[keep])
     return keep.segment
 
 
@@ -412,7 +453,6 @@ def run_task(reference: Reference, *, task: str, config: RunConfig = RunConfig()
     from fel_mj import __version__
     from fel_mj.arm.model import ArmModel, DEFAULT_MODEL
     from fel_mj.arm.outputs import ParamsWriter, SummaryWriter, is_disk_full
-    from fel_mj.arm.references import transfer_reference
     from fel_mj.errors import DiskFullError
     from fel_mj.runs import check_writable_dir, git_commit, make_run_dir
 
@@ -427,7 +467,6 @@ def run_task(reference: Reference, *, task: str, config: RunConfig = RunConfig()
     if listeners is not None:
         config.budget.check_log(config.trials * reference.n_steps + (config.trials - 1) * n_return)
     ctrl = build_learner(config, arm)
-    feedback = build_feedback(config)
     notes: list[str] = []
     loaded_meta: dict[str, Any] = {}
     if config.load_params:
@@ -437,9 +476,6 @@ def run_task(reference: Reference, *, task: str, config: RunConfig = RunConfig()
                 warnings.warn(f"{config.load_params} was learned on another model ({note[7:]})", stacklevel=2)
     _output_files(config)
     check_writable_dir(config.out_dir)
-    return_path = transfer_reference(reference.q[-1], reference.q[0], duration=config.return_duration,
-                                     dt=reference.dt)
-    sensors = SensorOptions(delay_ms=config.delay_ms, noise_std=config.noise_std)
 
     stability = stability_report(arm, reference, config.kp, config.kd, delay_ms=config.delay_ms)
     baseline_segments: dict[str, TrialData] = {}
@@ -486,11 +522,8 @@ def run_task(reference: Reference, *, task: str, config: RunConfig = RunConfig()
     lst += [params_out, summary_out]
     summary: RunSummary | None = None
     try:
-        summary = run_trials(arm, ctrl, reference, trials=config.trials, feedback=feedback, return_path=return_path,
-                             listeners=lst, info=info, sensors=sensors, rng=config.seed,
-                             baselines=baseline_segments, hardware=hardware_profile(config),
-                             supervisor=supervisor_of(config),
-                             learn=not config.freeze, return_duration=config.return_duration)
+        summary = run_config_trials(arm, ctrl, reference, config, listeners=lst, info=info,
+                                    baselines=baseline_segments)
     except BaseException as exc:
         if is_disk_full(exc) and not isinstance(exc, DiskFullError):
             raise DiskFullError(f"the disk is full (or a file-size limit was reached) in {run_dir}: "
@@ -655,7 +688,6 @@ def compare_controllers(reference: Reference, *, trials: int = 10, config: RunCo
     config = resolve_seed(config)
     arm = _arm_of(config)
     check_delay(config.delay_ms, reference)
-    sens = SensorOptions(delay_ms=config.delay_ms, noise_std=config.noise_std)
     own_variant = config.controller_options.get("variant", "default")
     out: dict[str, Any] = {"x_real_time": {}}
     for label in kinds:
@@ -668,9 +700,7 @@ def compare_controllers(reference: Reference, *, trials: int = 10, config: RunCo
         ctrl = build_learner(config, arm, spec=kind, alpha=alpha, options=opts)
         n = trials if ctrl.learns else 1
         try:
-            s = run_trials(arm, ctrl, reference, trials=n, feedback=build_feedback(config), sensors=sens,
-                           rng=config.seed, return_duration=config.return_duration,
-                           hardware=hardware_profile(config), supervisor=supervisor_of(config))
+            s = run_config_trials(arm, ctrl, reference, config, trials=n, learn=True)
         except PhysicsError:
             if not ctrl.learns:
                 raise

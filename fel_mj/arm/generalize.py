@@ -31,13 +31,13 @@ import numpy as np
 
 from fel_mj.arm.api import (
     RunConfig,
-    build_feedback,
     build_learner,
     character_task,
     ellipse_task,
+    run_config_trials,
 )
-from fel_mj.arm.loop import SensorOptions, check_delay, run_trials
-from fel_mj.arm.types import Reference, RunInfo, TrialData
+from fel_mj.arm.loop import check_delay
+from fel_mj.arm.types import Reference, TrialData
 from fel_mj.errors import ConfigError
 
 __all__ = ["DEFAULT_LEARNERS", "DEFAULT_TESTS", "CURRICULUM", "task_reference", "zero_shot_study",
@@ -80,10 +80,11 @@ class StudyTasks:
     segments: dict[tuple[str, str], TrialData] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
+        from fel_mj.arm.api import resolve_seed
         from fel_mj.arm.model import DEFAULT_MODEL, ArmModel
 
+        self.config = resolve_seed(self.config)  # a drawn seed is recorded, as a run's is
         self.arm = ArmModel(self.config.model or DEFAULT_MODEL)
-        self.sensors = SensorOptions(delay_ms=self.config.delay_ms, noise_std=self.config.noise_std)
 
     def ref(self, name: str) -> Reference:
         if name not in self.refs:
@@ -93,16 +94,12 @@ class StudyTasks:
         return self.refs[name]
 
     def run(self, learner, name: str, *, trials: int = 1, learn: bool, keep: str | None = None):
-        """run_trials of ``learner`` on task ``name``; keeps the last write segment under ``(keep, name)``."""
+        """``learner`` on task ``name`` under every field of the study's config (hardware, supervisor, seed,
+        ...: :func:`~fel_mj.arm.api.run_config_trials`, as a run); keeps the last write segment under
+        ``(keep, name)``."""
         keeper = _Keeper()
-        ref = self.ref(name)
-        info = RunInfo(run_dir="", task=name, controller=learner.name, config={},
-                       model_xml_path=str(self.arm.xml_path), joint_names=tuple(self.arm.joint_names),
-                       link_lengths=tuple(self.arm.link_lengths), dt=ref.dt, seed=self.config.seed, version="",
-                       git_commit=None)
-        s = run_trials(self.arm, learner, ref, trials=trials, feedback=build_feedback(self.config),
-                       sensors=self.sensors, rng=self.config.seed, learn=learn, listeners=[keeper], info=info,
-                       return_duration=self.config.return_duration)
+        s = run_config_trials(self.arm, learner, self.ref(name), self.config, trials=trials, learn=learn,
+                              listeners=[keeper])
         if keep is not None:
             self.segments[(keep, name)] = keeper.segment
         return s

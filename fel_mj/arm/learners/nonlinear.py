@@ -1,28 +1,22 @@
-"""Structure-free nonlinear MIMO-FEL: generic features of the prefiltered reference, a law that converges.
+"""The nonlinear MIMO-FEL: features of the plan, taught by u_fb alone, parameters that converge.
 
-The linear MIMO-FEL (:class:`~fel_mj.arm.learners.fel.MimoFel`, 001) learns
-u_ff = Theta eta with eta the derivatives of the prefiltered reference W r. A
-linear Q cannot represent an arm whose inertia depends on its configuration.
-The learners here widen eta with features that depend only on what any
-planar chain of revolute joints with second-order mechanics has in common,
-never on this arm's equations or parameters, and learn them with laws chosen
-so that the *parameters* converge, not only the tracking.
+The linear MIMO-FEL (:class:`~fel_mj.arm.learners.fel.MimoFel`, 001) learns u_ff = Theta eta
+with eta the derivatives of the prefiltered reference: a linear Q cannot represent an arm whose
+inertia depends on its configuration. The learners here take u_ff = Y(plan) theta with the wider
+regressors of :mod:`fel_mj.arm.learners.bases` (what each assumes is said there), and learn
+theta from the feedback torque u_fb, the teaching signal of feedback-error learning
+(001 eq. (7), Kawato): they never regress on the measured motion.
 
-Two registered learners share the features (:func:`nonlinear_features`):
-
-- ``nl-mimo-fel`` (:class:`NonlinearMimoFel`): trial-wise. During a trial
-  u_ff = Theta phi(k) is a fixed plan. After each scored trial the law takes
-  a regularised least-squares (Gauss-Newton) step on the teaching signal,
-  u_fb referred to the motion the arm really made (the prediction error of
-  composite adaptation), with the information matrix accumulated over every
-  trial learned so far (recursive least squares in batch form).
-- ``nl-mimo-fel-online`` (:class:`OnlineNonlinearMimoFel`): the same features
-  under today's online law of 001 eq. (7) with the excitation gain of the
-  current reference (what the issue's prototype did), kept to measure the
-  difference.
+- ``nl-mimo-fel`` (:class:`NonlinearMimoFel`): trial-wise. During a trial u_ff is a fixed plan;
+  after it, a Gauss-Newton step on the teaching signal through the learner's *own* model of the
+  learning loop (:mod:`fel_mj.arm.learners.sensitivity`), and the steps of every trial combined by
+  their information. Default.
+- ``nl-mimo-fel-online`` (:class:`OnlineNonlinearMimoFel`): the same regressor under the online
+  law of 001 eq. (7) with the excitation gain of the current reference, kept to measure what the
+  law, not the features, does.
 
 Neither reads the model: this module imports only numpy, scipy, fel_mj.lti and
-fel_mj.arm.learners. The measured comparison of the laws is in docs/learners.md.
+fel_mj.arm.learners. The measured comparison is in docs/learners.md.
 """
 
 from __future__ import annotations
@@ -34,98 +28,40 @@ from scipy.signal import butter, filtfilt
 
 from fel_mj._check import finite_number
 from fel_mj.arm.learners.base import Learner, TrialSignals, register_learner
-from fel_mj.arm.learners.fel import Prefilter, _OnlineFel, excitation_gain
+from fel_mj.arm.learners.bases import Basis, RevoluteBasis, make_basis
+from fel_mj.arm.learners.fel import _OnlineFel, excitation_gain
+from fel_mj.arm.learners.sensitivity import feedback_response
 from fel_mj.errors import ConfigError
-from fel_mj.lti.excitation import DEFAULT_RANK_RTOL, Excitation, correlation_matrix
+from fel_mj.lti.excitation import DEFAULT_RANK_RTOL, Excitation
 
-__all__ = ["nonlinear_features", "feature_names", "NonlinearMimoFel", "OnlineNonlinearMimoFel",
-           "NL_LAWS", "NL_PATHS", "NL_SIGNALS", "excitation_of", "unexcited_share"]
+__all__ = ["NonlinearMimoFel", "OnlineNonlinearMimoFel", "NL_LAWS", "excitation_of", "unexcited_share",
+           "nonlinear_features", "feature_names", "BasisLearner"]
 
 #: The trial-wise laws of :class:`NonlinearMimoFel` (``law=``).
-NL_LAWS = ("information", "trial-ls")
+NL_LAWS = ("gauss-newton", "fel")
 
-#: The teaching signals of :class:`NonlinearMimoFel` (``path=``).
-NL_PATHS = ("measured", "desired")
-
-#: What the features are computed from (``signals=``).
-NL_SIGNALS = ("plan", "prefiltered")
-
-#: The motion block of the features, per sample: accelerations, velocities, velocity products.
-_MOTION = ("a1", "a2", "v1", "v2", "v1v1", "v1v2", "v2v2")
+_DEFAULT = object()  # "the basis's own default" for a basis option
 
 
 def feature_names(harmonics: int = 1, base_angle: bool = False, friction: bool = False) -> list[str]:
-    """Names of the columns of :func:`nonlinear_features`, in order."""
-    trig = ["1"]
-    for h in range(1, harmonics + 1):
-        trig += [f"cos{h}q2", f"sin{h}q2"]
-    if base_angle:
-        trig += ["cos q1", "sin q1"]
-    return [f"{t}*{m}" for t in trig for m in _MOTION] + (["tanh(qd1/v0)", "tanh(qd2/v0)"] if friction else [])
+    """Names of the shared motion columns of the revolute basis (one row of Y), in order."""
+    b = RevoluteBasis(harmonics=harmonics, base_angle=base_angle, friction_v0=None)
+    names = [n.split(":", 1)[1] for n in b.param_names()[: b.n_row]]
+    return names + (["tanh(qd1/v0)", "tanh(qd2/v0)"] if friction else [])
 
 
 def nonlinear_features(states: np.ndarray, *, time_scale: float = 0.1, harmonics: int = 1,
                        base_angle: bool = False, friction_v0: float | None = None) -> np.ndarray:
-    """The feature rows phi(k) of the prefiltered reference: a Fourier basis in the angles times the motion.
+    """The revolute basis's shared feature rows phi(k) of stacked states [q, q', q''] (N, 3, 2).
 
-    .. math::
-
-        \\phi = \\begin{bmatrix}1 \\\\ \\cos h q_2 \\\\ \\sin h q_2\\end{bmatrix}_{h=1..H}
-                \\otimes
-                \\begin{bmatrix} \\tau_c^2 \\ddot w_1, \\tau_c^2 \\ddot w_2, \\tau_c \\dot w_1, \\tau_c \\dot w_2,
-                \\tau_c^2 \\dot w_1^2, \\tau_c^2 \\dot w_1 \\dot w_2, \\tau_c^2 \\dot w_2^2 \\end{bmatrix}
-
-    with w = W r the prefiltered reference and its derivatives (the states of
-    001 eq. (3), :meth:`Prefilter.filter_states`), tau_c a fixed time scale
-    that brings the columns to comparable size. The "1" row times the
-    accelerations and velocities is exactly the linear MIMO-FEL's eta (its
-    tau_c s W r and (tau_c s)^2 W r): the linear learner's regressor,
-    expanded.
-
-    Why these suffice (without this arm's equations): the inverse dynamics of
-    any rigid chain of revolute joints is tau = M(q) qdd + C(q, qd) qd + D qd
-    (second-order mechanics), with M built from dot products of link vectors,
-    which for revolute joints are trigonometric polynomials in the joint
-    angles, and C quadratic in qd with coefficients the derivatives of M.
-    In a horizontal plane (no gravity) nothing depends on the base angle q1
-    (rotating the whole chain changes no kinetic energy), and for two links
-    one harmonic of the relative angle q2 is the highest that a product of
-    two link vectors can hold. So tau lies in the span of these 21 columns
-    per joint; ``harmonics`` and ``base_angle`` widen the basis for a chain
-    for which those two counting arguments do not hold (e.g. a gravity
-    plane, or more links), at the cost of columns that the data must pin down.
-
-    Parameters
-    ----------
-    states : (N, k+1, 2) ndarray
-        [W r, s W r, s^2 W r, ...] per joint [rad], [rad/s], [rad/s^2] (k >= 2).
-    time_scale : float [s]
-    harmonics : int >= 1
-    base_angle : bool
-        Also cos q1, sin q1 (times the motion block).
-    friction_v0 : float [rad/s], optional
-        Also dry (Coulomb) friction at each joint, tanh(qd_j / v0): a term of any geared
-        revolute joint (the sign of its own velocity, smoothed), not of this arm's equations.
-        None: no friction columns (the ideal arm has none).
-
-    Returns
-    -------
-    (N, 7 (1 + 2 H + 2 base_angle) + 2 friction) ndarray
+    ``[1, cos h q2, sin h q2] (x) [tau_c^2 q'', tau_c q', tau_c^2 q' q' products]`` (7 (1 + 2 H
+    + 2 base_angle) columns), and with ``friction_v0`` the two columns tanh(q'_j / v0) (both
+    joints' velocities, as one shared row). See :class:`~fel_mj.arm.learners.bases.RevoluteBasis`.
     """
-    w, v, a = states[:, 0], states[:, 1], states[:, 2]
-    tc = float(time_scale)
-    vs = v * tc
-    motion = np.column_stack([a[:, 0] * tc * tc, a[:, 1] * tc * tc, vs[:, 0], vs[:, 1],
-                              vs[:, 0] * vs[:, 0], vs[:, 0] * vs[:, 1], vs[:, 1] * vs[:, 1]])
-    trig = [np.ones(w.shape[0])]
-    for h in range(1, int(harmonics) + 1):
-        trig += [np.cos(h * w[:, 1]), np.sin(h * w[:, 1])]
-    if base_angle:
-        trig += [np.cos(w[:, 0]), np.sin(w[:, 0])]
-    T = np.column_stack(trig)
-    phi = (T[:, :, None] * motion[:, None, :]).reshape(w.shape[0], -1)
+    b = RevoluteBasis(time_scale=time_scale, harmonics=harmonics, base_angle=base_angle, friction_v0=None)
+    phi = b.row_features(states[:, 0], states[:, 1], states[:, 2])
     if friction_v0 is not None:
-        phi = np.concatenate([phi, np.tanh(v / float(friction_v0))], axis=1)
+        phi = np.concatenate([phi, np.tanh(states[:, 1] / float(friction_v0))], axis=1)
     return np.ascontiguousarray(phi)
 
 
@@ -140,71 +76,68 @@ def excitation_of(M: np.ndarray, rtol: float = DEFAULT_RANK_RTOL) -> Excitation:
 
 
 def unexcited_share(ex: Excitation, phi: np.ndarray) -> float:
-    """The share of a path's feature energy in directions a training set did not excite (001 Theorem 1).
+    """The share of a path's regressor energy in directions a training set did not excite (001 Theorem 1).
 
-    ``sum |phi R_2|^2 / sum |phi|^2`` with R_2 the unexcited eigenvectors of the
-    training set's M: the part of the new path's regressor along which the
-    learned parameters were never taught (001 eq. (32): Omega_2 stays put).
+    ``sum |phi R_2|^2 / sum |phi|^2`` with R_2 the unexcited eigenvectors of the training set's M
+    and phi the path's regressor rows ((N, p), or (N, 2, p) for both joints): the part of the new
+    path's regressor along which the learned parameters were never taught (001 eq. (32): Omega_2
+    stays put).
     """
+    phi = np.asarray(phi).reshape(-1, ex.M.shape[0])
     _, rho2 = ex.rho(phi)  # 001 eqs. (24)-(25)
     tot = float(np.sum(phi * phi))
     return float(np.sum(rho2 * rho2)) / tot if tot > 0 else 0.0
 
 
-class _Features:
-    """What both nonlinear learners share: the options, the features of a segment, the excitation record."""
+class BasisLearner(Learner):
+    """What the regressor learners share: a basis, the regressor of the sampled plan, the excitation record.
 
-    def _init_features(self, prefilter, time_scale, harmonics, base_angle, regularization, signals,
-                       friction_v0=None) -> None:
-        self.friction_v0 = None if friction_v0 is None else finite_number(
-            friction_v0, "friction_v0", strict=True, must="must be a positive velocity [rad/s] or None")
-        if signals not in NL_SIGNALS:
-            raise ConfigError(f"signals must be one of {', '.join(NL_SIGNALS)}, got {signals!r}")
-        self.signals = signals
-        self.prefilter = prefilter if prefilter is not None else Prefilter()
-        if not isinstance(self.prefilter, Prefilter):
-            raise ConfigError(f"prefilter must be a Prefilter, got {type(prefilter).__name__}")
-        self.time_scale = finite_number(time_scale, "time_scale", strict=True, must="must be a positive number")
-        if isinstance(harmonics, bool) or not isinstance(harmonics, (int, np.integer)) or not 1 <= harmonics <= 4:
-            raise ConfigError(f"harmonics must be an integer from 1 to 4, got {harmonics!r}")
-        self.harmonics = int(harmonics)
-        if not isinstance(base_angle, (bool, np.bool_)):
-            raise ConfigError(f"base_angle must be true or false, got {base_angle!r}")
-        self.base_angle = bool(base_angle)
-        self.regularization = finite_number(regularization, "regularization", strict=True,
-                                            must="must be a positive number")
-        self.n_features = len(feature_names(self.harmonics, self.base_angle, self.friction_v0 is not None))
-        self._info = np.zeros((self.n_features, self.n_features))  # sum of 001 eq. (22) M over learned segments
+    The regressor is taken on the plan as the sampled loop follows it (q_d(k), the backward
+    difference v(k), the acceleration over the step a(k): :class:`~fel_mj.arm.types.SampledPlan`),
+    once per reference (cached), never on measured signals.
+    """
+
+    online = False
+
+    def _init_basis(self, basis, basis_options: dict[str, Any]) -> None:
+        if isinstance(basis, Basis):
+            self.basis = basis
+        else:
+            self.basis = make_basis(basis, **{k: v for k, v in basis_options.items() if v is not _DEFAULT})
+        self.n_params = self.basis.n_params
+        self._cache: dict[int, tuple[Any, np.ndarray]] = {}
+        self._gram = np.zeros((self.n_params, self.n_params))   # 001 eq. (22) M, summed over learned segments
         self._learned_segments: list[str] = []
 
-    def _feature_options(self) -> dict[str, Any]:
-        return {"signals": self.signals, "prefilter": self.prefilter.as_dict(), "time_scale": self.time_scale,
-                "harmonics": self.harmonics,
-                "base_angle": self.base_angle, "regularization": self.regularization,
-                "friction_v0": self.friction_v0, "n_features": self.n_features,
-                "features": feature_names(self.harmonics, self.base_angle, self.friction_v0 is not None)}
+    def regressor(self, reference) -> np.ndarray:
+        """Y (N, 2, p) of a reference's sampled plan (cached per reference object)."""
+        hit = self._cache.get(id(reference))
+        if hit is not None and hit[0] is reference:
+            return hit[1]
+        s = reference.sampled
+        Y = self.basis.regressor(reference.q, s.qd, s.qdd)
+        Y.setflags(write=False)
+        if len(self._cache) >= 16:
+            self._cache.clear()
+        self._cache[id(reference)] = (reference, Y)
+        return Y
 
-    def features(self, reference) -> tuple[np.ndarray, np.ndarray]:
-        """(phi (N, n_features), prefilter states (N, k+1, 2)) of a reference (the plan alone)."""
-        if self.signals == "plan":
-            D = np.stack([reference.q, reference.qd, reference.qdd], axis=1)
-        else:
-            D = self.prefilter.filter_states(np.asarray(reference.q), reference.dt)
-        return nonlinear_features(D, time_scale=self.time_scale, harmonics=self.harmonics,
-                                  base_angle=self.base_angle, friction_v0=self.friction_v0), D
+    def features(self, reference) -> tuple[np.ndarray, None]:
+        """(Y (N, 2, p), None): the regressor of the plan, for the study's excitation report."""
+        return self.regressor(reference), None
 
-    def _record_excitation(self, reference, phi) -> None:
-        self._info += correlation_matrix(phi, dt=reference.dt)  # 001 eq. (22) over the segment
+    def _record_excitation(self, reference) -> None:
+        Y = self.regressor(reference)
+        f = Y.reshape(-1, self.n_params)
+        self._gram += f.T @ f * (reference.dt / max(reference.duration, reference.dt))  # 001 eq. (22)
         self._learned_segments.append(str(reference.name))
 
     def training_excitation(self, rtol: float = DEFAULT_RANK_RTOL) -> Excitation:
-        """001's M over every segment this learner has learned on (features of the plan), eigen-decomposed.
+        """001's M over every segment this learner has learned on (the plan's regressor), eigen-decomposed.
 
-        001 Theorem 1: only the directions with lambda_i > 0 (``excited``) are
-        taught; what a frozen learner gives on a new path depends on how much of
-        that path's regressor lies in the others (:func:`unexcited_share`).
+        001 Theorem 1: only the directions with lambda_i > 0 are taught.
         """
-        return excitation_of(self._info.copy(), rtol)
+        return excitation_of(self._gram.copy(), rtol)
 
     def diagnostics(self) -> dict[str, Any]:
         """JSON-serializable: the training set's excitation (eigenvalues, rank, condition)."""
@@ -216,147 +149,155 @@ class _Features:
                 "relative_eigenvalues": ex.relative_eigenvalues.tolist(),
                 "lambda_min_over_max": float(lam[-1] / lam[0]) if lam[0] > 0 else 0.0}
 
+    def _plan_of(self, theta: np.ndarray, Y: np.ndarray) -> np.ndarray:
+        return np.einsum("ap,kjp->kaj", theta, Y)  # (N, n_arms, 2): u_ff = Y theta per arm
+
+    @staticmethod
+    def _gains(signals: TrialSignals, a: int) -> tuple[np.ndarray, np.ndarray]:
+        if signals.kp is None or signals.kd is None:
+            raise ConfigError("this learner models the feedback loop: the trial's signals must carry the PD gains "
+                              "(kp, kd), as fel_mj's loops give them")
+        return np.asarray(signals.kp, float)[a], np.asarray(signals.kd, float)[a]
+
 
 @register_learner
-class NonlinearMimoFel(_Features, Learner):
-    """Nonlinear MIMO-FEL with a trial-wise least-squares law: its parameters converge.
+class NonlinearMimoFel(BasisLearner):
+    """Nonlinear MIMO-FEL: u_ff = Y(plan) theta, taught by u_fb, a Gauss-Newton gain through its own loop model.
 
     .. math::
 
-        u_{ff}(k) = \\Theta\\, \\phi_d(k), \\qquad
-        \\Theta_{j+1} = \\Theta_j + \\gamma\\, \\Big[\\textstyle\\sum_k \\varepsilon_j(k)\\, \\phi(k)^T\\Big]
-                        \\big(A_j + \\epsilon \\bar\\lambda I\\big)^{-1},
-        \\quad A_j = \\textstyle\\sum_k \\phi(k) \\phi(k)^T
+        u_{ff}(k) = Y_d(k)\\,\\theta_j \\qquad\\text{(trial j, fixed within it)}
 
-    phi_d: :func:`nonlinear_features` of the plan (the desired path), the
-    feedforward of the trial, fixed within it. At the trial's end the law takes a
-    regularised Gauss-Newton (least-squares) step, with relaxation gamma
-    (``gain``), on a teaching signal eps (``path``):
+        \\hat\\theta_j = \\theta_j + \\big(S_j^T S_j + \\epsilon\\bar\\lambda I\\big)^{-1} S_j^T u_{fb,j},
+        \\qquad S_j = \\frac{\\partial u_{fb}}{\\partial \\delta}\\, Y_d \\Big|_{\\text{model } \\hat\\theta_j}
 
-    - ``"measured"`` (default): eps(k) = u_ff(k) + u_fb(k) - Theta phi_m(k),
-      phi_m the features of the motion the arm really made (measured q, qd,
-      and the forward difference of qd, the acceleration that step's torque
-      gave). This is the *prediction error* of composite adaptation
-      (Slotine & Li, "Composite adaptive control of robot manipulators",
-      Automatica 25(4), 1989), in batch form over the trial: since
-      Theta phi_d = u_ff, eps = u_fb + Theta (phi_d - phi_m), FEL's teaching
-      signal u_fb (001 eq. (7)) referred to the path the torque actually
-      produced. The regression of the torque that moved the arm on the features
-      of that motion is exact whatever the tracking error, so one trial
-      pins Theta down in every excited direction, and the next trials refine it.
-    - ``"desired"``: eps(k) = u_fb(k + d) against phi_d(k): 001 eq. (7)
-      integrated over the trial with a Gauss-Newton gain (the least-squares
-      fit of u_ff + u_fb along the desired path). It converges too, but only
-      as fast as the closed loop from u_ff to u_fb lets it (that loop's lag
-      biases every step), and it stops where u_fb is orthogonal to the
-      features, not where Theta is right: measured in docs/learners.md.
+        \\theta_{j+1} = \\Big(\\sum_{i \\le j} W_i + \\sigma_0^{-2} I\\Big)^{-1} \\sum_{i \\le j} W_i \\hat\\theta_i,
+        \\qquad W_i = \\frac{N}{s_i^2}\\big(S_i^T S_i + \\epsilon \\bar\\lambda I\\big)
 
-    ``law`` (with b_j = sum_k y(k) phi(k)^T the cross term of the target
-    y = Theta_j phi + eps, the step is Theta += gamma (b - Theta A) A_reg^{-1}):
+    **Features from the plan.** Y_d is the basis's regressor of the plan on the control grid
+    (q_d, v, a: :class:`~fel_mj.arm.types.SampledPlan`), known before the trial and noise-free.
 
-    - ``"information"`` (default): A and b summed over every trial learned so
-      far (each trial's mean, so every trial weighs the same): the information
-      matrix of all the data, and the step goes to the regularised least-squares
-      fit of *all* of it. This is recursive least squares in batch form
-      (Ljung & Soderstrom, *Theory and Practice of Recursive Identification*,
-      1983; the RLS-type gain of composite adaptation, Slotine & Li 1989). With
-      ``path="measured"`` every trial's data stay true (the torque and the
-      motion it caused), so nothing learned on one character is undone by the
-      next: the parameters converge to what the whole training set determines.
-    - ``"trial-ls"``: A and b of this trial alone, a regularised projection per
-      path (on several paths, the successive projections of Kaczmarz's method);
-      a new path may move directions that earlier paths pinned down and it
-      weakly excites.
+    **Teaching signal u_fb** (001 eq. (7), Kawato). The feedback answers a feedforward error
+    delta = tau*(q_d) - Y_d theta through the closed loop, u_fb = L0 delta with
+    L0 = K1 (G + K1)^-1 (000 eq. (25)): a filtered error, not the error itself. The plain
+    trial-wise law (``law="fel"``: theta += gain (A + eps I)^-1 mean(u_fb Y_d^T), A the plan's
+    information accumulated over the trials, 001 eq. (7) integrated over a trial) converges when
+    L0 is strictly positive real over the band the features occupy (000 Theorem 1 in its MIMO
+    form, He L0(jw) > 0), but only as fast as L0's lag lets it. The default
+    (``law="gauss-newton"``) instead pairs u_fb with S, the regressor passed through the
+    learner's *own* linearised model of the loop: its inertia, damping and friction along the
+    plan from d(Y theta)/d(q'', q', q) of its parameters (:meth:`Basis.linearize`), the fixed PD
+    gains and the told delay (:func:`~fel_mj.arm.learners.sensitivity.feedback_response`). The
+    model that makes S is the one being estimated, so the step is iterated to self-consistency
+    (``iterations``): hat theta_j is then the parameter vector whose own closed loop explains
+    the trial's u_fb. With u_fb = 0 nothing moves. The first trial, with nothing learned yet
+    (no positive inertia to model the loop with), starts from S = Y_d (L0 = I) and a strong
+    regularisation that the iteration relaxes.
 
-    eps-reg (``regularization``) is relative to the mean eigenvalue
-    lambda-bar of A_j: directions a path does not excite get no step (001
-    Theorem 1: they stay put). The parameters change only at trial ends
-    (``online = False``), so the frozen learner is exactly the learning one.
+    **Combined by their information.** Each trial's estimate enters with its information
+    W_i = N (S^T S + eps I) / s_i^2, s_i^2 the mean square of the u_fb it did not explain (noise,
+    and what the model cannot represent): recursive least squares in batch form (Ljung &
+    Soderstrom 1983), so the parameters converge as the trials accumulate, noise averages out,
+    and what one character taught is kept while the next one is learned. sigma_0 (``prior_std``)
+    is a Gaussian prior on theta (in the basis's units), which holds the directions that no
+    trial excites at zero: 001 Theorem 1's Omega_2 stays put.
 
-    ``signals``: the features take the plan's own q_d, qd_d, qdd_d
-    (``"plan"``, default: Kawato's nonlinear sub-systems of the desired
-    trajectory; the feedback tracks r), or the prefiltered W r and its
-    derivatives (``"prefiltered"``: the linear MIMO-FEL's eta, 001 eq. (3);
-    the feedback then tracks W r, whose own lag from r costs accuracy).
+    **When it converges.** The Gauss-Newton iteration converges where the model's loop is close
+    enough to the arm's that I - (S^T S)^-1 S^T S_true has spectral radius below one, the
+    trial-domain analogue of ILC's |1 - L T| < 1 (Bristow et al. 2006, eq. (12)); the plain law
+    where He L0 > 0 on the features' band. ``scripts/fel_convergence.py`` measures both on the arm.
 
     Parameters
     ----------
-    gain : float in (0, 2)
-        gamma, the relaxation of the least-squares step (default 1: the full step).
-    law : {"information", "trial-ls"}
-    path : {"measured", "desired"}
-    signals : {"plan", "prefiltered"}
-    prefilter : Prefilter
-        W(s) (000 Section 4), with ``signals="prefiltered"``.
-    time_scale : float [s]
-        tau_c of :func:`nonlinear_features`.
-    harmonics : int
-        H of :func:`nonlinear_features` (default 1).
-    base_angle : bool
-        Also features in q1 (default False).
+    basis : {"revolute", "rff"} or Basis
+        See :mod:`fel_mj.arm.learners.bases` (default "revolute").
+    law : {"gauss-newton", "fel"}
+    gain : float in (0, 2]
+        Relaxation of the step (default 1).
     regularization : float
-        eps-reg (default 1e-4).
-    measure_cutoff : float [Hz] or None
-        With ``path="measured"``: a zero-phase low-pass (Butterworth, order 2,
-        forward-backward) applied alike to the measured feature columns and the
-        torque before the fit. Being linear and applied to both sides it keeps
-        tau = phi Theta, but it cuts the sensor noise that the differentiated
-        velocity amplifies (noise in a regressor biases least squares towards
-        zero). Default 20 Hz, above what a character's motion holds; None: no filter.
-
-    Notes
-    -----
-    Sensor noise biases the measured-path fit in a second way that no filter
-    removes: the feedback feeds the velocity noise into the applied torque,
-    correlated with the measured velocity the fit regresses on (the classic bias
-    of closed-loop identification). Measured in docs/learners.md: with 1e-4 rad
-    of angle noise the trained task stays near the oracle, but the zero-shot
-    error of other characters grows to a few % of their PD.
+        eps, relative to the mean eigenvalue of S^T S (default 1e-7).
+    prior_std : float
+        sigma_0 of the prior on theta (default 1).
+    iterations : int
+        Self-consistency iterations of a trial's Gauss-Newton step (default 4).
+    lead : int
+        ``law="fel"`` only: u_fb(k + d + lead) answers u_ff(k) (a phase lead of the filtered error).
+    time_scale, harmonics, base_angle, friction_v0 :
+        Options of the revolute basis (default friction_v0 = 2 mrad/s: Coulomb friction is learned).
+    n_features, length_scale, scales, seed :
+        Options of the ``rff`` basis.
     """
 
     name = "nl-mimo-fel"
-    online = False
 
-    def __init__(self, *, gain: float = 1.0, law: str = "information", prefilter: Prefilter | None = None,
-                 time_scale: float = 0.1, harmonics: int = 1, base_angle: bool = False,
-                 regularization: float = 1e-4, path: str = "measured", signals: str = "plan",
-                 measure_cutoff: float | None = 20.0, friction_v0: float | None = None, **kw) -> None:
-        if path not in NL_PATHS:
-            raise ConfigError(f"path must be one of {', '.join(NL_PATHS)}, got {path!r}")
-        self.path = path
-        self.measure_cutoff = None if measure_cutoff is None else finite_number(
-            measure_cutoff, "measure_cutoff", strict=True, must="must be a positive frequency [Hz] or None")
-        self.gain = finite_number(gain, "gain", strict=True, must="must be a number in (0, 2)")
-        if not self.gain < 2:
-            raise ConfigError(f"gain must be a number in (0, 2), got {gain!r}")
+    def __init__(self, *, basis="lagrangian", law: str = "gauss-newton", gain: float = 1.0,
+                 regularization: float = 1e-7, prior_std: float = 1.0, iterations: int = 4, lead: int = 0,
+                 teach_cutoff: float | None = 20.0,
+                 time_scale=_DEFAULT, harmonics=_DEFAULT, base_angle=_DEFAULT, friction_v0=_DEFAULT,
+                 stribeck=_DEFAULT, n_features=_DEFAULT, length_scale=_DEFAULT, scales=_DEFAULT, seed=_DEFAULT,
+                 **kw) -> None:
         if law not in NL_LAWS:
             raise ConfigError(f"law must be one of {', '.join(NL_LAWS)}, got {law!r}")
         self.law = law
-        self._init_features(prefilter, time_scale, harmonics, base_angle, regularization, signals, friction_v0)
+        self.gain = finite_number(gain, "gain", strict=True, must="must be a number in (0, 2]")
+        if not self.gain <= 2:
+            raise ConfigError(f"gain must be a number in (0, 2], got {gain!r}")
+        self.regularization = finite_number(regularization, "regularization", strict=True,
+                                            must="must be a positive number")
+        self.prior_std = finite_number(prior_std, "prior_std", strict=True, must="must be a positive number")
+        if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) or not 1 <= iterations <= 50:
+            raise ConfigError(f"iterations must be an integer from 1 to 50, got {iterations!r}")
+        self.iterations = int(iterations)
+        if isinstance(lead, bool) or not isinstance(lead, (int, np.integer)) or lead < 0:
+            raise ConfigError(f"lead must be an integer number of samples >= 0, got {lead!r}")
+        self.lead = int(lead)
+        self.teach_cutoff = None if teach_cutoff is None else finite_number(
+            teach_cutoff, "teach_cutoff", strict=True, must="must be a positive frequency [Hz] or None")
+        name = basis if isinstance(basis, str) else getattr(basis, "name", basis)
+        fr = dict(friction_v0=friction_v0, stribeck=stribeck)
+        opts = {"lagrangian": fr,
+                "revolute": dict(time_scale=time_scale, harmonics=harmonics, base_angle=base_angle, **fr),
+                "rff": dict(n_features=n_features, length_scale=length_scale, scales=scales, seed=seed,
+                            **fr)}.get(name, {})
+        other = {"lagrangian": dict(time_scale=time_scale, harmonics=harmonics, base_angle=base_angle,
+                                    n_features=n_features, length_scale=length_scale, scales=scales, seed=seed),
+                 "revolute": dict(n_features=n_features, length_scale=length_scale, scales=scales, seed=seed),
+                 "rff": dict(time_scale=time_scale, harmonics=harmonics, base_angle=base_angle)}.get(name, {})
+        given = sorted(k for k, v in other.items() if v is not _DEFAULT)
+        if given:
+            raise ConfigError(f"basis {name!r} takes no option {', '.join(given)}")
+        self._init_basis(basis, opts)
         super().__init__(**kw)
-        self._Theta = self.p["Theta"]   # (n_arms, 2, n_features)
-        self._A_sum = self.p["info_A"]  # (n_arms, l, l): sum over learned trials of mean phi phi^T
-        self._b_sum = self.p["info_b"]  # (n_arms, 2, l): sum over learned trials of mean y phi^T
+        self._theta = self.p["theta"]     # (n_arms, p)
+        self._info = self.p["info"]       # (n_arms, p, p): sum of W_i
+        self._info_b = self.p["info_b"]   # (n_arms, p): sum of W_i hat theta_i
+        self._stride = max(1, int(round(self.n_params / 64)))  # rows of the normal equations (large bases)
+        # the prior's precision: theta_i ~ N(0, (prior_std x the basis's typical size of theta_i)^2)
+        self._prior = np.diag(1.0 / (self.prior_std * self.basis.param_scale()) ** 2)
+        self.last_fit: list[dict[str, Any]] = []
 
     def param_shapes(self):
-        # the information matrix and cross term are learned state too (as RLS keeps its P): a learner
-        # loaded from a file continues the same least-squares fit
-        l = self.n_features
-        return {"Theta": (2, l), "info_A": (l, l), "info_b": (2, l)}
+        # the information and its cross term are learned state too (as RLS keeps its P): a learner loaded
+        # from a file continues the same fit
+        p = self.n_params
+        return {"theta": (p,), "info": (p, p), "info_b": (p,)}
 
     def param_norm(self):
-        """Frobenius norm of each arm's Theta (n_arms,) (the information it holds is not a parameter size)."""
-        return np.sqrt(np.square(self._Theta).reshape(self.n_arms, -1).sum(axis=1))
+        """Norm of each arm's theta (n_arms,) (the information it holds is not a parameter size)."""
+        return np.sqrt(np.square(self._theta).sum(axis=1))
 
     def options(self):
-        return {"gain": self.gain, "law": self.law, "path": self.path, "measure_cutoff": self.measure_cutoff,
-                **self._feature_options()}
+        return {"law": self.law, "gain": self.gain, "regularization": self.regularization,
+                "prior_std": self.prior_std, "iterations": self.iterations, "lead": self.lead,
+                "teach_cutoff": self.teach_cutoff,
+                **self.basis.options(), "param_names": self.basis.param_names()}
 
     def prepare(self, reference, *, learn):
-        super().prepare(reference, learn=learn)
-        self._phi, D = self.features(reference)
-        self._plan = np.einsum("ajl,kl->kaj", self._Theta, self._phi)  # (N, n_arms, 2): u_ff = Theta phi
-        return D[:, 0].copy(), D[:, 1].copy()
+        target = super().prepare(reference, learn=learn)
+        self._Y = self.regressor(reference)
+        self._ref = reference
+        self._plan = self._plan_of(self._theta, self._Y)
+        return target
 
     def static_plan(self):
         return self._plan
@@ -364,121 +305,209 @@ class NonlinearMimoFel(_Features, Learner):
     def u_ff(self, k):
         return self._plan[k]
 
+    # ------------------------------------------------------------------ the law
     def end_trial(self, signals: TrialSignals) -> None:
-        phi = self._phi
-        n, d = phi.shape[0], self.delay
-        self._record_excitation(signals.reference, phi)
+        ref = signals.reference
+        Y = self._Y
+        self._record_excitation(ref)
+        s = ref.sampled
+        X = (ref.q, s.qd, s.qdd)
+        self.last_fit = []
         for a in range(self.n_arms):
-            if self.path == "measured":
-                # the torque that moved the arm, against the features of the motion it produced:
-                # the prediction error of composite adaptation (Slotine & Li 1989), = u_fb when q = q_d
-                P, y = self._measured_rows(signals, a)
-            else:
-                # the FEL teaching signal: u_fb(k) answers the feedforward of step k - d, so the torque
-                # the arm needed at step k - d was u_ff(k - d) + u_fb(k)
-                P = phi[: n - d]
-                y = P @ self._Theta[a].T + np.asarray(signals.u_fb)[d:, a]
-            m = P.shape[0]
-            A = P.T @ P / m
-            b = y.T @ P / m  # (2, l)
-            self._A_sum[a] += A
-            self._b_sum[a] += b
-            if self.law == "information":
-                # least squares over every trial learned so far (recursive least squares in batch form)
-                A, b = self._A_sum[a], self._b_sum[a]
-            lam = np.trace(A) / A.shape[0]
-            if not lam > 0:
+            kp, kd = self._gains(signals, a)
+            u_fb = np.asarray(signals.u_fb, float)[:, a]
+            if self.law == "fel":
+                self._fel_step(a, Y, u_fb)
                 continue
-            A_reg = A + self.regularization * lam * np.eye(A.shape[0])
-            # the trial's mean of (teaching signal) phi^T, 001 eq. (7) integrated, with a Gauss-Newton gain:
-            # Theta += gamma (b - Theta A) A_reg^-1, i.e. a relaxed step to the regularised least-squares fit
-            grad = b - self._Theta[a] @ A
-            self._Theta[a] += self.gain * np.linalg.solve(A_reg, grad.T).T  # A_reg symmetric
+            theta_hat, W, fit = self._gauss_newton(self._theta[a].copy(), Y, X, u_fb, kp, kd, ref.dt)
+            self._info[a] += W
+            self._info_b[a] += W @ theta_hat
+            new = np.linalg.solve(self._info[a] + self._prior, self._info_b[a])
+            self._theta[a] += self.gain * (new - self._theta[a])
+            self.last_fit.append(fit)
 
-    def _measured_rows(self, signals, a):
-        dt = self.dt
-        d = self.delay
-        q = np.asarray(signals.q)[:, a]
-        qd = np.asarray(signals.qd)[:, a]
-        tau = np.asarray(signals.u_ff)[:, a] + np.asarray(signals.u_fb)[:, a]
-        # seen q(k) is the true q(k - d); the torque of step k moved the arm from q(k) to q(k + 1)
-        tau = tau[: tau.shape[0] - d] if d else tau
-        q, qd = q[d:], qd[d:]
-        qdd = np.diff(qd, axis=0) / dt  # forward difference: the acceleration the step's torque gave
-        S = np.stack([q[:-1], qd[:-1], qdd], axis=1)
-        P = nonlinear_features(S, time_scale=self.time_scale, harmonics=self.harmonics, base_angle=self.base_angle,
-                               friction_v0=self.friction_v0)
-        y = tau[:-1]
-        if self.measure_cutoff is not None:
-            b, aa = butter(2, self.measure_cutoff * 2 * dt)
-            P = filtfilt(b, aa, P, axis=0)  # the same linear filter on both sides keeps tau = phi Theta
-            y = filtfilt(b, aa, y, axis=0)
-        return P, y
+    def _fel_step(self, a: int, Y: np.ndarray, u_fb: np.ndarray) -> None:
+        """The plain trial-wise FEL: theta += gain (A + eps I)^-1 mean_k Y_d(k)^T u_fb(k + d + lead)."""
+        n, _, p = Y.shape
+        s = min(self.delay + self.lead, n - 1)
+        y = np.empty_like(u_fb)
+        y[: n - s] = u_fb[s:]
+        y[n - s:] = u_fb[-1:]
+        f = Y.reshape(-1, p)
+        g = f.T @ y.reshape(-1) / n                 # 001 eq. (7) integrated over the trial
+        self._info[a] += f.T @ f / n                # the plan's information, accumulated
+        A = self._info[a] / max(len(self._learned_segments), 1)
+        lam = np.trace(A) / p
+        if lam > 0:
+            self._theta[a] += self.gain * np.linalg.solve(A + self.regularization * lam * np.eye(p), g)
+
+    def loop_model(self, theta: np.ndarray, reference, kp, kd, inputs: np.ndarray | None = None):
+        """u_fb's answer to each regressor column along ``reference`` in the model ``theta``: S (N, 2, p).
+
+        None when the model holds no positive inertia along the path (then L0 = I is assumed).
+        """
+        s = reference.sampled
+        Ja, Jv, Jq = self.basis.linearize(theta, reference.q, s.qd, s.qdd)
+        if not _positive_inertia(Ja):
+            return None
+        Y = self.regressor(reference) if inputs is None else inputs
+        return feedback_response(Ja, Jv, Jq, kp, kd, self.delay, reference.dt, Y)
+
+    def _gauss_newton(self, theta_j, Y, X, u_fb, kp, kd, dt):
+        n, _, p = Y.shape
+        fb = u_fb.reshape(-1)
+        eps = self.regularization
+        Ja, _, _ = self.basis.linearize(theta_j, *X)
+        warm = _positive_inertia(Ja)
+        schedule = [eps] * self.iterations
+        if not warm:  # nothing learned yet: start strongly regularised (the strong directions first)
+            r, head = 1e-2, []
+            while r > eps * 1.0001:
+                head.append(r)
+                r /= 10.0
+            schedule = head + schedule
+        cand = theta_j
+        st = self._stride
+        used_model = False
+        filt = self._teach_filter(dt)
+        if filt is not None:  # the same zero-phase low-pass on both sides keeps u_fb = S delta
+            u_fb = filtfilt(*filt, u_fb, axis=0)
+            fb = u_fb.reshape(-1)
+        for r in schedule:
+            Ja, Jv, Jq = self.basis.linearize(cand, *X)
+            if _positive_inertia(Ja):
+                S = feedback_response(Ja, Jv, Jq, kp, kd, self.delay, dt, Y)
+                used_model = True
+            else:  # no inertia to model the loop with: u_fb taken as the delayed mismatch (L0 = I)
+                S = np.zeros_like(Y)
+                S[self.delay:] = Y[: n - self.delay]
+            if filt is not None:
+                S = filtfilt(*filt, S, axis=0)
+            Sf = S[::st].reshape(-1, p)
+            H = Sf.T @ Sf / Sf.shape[0] * 2
+            g = Sf.T @ u_fb[::st].reshape(-1) / Sf.shape[0] * 2
+            lam = np.trace(H) / p
+            if not lam > 0:
+                return theta_j, np.zeros((p, p)), {"used_model": False, "rms_unexplained": 0.0}
+            Hr = H + r * lam * np.eye(p)
+            delta = np.linalg.solve(Hr, g)
+            new = theta_j + delta
+            done = r == eps and np.linalg.norm(new - cand) <= 1e-4 * max(np.linalg.norm(new), 1e-12)
+            cand = new
+            if done:
+                break
+        resid = fb - S.reshape(-1, p) @ delta
+        s2 = max(float(np.mean(resid * resid)), 1e-14)
+        W = (n / s2) * Hr
+        return cand, W, {"used_model": used_model, "rms_unexplained": float(np.sqrt(s2)),
+                         "rms_u_fb": float(np.sqrt(np.mean(fb * fb)))}
+
+    def _teach_filter(self, dt: float):
+        if self.teach_cutoff is None:
+            return None
+        nyq = 0.5 / dt
+        if not self.teach_cutoff < nyq:
+            raise ConfigError(f"teach_cutoff must be below the Nyquist frequency {nyq:g} Hz, got {self.teach_cutoff:g}")
+        return butter(2, self.teach_cutoff / nyq)
+
+    # ------------------------------------------------------------------ what it knows
+    def posterior_covariance(self, arm: int = 0) -> np.ndarray:
+        """Covariance of theta given every trial learned (p, p): (sum W_i + sigma_0^-2 I)^-1."""
+        return np.linalg.inv(self._info[arm] + self._prior)
+
+    def predicted_error(self, reference, arm: int = 0) -> dict[str, float]:
+        """What the learner expects of itself on ``reference`` before it writes it (know when it does not know).
+
+        The predictive uncertainty of its feedforward along the path's plan, from the information
+        of every trial it learned and the path's own regressor:
+        sigma_ff^2 = mean_k tr(Y(k) Sigma Y(k)^T) / 2, with Sigma the posterior covariance of theta,
+        against the torque the path needs, tau = Y theta. ``relative`` = sigma_ff / rms(tau): a feedforward
+        error of that share of the torque leaves about that share of the PD's error (the PD alone
+        errs by the whole torque), so 100 x ``relative`` predicts the zero-shot error in % of PD on
+        top of what the learner reaches where it was trained.
+        """
+        Y = self.regressor(reference)
+        cov = self.posterior_covariance(arm)
+        f = Y.reshape(-1, self.n_params)
+        var = np.einsum("kp,pq,kq->k", f, cov, f)
+        tau = f @ self._theta[arm]
+        s_ff = float(np.sqrt(max(np.mean(var), 0.0)))
+        s_tau = float(np.sqrt(np.mean(tau * tau)))
+        return {"sigma_ff_nm": s_ff, "rms_tau_nm": s_tau, "relative": s_ff / s_tau if s_tau > 0 else float("inf")}
+
+
+def _positive_inertia(Ja: np.ndarray) -> bool:
+    """Whether a model's inertia along a path is symmetric-positive everywhere (it can model the loop)."""
+    sym = 0.5 * (Ja + Ja.transpose(0, 2, 1))
+    a, b, c = sym[:, 0, 0], sym[:, 0, 1], sym[:, 1, 1]
+    lam_min = 0.5 * (a + c) - np.sqrt(0.25 * (a - c) ** 2 + b * b)
+    scale = np.median(0.5 * (a + c))
+    return bool(scale > 0 and np.all(lam_min > 1e-3 * scale))
 
 
 @register_learner
-class OnlineNonlinearMimoFel(_Features, _OnlineFel):
-    """The nonlinear features under the online law of 001 eq. (7), gain from the current reference.
+class OnlineNonlinearMimoFel(BasisLearner, _OnlineFel):
+    """The nonlinear regressor under the online law of 001 eq. (7), gain from the current reference.
 
     .. math::
 
-        u_{ff} = \\Theta \\phi, \\qquad
-        \\Theta_{k+1} = \\Theta_k + \\alpha \\Delta t\\, u_{fb}(k)\\, (\\Gamma \\phi(k - d))^T,
-        \\quad \\Gamma = (R + \\epsilon I)^{-1},\\ R = \\tfrac1N \\textstyle\\sum_k \\phi\\phi^T
+        u_{ff} = Y_d \\theta, \\qquad
+        \\theta_{k+1} = \\theta_k + \\alpha \\Delta t\\, \\Gamma\\, Y_d(k - d)^T u_{fb}(k),
+        \\quad \\Gamma = (R + \\epsilon I)^{-1},\\ R = \\tfrac1N \\textstyle\\sum_k Y_d^T Y_d
 
-    exactly the linear MIMO-FEL's default law (:class:`~fel_mj.arm.learners.fel.MimoFel`)
-    on the wider regressor of :func:`nonlinear_features`. It tracks well while it
-    learns, but the online adaptation inside each trial does part of the
-    tracking: its parameters wander along the directions the path excites only
-    weakly, so the frozen learner is worse than the learning one (compare with
-    :class:`NonlinearMimoFel` in the generalization study).
+    exactly the regressor FEL's law (:class:`~fel_mj.arm.learners.fel.RegressorFel`) on the
+    basis of :mod:`~fel_mj.arm.learners.bases`. It tracks well while it learns, but the online
+    adaptation inside each trial does part of the tracking: its parameters wander along the
+    directions the path excites only weakly, so the frozen learner is worse than the learning one
+    (compare with :class:`NonlinearMimoFel` in the generalization study).
 
     Parameters
     ----------
     alpha : float or (n_arms,), optional
         Rate [1/s] of every excited direction; None: 20, lowered for the sensor delay.
-    prefilter, time_scale, harmonics, base_angle, signals : see :class:`NonlinearMimoFel`
+    basis, time_scale, harmonics, base_angle, friction_v0 : see :class:`NonlinearMimoFel`
+        (default here: no friction columns).
     regularization : float
         eps of Gamma (default 1e-3).
     """
 
     name = "nl-mimo-fel-online"
+    online = True
     default_alpha = 20.0
 
-    def __init__(self, *, alpha=None, prefilter: Prefilter | None = None, time_scale: float = 0.1,
-                 harmonics: int = 1, base_angle: bool = False, regularization: float = 1e-3,
-                 signals: str = "plan", friction_v0: float | None = None, **kw) -> None:
-        self._init_features(prefilter, time_scale, harmonics, base_angle, regularization, signals, friction_v0)
+    def __init__(self, *, alpha=None, basis="revolute", time_scale=_DEFAULT, harmonics=_DEFAULT,
+                 base_angle=_DEFAULT, friction_v0=None, regularization: float = 1e-3, **kw) -> None:
+        self.regularization = finite_number(regularization, "regularization", strict=True,
+                                            must="must be a positive number")
+        if basis != "revolute":
+            raise ConfigError(f"nl-mimo-fel-online takes the revolute basis, got {basis!r}")
+        self._init_basis(basis, dict(time_scale=time_scale, harmonics=harmonics, base_angle=base_angle,
+                                     friction_v0=friction_v0))
         super().__init__(alpha=alpha, **kw)
-        self._Theta = self.p["Theta"]
-        self._theta = self._Theta.reshape(self.n_arms, -1)  # the same memory, for the law
+        self._theta = self.p["theta"]
         self._ff = np.zeros((self.n_arms, 2))
 
     def param_shapes(self):
-        return {"Theta": (2, self.n_features)}
+        return {"theta": (self.n_params,)}
 
     def options(self):
-        return self._feature_options()
+        return {"regularization": self.regularization, **self.basis.options()}
 
     def prepare(self, reference, *, learn):
-        super().prepare(reference, learn=learn)
-        phi, D = self.features(reference)
-        self._phi = phi
+        target = Learner.prepare(self, reference, learn=learn)
+        Y = self.regressor(reference)
+        self._Yt = np.ascontiguousarray(Y.transpose(0, 2, 1))  # (N, p, 2)
         if self.learning:
-            self._record_excitation(reference, phi)
-            g = phi @ excitation_gain(phi, self.regularization)
-            n, l = phi.shape
-            yg = np.zeros((n, 2, 2 * l))  # Y_Gamma(k) = I_2 kron (Gamma phi(k))^T
-            yg[:, 0, :l] = g
-            yg[:, 1, l:] = g
-            self._set_gained_regressor(yg)
-        return D[:, 0].copy(), D[:, 1].copy()
+            self._record_excitation(reference)
+            G = excitation_gain(Y.reshape(-1, self.n_params), self.regularization, n_steps=Y.shape[0])
+            self._set_gained_regressor(Y @ G.T)  # rows Y_k Gamma^T (Gamma symmetric)
+        return target
 
     def static_plan(self):
         if self.learning:
             return None
-        return np.einsum("ajl,kl->kaj", self._Theta, self._phi)
+        return np.einsum("ap,kpj->kaj", self._theta, self._Yt)
 
     def u_ff(self, k):
-        np.dot(self._Theta, self._phi[k], out=self._ff)  # u_ff = Theta phi(k)
+        np.dot(self._theta, self._Yt[k], out=self._ff)  # u_ff = Y_d(k) theta
         return self._ff
