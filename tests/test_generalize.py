@@ -112,3 +112,47 @@ def test_script_bad_input_one_line_exit_2(argv, capsys, tmp_path):
     err = capsys.readouterr().err.strip().splitlines()
     assert rc == 2
     assert len(err) == 1 and "error" in err[0], err
+
+
+def test_the_study_on_a_hardware_profile_equals_single_runs(tmp_path):
+    """The study runs the configuration it is given: on 'desktop' its trained figure is a write run's, to 1e-9."""
+    from fel_mj.arm import write_character
+
+    cfg = RunConfig(controller="nl-mimo-fel", hardware="desktop", seed=5, trials=2, out_dir=str(tmp_path))
+    res = zero_shot_study(("nl-mimo-fel",), train=("2",), tests=("7",), trials=2, config=cfg, duration=DURATION)
+    (run,) = write_character("2", duration=DURATION, config=cfg)
+    pd = run.baselines["pd"].pen_error_rms_mm
+    single = 100 * run.summary.trials[-1].pen_error_rms_mm / pd
+    assert res["pd_rms_mm"]["2"] == pytest.approx(pd, rel=1e-9)
+    assert res["rows"][0]["trained"]["2"] == pytest.approx(single, rel=1e-9)
+    # and the hardware was really there: the ideal arm's figure differs
+    ideal = zero_shot_study(("nl-mimo-fel",), train=("2",), tests=("7",), trials=2,
+                            config=RunConfig(controller="nl-mimo-fel", seed=5), duration=DURATION)
+    assert abs(ideal["rows"][0]["trained"]["2"] - res["rows"][0]["trained"]["2"]) > 0.1
+
+
+def test_the_study_predicts_where_zero_shot_fails():
+    """Trained on the 2 with angle noise, tested elbow up: the prediction flags what fails (> 3 % of PD)."""
+    cfg = RunConfig(noise_std=3e-4, seed=1)
+    res = zero_shot_study(("nl-mimo-fel",), train=("2",), tests=("3", "7"), trials=3, config=cfg,
+                          duration=DURATION, test_elbow="up")
+    row = res["rows"][0]
+    pr = row["prediction"]
+    assert any(v > 3.0 for v in row["zero_shot"].values())  # measured 16.7 and 12.5 % elbow up: failures to flag
+    for c, v in row["zero_shot"].items():
+        if v > 3.0:
+            assert pr["flag"][c], (c, v, pr["predicted_pct"][c])
+    assert all(c.endswith("@elbow=up,center=None") for c in row["zero_shot"])
+    assert pr["train_relative_uncertainty"] < min(pr["relative_uncertainty"].values())
+
+
+def test_the_generalization_curve_trains_growing_sets():
+    from fel_mj.arm.generalize import format_curve, generalization_curve
+
+    res = generalization_curve(("nl-mimo-fel",), sets=("2", "2+3", "all-but-test"), tests="237", trials=2,
+                               duration=DURATION)
+    c = res["rows"][0]["curve"]
+    assert set(c["2"]["zero_shot"]) == {"3", "7"} and set(c["2+3"]["zero_shot"]) == {"7"}
+    assert set(c["all-but-test"]["zero_shot"]) == {"2", "3", "7"}
+    assert all(v < 5.0 for s in c.values() for v in s["zero_shot"].values())  # the ideal arm: near the oracle
+    assert "all-but-test" in format_curve(res)

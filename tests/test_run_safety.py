@@ -147,7 +147,8 @@ def test_a_full_disk_is_one_line_exit_4_and_a_summary_that_says_so(tmp_path):
 
 def test_divergence_is_its_own_exit_code_with_status_diverged(tmp_path):
     """--alpha 1e4 saturated the motors for most steps and still exited 0 with status complete."""
-    out = _run(WRITE + ["8", "--alpha", "1e4", "--trials", "3", "--no-baselines", "--quiet", "--no-figure"], tmp_path)
+    out = _run(WRITE + ["8", "--controller", "mimo-fel", "--alpha", "1e4", "--trials", "3", "--no-baselines",
+                        "--quiet", "--no-figure"], tmp_path)
     assert out.returncode == 3, out.stderr
     assert out.stderr.strip().splitlines()[-1].startswith("write_char.py: diverged:")
     (run,) = _runs(tmp_path)

@@ -46,7 +46,7 @@ def test_write_char_end_to_end(write_char, tmp_path, capsys):
     assert run.name.endswith("-digit-8")
     assert {p.name for p in run.iterdir()} == {"summary.json", "params.npz", "run.mcap", "run.png"}  # run.png: fel_mj.record.figure
     doc = json.loads((run / "summary.json").read_text())
-    assert doc["status"] == "complete" and doc["controller"] == "mimo-fel"
+    assert doc["status"] == "complete" and doc["controller"] == "nl-mimo-fel"  # the default learner
     assert len(doc["trials"]) == 2 and set(doc["baselines"]) == {"pd", "oracle"}
     assert doc["trials"][1]["pen_error_rms_mm"] < doc["baselines"]["pd"]["pen_error_rms_mm"]
     assert json.loads((tmp_path / "s.json").read_text()) == doc
@@ -117,13 +117,16 @@ BAD = [
     (["8", "--alpha", "0"], "write_char", "alpha must be a finite number > 0"),
     (["8", "--compare", "--load-params", "p.npz"], "write_char", "--compare runs every controller"),
     (["8", "--controller", "regressor-fel", "--mimo-variant", "001"], "write_char", "--mimo-variant is an option"),
-    (["8", "--controller-option", "variant=002"], "write_char", "variant must be one of default, 001"),
-    (["8", "--controller-option", "nope=1"], "write_char", "bad option for controller mimo-fel"),
+    (["8", "--controller", "mimo-fel", "--controller-option", "variant=002"], "write_char",
+     "variant must be one of default, 001"),
+    (["8", "--controller-option", "nope=1"], "write_char", "bad option for controller nl-mimo-fel"),
     (["8", "--controller", "oracle", "--controller-option", "u_filter=true"], "write_char", "bad option for controller oracle"),
-    (["8", "--controller-option", "u_filter=no"], "write_char", "u_filter must be true or false, got 'no'"),
+    (["8", "--controller", "mimo-fel", "--controller-option", "u_filter=no"], "write_char",
+     "u_filter must be true or false, got 'no'"),
     (["8", "--controller", "lqr"], "write_char", "controller must be one of pd, oracle, mimo-fel"),
     (["8", "--controller", "nowhere.py:X"], "write_char", "controller file nowhere.py not found"),
-    (["8", "--mimo-variant", "001", "--delay-ms", "5"], "write_char", "no safe default alpha"),
+    (["8", "--controller", "mimo-fel", "--mimo-variant", "001", "--delay-ms", "5"], "write_char",
+     "no safe default alpha"),
     (["--axes", "0,0.03"], "ellipse", "semi"),
     (["--period", "0"], "ellipse", "period"),
 ]
@@ -272,7 +275,7 @@ def test_api_names_one_params_and_summary_file_per_character(tmp_path):
 
 def test_mimo_variant_from_the_command_line_is_recorded(write_char, tmp_path, capsys):
     out = tmp_path / "logs"
-    rc = write_char.main(["8", "--mimo-variant", "001", "--trials", "1", "--no-baselines",
+    rc = write_char.main(["8", "--controller", "mimo-fel", "--mimo-variant", "001", "--trials", "1", "--no-baselines",
                           "--no-mcap", "--quiet", "--out-dir", str(out), "--controller-option", "time_scale=0.1"])
     assert rc == 0
     (run,) = _runs(out)

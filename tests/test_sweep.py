@@ -24,7 +24,7 @@ from fel_mj.sweep.maps import cell_values, stable_mask
 from fel_mj.sweep.runner import METRIC_COLUMNS, metric_row, run_chunk_batched
 from fel_mj.sweep.store import row_schema, rows_to_table
 
-SHORT = {"trials": 2, "duration": 1.0}  # a 1 s 8, two trials
+SHORT = {"trials": 2, "duration": 1.0, "controller": "mimo-fel"}  # a 1 s 8, two trials, a learner that has an alpha
 
 
 def _grid(**axes):
@@ -34,11 +34,12 @@ def _grid(**axes):
 # ------------------------------------------------------------------ the grid
 def test_grid_arg_and_toml_forms(tmp_path):
     toml = tmp_path / "g.toml"
-    toml.write_text('[grid]\nalpha = [10, 20]\ncharacter = [8, "3"]\nkp = [[10, 2], [20, 4]]\ntrials = 3\n'
+    toml.write_text('[grid]\ncontroller = "mimo-fel"\nalpha = [10, 20]\ncharacter = [8, "3"]\nkp = [[10, 2], [20, 4]]\ntrials = 3\n'
                     '[grid.controller_options]\nvariant = ["default", "001"]\n[sweep]\nchunk_size = 150\n')
     g, settings = load_grid(toml, ["delay_ms=0,5", "seed=none,1", "kd=1.2:0.25"])
     assert settings == {"chunk_size": 150}
-    assert g.axes == {"alpha": (10.0, 20.0), "character": ("8", "3"), "kp": ((10.0, 2.0), (20.0, 4.0)),
+    assert g.axes == {"controller": ("mimo-fel",), "alpha": (10.0, 20.0), "character": ("8", "3"),
+                      "kp": ((10.0, 2.0), (20.0, 4.0)),
                       "trials": (3,), "controller_options.variant": ("default", "001"),
                       "delay_ms": (0.0, 5.0), "seed": (None, 1), "kd": ((1.2, 0.25),)}
     assert g.n_runs == 2 * 2 * 2 * 2 * 2 * 2
@@ -55,9 +56,10 @@ def test_grid_arg_and_toml_forms(tmp_path):
     assert g.hash() == load_grid(toml, ["delay_ms=0,5", "seed=none,1", "kd=1.2:0.25"])[0].hash()
     assert g.hash() != g2.hash()
     # command-line values in their types: options parsed, strings kept, none is None
-    g3, _ = load_grid(None, ["controller_options.u_filter=true,false", "controller_options.variant=001",
-                             "model=none", "character=8,3", "load_params=none"])
-    assert g3.axes == {"controller_options.u_filter": (True, False), "controller_options.variant": ("001",),
+    g3, _ = load_grid(None, ["controller=mimo-fel", "controller_options.u_filter=true,false",
+                             "controller_options.variant=001", "model=none", "character=8,3", "load_params=none"])
+    assert g3.axes == {"controller": ("mimo-fel",), "controller_options.u_filter": (True, False),
+                       "controller_options.variant": ("001",),
                        "model": (None,), "character": ("8", "3"), "load_params": (None,)}
 
 
@@ -76,7 +78,7 @@ BAD_GRIDS = [
     ({"alpha": []}, "grid field alpha: empty range"),
     ({"alpha": [10, 10]}, "grid field alpha: value 10.0 given twice"),
     ({"alpha": ["abc"]}, "grid field alpha: expected a float or none, got 'abc'"),
-    ({"alpha": [-1]}, r"grid point \{trials=2, alpha=-1.0\}: alpha must be a finite number > 0, got -1.0"),
+    ({"alpha": [-1]}, r"grid point \{trials=2, controller='mimo-fel', alpha=-1.0\}: alpha must be a finite number > 0, got -1.0"),
     ({"trials": [0]}, "trials must be a positive integer, got 0"),
     ({"trials": [1.5]}, "grid field trials: expected a int, got 1.5"),
     ({"controller": ["mimo-fel", "magic"]},
@@ -92,6 +94,7 @@ BAD_GRIDS = [
     ({"kp": ["1:2:3"]}, "grid field kp: expected a number or a pair 'a:b'"),
     ({"kp": [[-1, 2]]}, "kp must be finite and > 0 per joint, got .-1.0, 2.0."),
     ({"controller_options.bogus": [1]}, "bad option for controller mimo-fel: .* unexpected keyword argument 'bogus'"),
+    ({"controller": "nl-mimo-fel", "alpha": [10]}, "nl-mimo-fel takes none"),
     ({"controller_options.variant": ["002"]}, "MIMO-FEL variant must be one of default, 001"),
     ({"controller_options": [{"variant": "001"}]}, "give one option as controller_options.KEY"),
     ({"out_dir": ["x"]}, "grid field out_dir is not accepted"),
@@ -137,11 +140,11 @@ def test_bad_grid_files(tmp_path, text, match):
 
 def test_cli_bad_grid_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys):
     out = tmp_path / "sweep"
-    assert main(["--grid", "alpha=10,-5", "--grid", "trials=1", "--out", str(out), "--quiet"]) == 2
+    assert main(["--grid", "controller=mimo-fel", "--grid", "alpha=10,-5", "--grid", "trials=1", "--out", str(out), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "alpha must be a finite number > 0, got -5.0" in err
     assert not out.exists()
-    assert main(["--grid", "alpha=10", "--chunk-size", "10", "--out", str(out), "--quiet"]) == 2
+    assert main(["--grid", "controller=mimo-fel", "--grid", "alpha=10", "--chunk-size", "10", "--out", str(out), "--quiet"]) == 2
     assert "chunk_size must be an integer >= 100" in capsys.readouterr().err
     assert not out.exists()
 
@@ -150,7 +153,7 @@ def test_fel_mj_sweep_command_refuses_bad_input_in_one_line(tmp_path):
     import subprocess
     import sys
 
-    out = subprocess.run([sys.executable, "-m", "fel_mj", "sweep", "--grid", "alpha=10,-5", "--grid", "trials=1",
+    out = subprocess.run([sys.executable, "-m", "fel_mj", "sweep", "--grid", "controller=mimo-fel", "--grid", "alpha=10,-5", "--grid", "trials=1",
                           "--out", str(tmp_path / "sw"), "--quiet"], capture_output=True, text=True, timeout=120,
                          cwd=tmp_path)
     lines = out.stderr.strip().splitlines()
@@ -194,7 +197,7 @@ def test_tiny_sweep_end_to_end(tmp_path):
     variant_file = tmp_path / "tool.xml"
     variant_file.write_text(model_variant_xml(DEFAULT_MODEL, tool_mass=0.1))
     # a 2 s 8 at moderate alpha: no run trips the divergence supervisor
-    grid = Grid({"trials": 2, "duration": 2.0, "alpha": [5, 10], "delay_ms": [0, 4], "tool_mass": [0.0, 0.1],
+    grid = Grid({"controller": "mimo-fel", "trials": 2, "duration": 2.0, "alpha": [5, 10], "delay_ms": [0, 4], "tool_mass": [0.0, 0.1],
                  "seed": 3, "noise_std": 1e-4})
     r = run_sweep(grid, tmp_path / "sw", chunk_size=3, min_chunk=1, workers=1, runner="serial")
     assert (r.n_runs, r.n_chunks, r.chunks_run, r.chunks_skipped) == (8, 2, 2, 0)
@@ -214,7 +217,8 @@ def test_tiny_sweep_end_to_end(tmp_path):
     # (MjSpec.to_xml), so the two arms differ in the last bits: 1e-9 relative
     for row in rows:
         model = str(variant_file) if row["tool_mass"] else None
-        cfg = RunConfig(alpha=row["alpha"], delay_ms=row["delay_ms"], trials=2, seed=3, noise_std=1e-4, model=model)
+        cfg = RunConfig(controller="mimo-fel", alpha=row["alpha"], delay_ms=row["delay_ms"], trials=2, seed=3,
+                        noise_std=1e-4, model=model)
         pd, trials = _direct(cfg, 2.0)
         rtol = 1e-9 if row["tool_mass"] else 0.0
         got = [row[k] for k in ("rms_first_mm", "rms_last_mm", "max_last_mm", "feedback_share_last",
@@ -254,7 +258,7 @@ def test_a_diverging_arm_is_a_row_and_does_not_stop_the_chunk():
     # masses, rotor inertias and damping at 1e-6 of the arm's: MuJoCo flags a huge acceleration
     # in the first step (the supervisor's non-finite physics); alpha 1e300: the learner saturates
     # the motors at once (the supervisor's torque limit)
-    g = Grid({"trials": 2, "duration": 1.0, "baselines": False, "armature_scale": 1e-6, "damping_scale": 1e-6,
+    g = Grid({"controller": "mimo-fel", "trials": 2, "duration": 1.0, "baselines": False, "armature_scale": 1e-6, "damping_scale": 1e-6,
               "mass_scale": [1.0, 1e-6], "alpha": [10.0, 1e300]}).validate()
     rows = run_chunk(g.runs())
     by = {(r["mass_scale"], r["alpha"]): r for r in rows}
@@ -309,7 +313,7 @@ def test_batched_runner_rows_equal_the_serial_runner():
 
 def test_batched_runner_reports_diverged_arms_and_goes_on():
     # alpha 1e300: the learner saturates the motors at once; the batch's supervisor stops that arm only
-    g = Grid({"trials": 2, "duration": 1.0, "alpha": [10.0, 1e300]}).validate()
+    g = Grid({"controller": "mimo-fel", "trials": 2, "duration": 1.0, "alpha": [10.0, 1e300]}).validate()
     ok, bad = run_chunk_batched(g.runs())
     assert not ok["diverged"] and ok["trials_done"] == 2 and math.isfinite(ok["pct_of_pd_last"])
     assert bad["diverged"] and "torque at the motor limit" in bad["diverged_reason"]
@@ -358,7 +362,7 @@ class _Counting:
 
 
 def test_interrupted_sweep_resumes_without_redoing_finished_chunks(tmp_path):
-    grid = Grid({"trials": 1, "duration": 1.0, "alpha": [5, 10, 20, 40, 80, 160]})
+    grid = Grid({"controller": "mimo-fel", "trials": 1, "duration": 1.0, "alpha": [5, 10, 20, 40, 80, 160]})
     out = tmp_path / "sw"
     first = _Counting(stop_at=2)
     with pytest.raises(KeyboardInterrupt):
@@ -381,10 +385,10 @@ def test_interrupted_sweep_resumes_without_redoing_finished_chunks(tmp_path):
 
 
 def test_resume_refuses_another_grid_or_chunking_and_overwrite_only_a_sweep_folder(tmp_path):
-    grid = Grid({"trials": 1, "duration": 1.0, "alpha": [5, 10]})
+    grid = Grid({"controller": "mimo-fel", "trials": 1, "duration": 1.0, "alpha": [5, 10]})
     out = tmp_path / "sw"
     run_sweep(grid, out, chunk_size=1, min_chunk=1, workers=1, maps=False)
-    other = Grid({"trials": 1, "duration": 1.0, "alpha": [5, 20]})
+    other = Grid({"controller": "mimo-fel", "trials": 1, "duration": 1.0, "alpha": [5, 20]})
     with pytest.raises(ConfigError, match="cannot resume .* it holds a different grid"):
         run_sweep(other, out, chunk_size=1, min_chunk=1, resume=True)
     with pytest.raises(ConfigError, match="resume with the chunk size it was started with"):
@@ -426,18 +430,18 @@ def test_progress_is_a_tqdm_bar_on_a_terminal():
 
 def test_cli_runs_a_sweep(tmp_path, capsys):
     out = tmp_path / "sw"
-    assert main(["--grid", "alpha=10,20", "--grid", "trials=1", "--grid", "duration=1.0", "--out", str(out),
+    assert main(["--grid", "controller=mimo-fel", "--grid", "alpha=10,20", "--grid", "trials=1", "--grid", "duration=1.0", "--out", str(out),
                  "--quiet", "--workers", "1", "--no-maps"]) == 0
     text = capsys.readouterr().out
     assert "2 arm-runs in 1 chunk(s) (1 run now, 0 resumed), 0 diverged" in text
     assert read_table(out).num_rows == 2
-    assert main(["--grid", "alpha=10,20", "--grid", "trials=1", "--out", str(out), "--quiet"]) == 2
+    assert main(["--grid", "controller=mimo-fel", "--grid", "alpha=10,20", "--grid", "trials=1", "--out", str(out), "--quiet"]) == 2
     assert "exists; give --resume" in capsys.readouterr().err
 
 
 def test_local_worker_processes_give_the_same_rows(tmp_path):
     # the default local engine: a pool of spawned worker processes, one chunk per task
-    grid = Grid({"trials": 1, "duration": 1.0, "alpha": [5, 10, 20, 40]})
+    grid = Grid({"controller": "mimo-fel", "trials": 1, "duration": 1.0, "alpha": [5, 10, 20, 40]})
     r = run_sweep(grid, tmp_path / "pool", chunk_size=2, min_chunk=1, workers=2, maps=False)
     manifest = json.loads((r.path / "manifest.json").read_text())
     assert manifest["engine"] == "processes" and r.chunks_run == 2
@@ -456,7 +460,7 @@ def _free_port() -> int:
 def test_unreachable_cluster_is_one_line_nonzero_and_leaves_nothing(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(engines, "CONNECT_TIMEOUT_S", 1.0)
     out = tmp_path / "sw"
-    rc = main(["--grid", "alpha=10,20", "--grid", "trials=1", "--out", str(out), "--quiet",
+    rc = main(["--grid", "controller=mimo-fel", "--grid", "alpha=10,20", "--grid", "trials=1", "--out", str(out), "--quiet",
                "--cluster", f"tcp://127.0.0.1:{_free_port()}"])
     err = capsys.readouterr().err
     assert rc != 0 and err.count("\n") == 1 and "cannot reach the Dask scheduler at 'tcp://127.0.0.1:" in err

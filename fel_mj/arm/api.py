@@ -58,7 +58,8 @@ class RunConfig:
     Attributes
     ----------
     controller : str or Learner subclass
-        The feedforward learner: a registered name (``"pd"``, ``"mimo-fel"``,
+        The feedforward learner (default ``"nl-mimo-fel"``, the nonlinear MIMO-FEL; 001's linear
+        MIMO-FEL is ``"mimo-fel"``): a registered name (``"pd"``, ``"mimo-fel"``,
         ``"regressor-fel"``, ``"oracle"``, ... see
         :func:`~fel_mj.arm.learners.learner_names`), a class in the user's code as
         ``"package.module:Class"`` or ``"path/to/file.py:Class"``, or the class itself.
@@ -115,7 +116,7 @@ class RunConfig:
         or ``{"u_filter": True}``; checked by building the learner once.
     """
 
-    controller: str = "mimo-fel"
+    controller: str = "nl-mimo-fel"
     trials: int = 10
     kp: tuple[float, float] = DEFAULT_KP
     kd: tuple[float, float] = DEFAULT_KD

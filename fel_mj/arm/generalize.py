@@ -41,10 +41,12 @@ from fel_mj.arm.types import Reference, TrialData
 from fel_mj.errors import ConfigError
 
 __all__ = ["DEFAULT_LEARNERS", "DEFAULT_TESTS", "CURRICULUM", "task_reference", "zero_shot_study",
-           "writing_session", "save_study", "plot_zero_shot", "format_zero_shot", "format_session", "StudyTasks"]
+           "writing_session", "save_study", "plot_zero_shot", "format_zero_shot", "format_session", "StudyTasks",
+           "generalization_curve", "format_curve", "CURVE_SETS", "FAIL_PCT"]
 
 #: The learners compared by default.
-DEFAULT_LEARNERS: tuple[str, ...] = ("regressor-fel", "mimo-fel", "nl-mimo-fel", "nl-mimo-fel-online", "ilc")
+DEFAULT_LEARNERS: tuple[str, ...] = ("nl-mimo-fel", "direct-inverse", "regressor-fel", "mimo-fel",
+                                     "nl-mimo-fel basis=rff", "ilc")
 #: The test characters by default: every digit and a few letters.
 DEFAULT_TESTS: tuple[str, ...] = tuple("0123456789") + ("S", "a", "e")
 #: A small curriculum (``--train curriculum``).
@@ -78,6 +80,7 @@ class StudyTasks:
     pd: dict[str, float] = field(default_factory=dict)
     oracle: dict[str, float] = field(default_factory=dict)
     segments: dict[tuple[str, str], TrialData] = field(default_factory=dict)
+    variants: dict[str, Any] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         from fel_mj.arm.api import resolve_seed
@@ -87,11 +90,28 @@ class StudyTasks:
         self.arm = ArmModel(self.config.model or DEFAULT_MODEL)
 
     def ref(self, name: str) -> Reference:
+        """The task ``name``: a character, ``"ellipse"``, or ``"<char>@<variant>"`` (:meth:`variant`)."""
         if name not in self.refs:
-            r = task_reference(name, self.config, duration=self.duration)
+            base, _, var = name.partition("@")
+            if var:
+                r = self.variants[var](base)
+            else:
+                r = task_reference(base, self.config, duration=self.duration)
             check_delay(self.config.delay_ms, r)
             self.refs[name] = r
         return self.refs[name]
+
+    def variant(self, tag: str, *, elbow: str | None = None, center=None) -> str:
+        """Register a way of writing the characters (another elbow, another place): tasks ``"<char>@<tag>"``."""
+        if not tag or "@" in tag:
+            raise ConfigError(f"a variant tag is a non-empty name without '@', got {tag!r}")
+
+        def make(char: str) -> Reference:
+            kw = {k: v for k, v in (("elbow", elbow), ("center", center)) if v is not None}
+            return character_task(char, duration=self.duration, config=self.config, **kw)
+
+        self.variants[tag] = make
+        return tag
 
     def run(self, learner, name: str, *, trials: int = 1, learn: bool, keep: str | None = None):
         """``learner`` on task ``name`` under every field of the study's config (hardware, supervisor, seed,
@@ -162,10 +182,55 @@ def _excitation_report(learner, tasks: StudyTasks, tests: Sequence[str]) -> dict
     return rep
 
 
+#: A zero-shot error above this share of the PD's counts as a failure for :func:`_prediction` [%].
+FAIL_PCT = 3.0
+
+
+def _prediction(learner, tasks: "StudyTasks", train: Sequence[str], trained_pct: Mapping[str, float],
+                tests: Sequence[str]) -> dict[str, Any] | None:
+    r"""Know when it does not know: a zero-shot error predicted before each test path is written.
+
+    From the learner's posterior over its parameters (the information of every trial it learned, its
+    training excitation) and each path's own regressor, :meth:`predicted_error` gives sigma_ff / rms(tau),
+    the predictive uncertainty of the feedforward against the torque the path needs. The prediction
+    for a test path scales the error reached on the training tasks by how much less the learner knows
+    there:
+
+    .. math:: \hat e_{test} = \bar e_{train}\; \frac{(\sigma_{ff}/\tau)_{test}}{(\sigma_{ff}/\tau)_{train}}
+
+    and flags it when it exceeds :data:`FAIL_PCT`. Learners without a posterior (ILC, the linear
+    MIMO-FEL) get None.
+    """
+    if not hasattr(learner, "predicted_error"):
+        return None
+    own = float(np.mean([learner.predicted_error(tasks.ref(t))["relative"] for t in train]))
+    base = float(np.mean([trained_pct[t] for t in train]))
+    out: dict[str, Any] = {"train_relative_uncertainty": own, "train_pct": base, "threshold_pct": FAIL_PCT,
+                           "relative_uncertainty": {}, "predicted_pct": {}, "flag": {}}
+    for c in tests:
+        r = float(learner.predicted_error(tasks.ref(c))["relative"])
+        pred = base * r / own if own > 0 else (0.0 if r == 0 else float("inf"))
+        out["relative_uncertainty"][c] = r
+        out["predicted_pct"][c] = pred
+        out["flag"][c] = bool(pred > FAIL_PCT)
+    return out
+
+
+def _frozen_pct(tasks: "StudyTasks", learner, label: str, c: str) -> tuple[float, float, str]:
+    """(% of PD, RMS [mm], note) of one frozen trial; a diverged one is inf with the supervisor's reason."""
+    from fel_mj.errors import DivergedError, PhysicsError
+
+    try:
+        mm = tasks.run(learner, c, learn=False, keep=label).trials[0].pen_error_rms_mm
+    except (DivergedError, PhysicsError) as exc:
+        return float("inf"), float("inf"), f"diverged: {exc}"
+    return tasks.pct(c, mm), mm, ""
+
+
 def zero_shot_study(learners: Sequence[str] = DEFAULT_LEARNERS, *, train: Sequence[str] = ("8",),
                     tests: Sequence[str] = DEFAULT_TESTS, trials: int = 10, config: RunConfig = RunConfig(),
                     duration: float | None = None, tasks: StudyTasks | None = None,
-                    progress=None) -> dict[str, Any]:
+                    progress=None, test_elbow: str | None = None, test_center=None) -> dict[str, Any]:
     """Learn on ``train``, freeze, write every test character once: % of each character's PD RMS.
 
     Parameters
@@ -187,14 +252,20 @@ def zero_shot_study(learners: Sequence[str] = DEFAULT_LEARNERS, *, train: Sequen
         Share references and baselines with another study.
     progress : callable, optional
         ``progress(message)`` after each learner.
+    test_elbow : {"up", "down"}, optional
+        Write the test characters with this elbow (the training ones keep the default).
+    test_center : (x, y) [m], optional
+        Write the test characters there.
 
     Returns
     -------
     dict
         ``{"train", "tests", "trials", "pd_rms_mm": {task: mm}, "oracle": {task: %},
         "rows": [{"learner", "trained": {task: % (last learning trial)},
-        "trained_frozen": {task: %}, "zero_shot": {char: %}, "zero_shot_mean_digits",
-        "zero_shot_max_digits", "excitation": ... or None, "note"}]}``.
+        "trained_frozen": {task: %}, "zero_shot": {char: %}, "zero_shot_mm": {char: mm},
+        "zero_shot_mean_digits", "zero_shot_max_digits", "excitation": ... or None,
+        "prediction": ... or None (:func:`_prediction`), "diverged": {char: reason}, "note"}]}``.
+        A test run the supervisor stops counts as inf (and its reason is kept).
     """
     learners = _check_names("learners", learners)
     train = _check_names("train", train)
@@ -202,6 +273,10 @@ def zero_shot_study(learners: Sequence[str] = DEFAULT_LEARNERS, *, train: Sequen
     if isinstance(trials, bool) or not isinstance(trials, (int, np.integer)) or trials < 1:
         raise ConfigError(f"trials must be a positive integer, got {trials!r}")
     tasks = tasks or StudyTasks(config, duration)
+    if test_elbow is not None or test_center is not None:
+        tag = f"elbow={test_elbow or 'default'},center={test_center}"
+        tasks.variant(tag, elbow=test_elbow, center=test_center)
+        tests = tuple(f"{c}@{tag}" for c in tests)
     for name in (*train, *tests):  # every reference (and its reach) before the first run
         tasks.ref(name)
     for lname in learners:  # every learner name before the first run
@@ -209,17 +284,19 @@ def zero_shot_study(learners: Sequence[str] = DEFAULT_LEARNERS, *, train: Sequen
     out: dict[str, Any] = {"train": list(train), "tests": list(tests), "trials": int(trials), "rows": []}
     for lname in learners:
         label, learner = _learner(lname, config, tasks.arm)
-        row: dict[str, Any] = {"learner": label, "trained": {}, "trained_frozen": {}, "zero_shot": {}}
+        row: dict[str, Any] = {"learner": label, "trained": {}, "trained_frozen": {}, "zero_shot": {},
+                               "zero_shot_mm": {}, "diverged": {}}
         for t in train:
             s = tasks.run(learner, t, trials=trials, learn=learner.learns)
             row["trained"][t] = tasks.pct(t, s.trials[-1].pen_error_rms_mm)
         for t in train:
-            row["trained_frozen"][t] = tasks.pct(t, tasks.run(learner, t, learn=False, keep=label)
-                                                 .trials[0].pen_error_rms_mm)
+            row["trained_frozen"][t], _, _ = _frozen_pct(tasks, learner, label, t)
         for c in tests:
-            row["zero_shot"][c] = tasks.pct(c, tasks.run(learner, c, learn=False, keep=label)
-                                            .trials[0].pen_error_rms_mm)
-        digits = [v for c, v in row["zero_shot"].items() if c.isdigit() and c not in train]
+            row["zero_shot"][c], row["zero_shot_mm"][c], why = _frozen_pct(tasks, learner, label, c)
+            if why:
+                row["diverged"][c] = why
+        row["prediction"] = _prediction(learner, tasks, train, row["trained"], tests)
+        digits = [v for c, v in row["zero_shot"].items() if c[0].isdigit() and c not in train]
         row["zero_shot_mean_digits"] = float(np.mean(digits)) if digits else None
         row["zero_shot_max_digits"] = float(np.max(digits)) if digits else None
         row["excitation"] = _excitation_report(learner, tasks, tests)
@@ -232,6 +309,85 @@ def zero_shot_study(learners: Sequence[str] = DEFAULT_LEARNERS, *, train: Sequen
     out["pd_rms_mm"] = {t: tasks.baseline(t) for t in names}
     out["oracle"] = {t: tasks.pct(t, tasks.oracle[t]) for t in names}
     return out
+
+
+#: The training sets of :func:`generalization_curve`: the 8 alone, a few characters, all but the test digit.
+CURVE_SETS: tuple[str, ...] = ("8", "8+0+3", "all-but-test")
+
+
+def generalization_curve(learners: Sequence[str] = DEFAULT_LEARNERS, *, sets: Sequence[str] = CURVE_SETS,
+                         tests: str = "0123456789", trials: int = 10, config: RunConfig = RunConfig(),
+                         duration: float | None = None, tasks: StudyTasks | None = None,
+                         progress=None) -> dict[str, Any]:
+    """How the zero-shot error falls as the training set grows: the Miyamoto-Kawato question, of every learner.
+
+    Does the learned inverse model carry over to movements it never saw, and how much training does
+    that take (Miyamoto, Kawato, Setoyama & Suzuki, "Feedback-error-learning neural network for
+    trajectory control of a robotic manipulator", Neural Networks 1(3), 1988: trained on one
+    movement, tested on others)? For each training set, a fresh learner learns every character of it
+    (``trials`` each, in order), is frozen, and writes each test digit outside the set once:
+
+    - ``"8"``, ``"8+0+3"`` (characters joined by ``+``): one learner per set, tested on every digit
+      not in it;
+    - ``"all-but-test"``: for each test digit d, a learner trained on every other test digit.
+
+    Returns
+    -------
+    dict
+        ``{"sets", "tests", "trials", "rows": [{"learner", "curve": {set: {"zero_shot": {digit: %},
+        "mean", "max"}}}]}``.
+    """
+    learners = _check_names("learners", learners)
+    sets = _check_names("sets", sets)
+    tasks = tasks or StudyTasks(config, duration)
+    digits = [c for c in tests]
+    plan: dict[str, list[tuple[tuple[str, ...], tuple[str, ...]]]] = {}
+    for st in sets:
+        if st == "all-but-test":
+            plan[st] = [(tuple(c for c in digits if c != d), (d,)) for d in digits]
+        else:
+            tr = tuple(p for p in st.split("+") if p)
+            plan[st] = [(tr, tuple(c for c in digits if c not in tr))]
+    for st, jobs in plan.items():  # every reference (and its reach) before the first run
+        for tr, te in jobs:
+            for name in (*tr, *te):
+                tasks.ref(name)
+    for lname in learners:
+        _learner(lname, config, tasks.arm)
+    out: dict[str, Any] = {"sets": list(sets), "tests": digits, "trials": int(trials), "rows": []}
+    for lname in learners:
+        row: dict[str, Any] = {"learner": lname, "curve": {}}
+        for st, jobs in plan.items():
+            zs: dict[str, float] = {}
+            for tr, te in jobs:
+                label, learner = _learner(lname, config, tasks.arm)
+                for t in tr:
+                    tasks.run(learner, t, trials=trials, learn=learner.learns)
+                for c in te:
+                    zs[c], _, _ = _frozen_pct(tasks, learner, label, c)
+            vals = list(zs.values())
+            row["curve"][st] = {"zero_shot": zs, "mean": float(np.mean(vals)) if vals else None,
+                                "max": float(np.max(vals)) if vals else None}
+            if progress is not None:
+                progress(f"{lname}: {st} done")
+        out["rows"].append(row)
+    return out
+
+
+def format_curve(res: Mapping[str, Any]) -> str:
+    """The generalization curve as text: zero-shot mean / max over the test digits, per training set."""
+    sets = res["sets"]
+    w = max(24, *(len(r["learner"]) + 1 for r in res["rows"]))
+    head = f"{'learner':<{w}}" + "".join(f"{s + ' mean/max':>26}" for s in sets)
+    lines = [f"zero-shot error as the training set grows ({res['trials']} trials per training character); "
+             f"% of each digit's PD RMS", head, "-" * len(head)]
+    for r in res["rows"]:
+        cells = []
+        for s_ in sets:
+            c = r["curve"][s_]
+            cells.append(f"{c['mean']:.2f} / {c['max']:.2f}" if c["mean"] is not None else "-")
+        lines.append(f"{r['learner']:<{w}}" + "".join(f"{c:>26}" for c in cells))
+    return "\n".join(lines)
 
 
 def writing_session(learners: Sequence[str] = DEFAULT_LEARNERS, *, sequence: str = "0123456789", passes: int = 2,
@@ -311,6 +467,14 @@ def format_zero_shot(res: Mapping[str, Any]) -> str:
             lines.append(f"{r['learner']}: training-set M (001 eq. (22)) over {ex['excitation_size']} features: "
                          f"rank {ex['excitation_rank']}, lambda_min/lambda_max {ex['lambda_min_over_max']:.2e}; "
                          f"unexcited share of each test path [%]: {shares}")
+        pr = r.get("prediction")
+        if pr:
+            marks = " ".join(f"{c}:{pr['predicted_pct'][c]:.2g}{'!' if pr['flag'][c] else ''}"
+                             for c in res["tests"])
+            lines.append(f"{r['learner']}: predicted zero-shot [% of PD] (! = above {pr['threshold_pct']:g} %): "
+                         f"{marks}")
+        for c, why in (r.get("diverged") or {}).items():
+            lines.append(f"{r['learner']}: {c}: {why}")
         if r.get("note"):
             lines.append(f"{r['learner']}: {r['note']}")
     return "\n".join(lines)
@@ -331,19 +495,32 @@ def format_session(res: Mapping[str, Any]) -> str:
     return "\n".join(lines)
 
 
+def _finite(x):
+    """JSON has no inf or NaN: a diverged run's figure is written as null (its reason is in ``diverged``)."""
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    if isinstance(x, Mapping):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_finite(v) for v in x]
+    return x
+
+
 def save_study(zero_shot: Mapping[str, Any] | None, session: Mapping[str, Any] | None, *,
-               out_dir: str = "logs", task: str = "generalize", config: RunConfig | None = None) -> pathlib.Path:
+               out_dir: str = "logs", task: str = "generalize", config: RunConfig | None = None,
+               curve: Mapping[str, Any] | None = None) -> pathlib.Path:
     """Write the tables into a new run folder ``out_dir/<stamp>-<task>/`` (never overwriting).
 
-    Files: ``study.json`` (everything, with the configuration), ``zero_shot.csv``
-    (learner, test, pct_of_pd, kind) and ``session.csv`` (learner, pass, char, pct_of_pd).
+    Files: ``study.json`` (everything, with the configuration; a diverged run's figure is null),
+    ``zero_shot.csv`` (learner, test, pct_of_pd, kind), ``session.csv`` (learner, pass, char,
+    pct_of_pd) and ``curve.csv`` (learner, training set, digit, pct_of_pd).
     """
     from fel_mj.runs import make_run_dir, write_json_atomic, write_text_atomic
 
     run_dir = make_run_dir(task, out_dir)
-    doc = {"format": "fel_mj.generalize", "format_version": 1,
-           "config": config.resolved() if config is not None else None,
-           "zero_shot": zero_shot, "session": session}
+    doc = _finite({"format": "fel_mj.generalize", "format_version": 2,
+                   "config": config.resolved() if config is not None else None,
+                   "zero_shot": zero_shot, "session": session, "curve": curve})
     write_json_atomic(run_dir / "study.json", doc)
     if zero_shot is not None:
         rows = [["learner", "task", "kind", "pct_of_pd"]]
@@ -359,6 +536,12 @@ def save_study(zero_shot: Mapping[str, Any] | None, session: Mapping[str, Any] |
             for i, p in enumerate(r["passes"]):
                 rows += [[r["learner"], str(i + 1), c, f"{v:.4f}"] for c, v in p.items()]
         write_text_atomic(run_dir / "session.csv", _csv(rows))
+    if curve is not None:
+        rows = [["learner", "training_set", "digit", "pct_of_pd"]]
+        for r in curve["rows"]:
+            for st, c in r["curve"].items():
+                rows += [[r["learner"], st, d, f"{v:.4f}"] for d, v in c["zero_shot"].items()]
+        write_text_atomic(run_dir / "curve.csv", _csv(rows))
     return run_dir
 
 

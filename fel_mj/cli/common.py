@@ -108,11 +108,17 @@ def guarded(prog: str, body: Callable[[], int], *, kept: str = "the logs written
         return EXIT_INTERRUPTED
 
 
+def _default_controller() -> str:
+    from fel_mj.arm.api import RunConfig
+
+    return RunConfig.__dataclass_fields__["controller"].default  # one place holds the default
+
+
 def run_parser(description: str, prog: str | None = None) -> argparse.ArgumentParser:
     """The options every arm task command shares."""
     p = Parser(prog=prog, description=description, formatter_class=HelpFormatter)
     g = p.add_argument_group("controller and run")
-    g.add_argument("--controller", default="mimo-fel", metavar="NAME",
+    g.add_argument("--controller", default=_default_controller(), metavar="NAME",
                    help=f"the feedforward learner: {', '.join(learner_names())}, or your own as "
                         f"package.module:Class or path/to/file.py:Class")
     g.add_argument("--trials", type=int, default=10, help="scored trials")
@@ -121,8 +127,9 @@ def run_parser(description: str, prog: str | None = None) -> argparse.ArgumentPa
     g.add_argument("--alpha", type=float, default=None,
                    help="adaptation gain of a learning controller (its own by default, lowered for a sensor delay)")
     g.add_argument("--mimo-variant", choices=tuple(MIMO_VARIANTS), default=None,
-                   help="MIMO-FEL preset: 'default' (eta = s W r, s^2 W r, excitation preconditioner) or '001' "
-                        "(001 eqs. (4), (6), (7) as printed); the same as --controller-option variant=...")
+                   help="the linear MIMO-FEL (001) with this preset: 'default' (eta = s W r, s^2 W r, excitation "
+                        "preconditioner) or '001' (001 eqs. (4), (6), (7) as printed); selects --controller "
+                        "mimo-fel, and is the same as --controller-option variant=...")
     g.add_argument("--controller-option", type=controller_option, action="append", default=None, metavar="KEY=VALUE",
                    help="a keyword argument of the controller (repeatable), e.g. u_filter=true, time_scale=0.05")
     g.add_argument("--delay-ms", type=float, default=0.0,
@@ -167,6 +174,8 @@ def config_from_args(args: argparse.Namespace):
     opts = dict(getattr(args, "controller_option", None) or [])
     variant = getattr(args, "mimo_variant", None)
     if variant is not None:
+        if args.controller == _default_controller():  # --mimo-variant alone selects 001's linear MIMO-FEL
+            args.controller = "mimo-fel"
         if args.controller != "mimo-fel":
             raise ConfigError(f"--mimo-variant is an option of --controller mimo-fel, not {args.controller}")
         if opts.get("variant", variant) != variant:

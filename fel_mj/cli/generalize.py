@@ -4,6 +4,9 @@
     fel-mj generalize                          # train on the 8, test 0-9 and S a e; session 0-9 x 2
     fel-mj generalize --train curriculum       # 8, 0, ellipse
     fel-mj generalize --learners nl-mimo-fel,ilc --tests 0123 --no-session
+    fel-mj generalize --hardware desktop --seed 1 --no-session     # the same study on a hardware profile
+    fel-mj generalize --test-elbow up --no-session                 # test with the other elbow
+    fel-mj generalize --curve --no-session                         # zero-shot as the training set grows
 
 Prints the zero-shot table (learner x test character, % of that character's PD
 RMS, with the trained task and the oracle) and the writing-session table, and
@@ -18,6 +21,8 @@ import sys
 from fel_mj.arm.api import RunConfig
 from fel_mj.arm.generalize import (
     CURRICULUM,
+    format_curve,
+    generalization_curve,
     DEFAULT_LEARNERS,
     DEFAULT_TESTS,
     StudyTasks,
@@ -34,6 +39,14 @@ from fel_mj.errors import ConfigError
 
 def _list(text: str) -> list[str]:
     return [p for p in text.replace(" ", ",").split(",") if p]
+
+
+def _point(text: str) -> tuple[float, float]:
+    try:
+        x, y = (float(v) for v in text.split(","))
+    except ValueError:
+        raise ConfigError(f"--test-center takes X,Y in metres (e.g. 0,0.38), got {text!r}") from None
+    return x, y
 
 
 def _learners(text: str) -> list[str]:
@@ -64,7 +77,16 @@ def main(argv=None, prog: str = "fel-mj generalize") -> int:
     p.add_argument("--duration", type=float, default=None, help="writing time of every character [s]")
     p.add_argument("--delay-ms", type=float, default=0.0, help="sensor delay [ms] (told to the learners)")
     p.add_argument("--noise-std", type=float, default=0.0, help="sensor noise on the angles [rad]")
-    p.add_argument("--seed", type=int, default=None, help="seed of the sensor noise")
+    p.add_argument("--seed", type=int, default=None, help="seed of every random draw (noise, jitter, drops)")
+    p.add_argument("--hardware", default=None, help="hardware profile: ideal, desktop, harsh or a .toml file "
+                                                    "(default: the ideal arm)")
+    p.add_argument("--test-elbow", choices=("up", "down"), default=None,
+                   help="write the test characters with this elbow (training keeps the default)")
+    p.add_argument("--test-center", type=_point, default=None, metavar="X,Y",
+                   help="write the test characters centred here [m] (training keeps the default)")
+    p.add_argument("--curve", action="store_true",
+                   help="also the generalization curve: zero-shot over the digits after training on the 8, "
+                        "on 8+0+3, and on all but the test digit")
     p.add_argument("--out-dir", default="logs", help="parent folder of the run folder")
     args = p.parse_args(argv)
 
@@ -75,24 +97,34 @@ def main(argv=None, prog: str = "fel-mj generalize") -> int:
             raise ConfigError(f"--figure-char {args.figure_char!r} is not one of the test characters {''.join(tests)}")
         if args.no_zero_shot and args.no_session:
             raise ConfigError("nothing to do: --no-zero-shot and --no-session together")
-        config = RunConfig(delay_ms=args.delay_ms, noise_std=args.noise_std, seed=args.seed)
+        config = RunConfig(delay_ms=args.delay_ms, noise_std=args.noise_std, seed=args.seed,
+                           hardware=args.hardware)
         from fel_mj.runs import check_writable_dir
 
         check_writable_dir(args.out_dir)
         tasks = StudyTasks(config, args.duration)
-        zs = ss = None
+        zs = ss = curve = None
         if not args.no_zero_shot:
             zs = zero_shot_study(args.learners, train=train, tests=tests, trials=args.trials, config=config,
-                                 tasks=tasks, progress=lambda m: print(m, file=sys.stderr))
+                                 tasks=tasks, progress=lambda m: print(m, file=sys.stderr),
+                                 test_elbow=args.test_elbow, test_center=args.test_center)
             print(format_zero_shot(zs))
+        if args.curve:
+            curve = generalization_curve(args.learners, tests="".join(c for c in tests if c.isdigit()) or
+                                         "0123456789", trials=args.trials, config=config, tasks=tasks,
+                                         progress=lambda m: print(m, file=sys.stderr))
+            print(format_curve(curve))
         if not args.no_session:
             ss = writing_session(args.learners, sequence=args.sequence, passes=args.passes, config=config,
                                  tasks=tasks, progress=lambda m: print(m, file=sys.stderr))
             print(format_session(ss))
-        run_dir = save_study(zs, ss, out_dir=args.out_dir, task="generalize", config=config)
+        run_dir = save_study(zs, ss, out_dir=args.out_dir, task="generalize", config=config, curve=curve)
         if zs is not None:
-            char = args.figure_char or next((c for c in tests if c not in train), tests[0])
-            fig = plot_zero_shot(tasks, char, [r["learner"] for r in zs["rows"]], run_dir / f"zero_shot_{char}.png")
+            names = zs["tests"]  # "<char>" or "<char>@<variant>" with --test-elbow / --test-center
+            char = next((c for c in names if c.split("@")[0] == args.figure_char), None) if args.figure_char else \
+                next((c for c in names if c.split("@")[0] not in train), names[0])
+            fname = "zero_shot_" + char.split("@")[0] + ("_variant" if "@" in char else "") + ".png"
+            fig = plot_zero_shot(tasks, char, [r["learner"] for r in zs["rows"]], run_dir / fname)
             print(f"figure: {fig}")
         print(f"run folder: {run_dir}")
         return EXIT_OK

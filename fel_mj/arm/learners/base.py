@@ -342,7 +342,9 @@ class Learner:
     def _resolve_alpha(self, alpha, delay: float):
         if self.default_alpha is None:
             if alpha is not None:
-                raise ConfigError(f"alpha applies to a learning controller, not {self.name}")
+                what = "a learning controller" if not self.learns else "an online learner's adaptation rate"
+                raise ConfigError(f"alpha applies to {what}; {self.name} takes none (an online FEL learner does: "
+                                  f"mimo-fel, regressor-fel, nl-mimo-fel-online)")
             return None, None
         if alpha is None:
             a = delay_safe_alpha(self.default_alpha, delay)
