@@ -21,7 +21,7 @@ from fel_mj.sweep import Grid, GridError, read_table, run_sweep
 from fel_mj.sweep.columns import table_columns
 from fel_mj.sweep.runner import run_chunk, run_chunk_batched
 
-BASE = {"trials": 2, "duration": 1.0, "return_duration": 0.3}
+BASE = {"trials": 2, "duration": 1.0, "return_duration": 0.3, "controller": "mimo-fel"}  # a learner with alpha
 RUNNERS = {"serial": run_chunk, "batch": lambda runs: run_chunk_batched(runs, nthread=2)}
 
 
@@ -29,7 +29,8 @@ RUNNERS = {"serial": run_chunk, "batch": lambda runs: run_chunk_batched(runs, nt
 def params_file(tmp_path_factory):
     """A MIMO-FEL parameter file learned on the same short 8 (for load_params and freeze)."""
     d = tmp_path_factory.mktemp("params")
-    cfg = RunConfig(trials=2, return_duration=0.3, baselines=False, out_dir=str(d), save_params=str(d / "p.npz"))
+    cfg = RunConfig(controller="mimo-fel", trials=2, return_duration=0.3, baselines=False, out_dir=str(d),
+                    save_params=str(d / "p.npz"))
     run_task(character_task("8", duration=1.0), task="digit-8", config=cfg)
     return str(d / "p.npz")
 
@@ -37,7 +38,7 @@ def params_file(tmp_path_factory):
 def _fields(params_file):
     """One grid per field: a value other than the default (with what it needs to matter)."""
     return {
-        "controller": {"controller": "regressor-fel"},
+        "controller": {"controller": "nl-mimo-fel"},
         "trials": {"trials": 3},
         "kp": {"kp": [[14.0, 3.0]]},
         "kd": {"kd": [[1.5, 0.3]]},
@@ -197,10 +198,10 @@ def test_the_grid_delay_replaces_the_profiles_own():
 
 
 def test_runs_without_a_seed_get_one_from_the_grid():
-    g = Grid({"noise_std": 1e-4, "alpha": [5, 10]})
+    g = Grid({"noise_std": 1e-4, "controller": "mimo-fel", "alpha": [5, 10]})
     a, b = g.runs()
     assert a.config.seed != b.config.seed and a.config.seed == Grid(dict(g.canonical())).run(0).config.seed
-    assert Grid({"noise_std": 1e-4, "alpha": [5, 10], "seed": 3}).run(1).config.seed == 3
+    assert Grid({"noise_std": 1e-4, "controller": "mimo-fel", "alpha": [5, 10], "seed": 3}).run(1).config.seed == 3
 
 
 def test_maps_label_their_axes_with_units_and_colour_in_the_cells_units(tmp_path):
@@ -208,7 +209,7 @@ def test_maps_label_their_axes_with_units_and_colour_in_the_cells_units(tmp_path
 
     from fel_mj.sweep.maps import map_columns, map_figure
 
-    grid = Grid({"trials": 2, "duration": 1.0, "alpha": [5, 10], "delay_ms": [0, 2]})
+    grid = Grid({"trials": 2, "duration": 1.0, "controller": "mimo-fel", "alpha": [5, 10], "delay_ms": [0, 2]})
     r = run_sweep(grid, tmp_path / "sw", chunk_size=4, min_chunk=1, workers=1)
     table = read_table(r.path)
     cols = map_columns(table, grid.axes)

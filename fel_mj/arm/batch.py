@@ -264,8 +264,8 @@ class _Batch:
         for trial in range(self.trials):
             self._snapshot()
             self._segment(ref, "write", trial, learn)
-            if trial + 1 < self.trials and e.alive.any():
-                self._segment(self.return_path, "return", trial, False)
+            if trial + 1 < self.trials and e.alive.any():  # learned by a learner that learns_returns
+                self._segment(self.return_path, "return", trial, learn)
         for g in self.groups:
             for r, j in enumerate(range(g.arms.start, g.arms.stop)):
                 self.results[j].params = g.learner.arm_params(r)

@@ -294,8 +294,8 @@ class Engine:
                       E=e(), FB=e(), FF=e(), TAU=TAU, m=n,
                       NORM=np.empty(((n + stride - 1) // stride, n_arms)) if stride else None)
         for g in self.groups:
-            L = g.learner
-            g.targets = L.prepare(reference, learn=learn)
+            L = g.learner  # a return path is learned only by a learner that learns_returns
+            g.targets = L.prepare(reference, learn=learn and (phase == "write" or L.learns_returns))
             j = g.arms.start
             while j < g.arms.stop:  # one broadcast per run of arms whose feedback is told the same delay
                 j1 = j + 1
@@ -424,12 +424,13 @@ class Engine:
         return not self.alive.any()
 
     def _end_trial(self, seg: Segment, reference, phase: str) -> None:
-        """After a complete scored segment: the trial-wise learners learn from it (``end_trial``)."""
-        if phase != "write" or not seg.complete:
+        """After a complete scored segment (or return, for a learner that learns_returns): the trial-wise
+        learners learn from it (``end_trial``)."""
+        if not seg.complete:
             return
         for g in self.groups:
             L, sl = g.learner, g.arms
-            if not (L.learning and not L.online):
+            if not (L.learning and not L.online and (phase == "write" or L.learns_returns)):
                 continue
             self._flags(g)
             if g.masked is not None and g.masked.all():
@@ -438,6 +439,7 @@ class Engine:
             kept = None if g.masked is None else {k: v[g.masked].copy() for k, v in L.p.items()}
             tq, tqd = g.targets
             L.end_trial(TrialSignals(reference=reference, target_q=tq, target_qd=tqd, q=seg.QM[:, sl],
-                                     qd=seg.QDM[:, sl], e=seg.E[:, sl], u_ff=seg.FF[:, sl], u_fb=fb))
+                                     qd=seg.QDM[:, sl], e=seg.E[:, sl], u_ff=seg.FF[:, sl], u_fb=fb,
+                                     kp=self.kp[sl], kd=self.kd[sl], phase=phase))
             for name, v in (kept or {}).items():
                 L.p[name][g.masked] = v

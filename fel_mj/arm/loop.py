@@ -30,8 +30,8 @@ still reaches the listeners.
 Between trials the arm goes back to the start along a smooth unscored path
 (:func:`fel_mj.arm.references.transfer_reference`). On the way back the loop keeps
 running the PD and the learner's feedforward (so the return is accurate), but does not
-learn: the parameters learned on the task carry over to the next trial unchanged by the
-return path.
+learn, unless the learner ``learns_returns`` (an ILC that keeps a sequence for the way
+back): then the return is prepared to learn and ends with its ``end_trial``.
 """
 
 from __future__ import annotations
@@ -169,10 +169,11 @@ def run_segment(arm, learner: Learner, feedback: PDFeedback, reference: Referenc
     else:
         block = np.array(rows, dtype=float).reshape(m, 7, 2)
     Q, QD, QT, E, FB, FF, TAU = (np.ascontiguousarray(block[:, j]) for j in range(7))
-    if learner.learning and phase == "write" and not learner.online and m == n:
+    if learner.learning and (phase == "write" or learner.learns_returns) and not learner.online and m == n:
         learner.end_trial(TrialSignals(reference=reference, target_q=target_q, target_qd=target_qd,
                                        q=Q[:, None], qd=QD[:, None], e=E[:, None], u_ff=FF[:, None],
-                                       u_fb=FB[:, None]))
+                                       u_fb=FB[:, None], kp=np.asarray(feedback.kp, float)[None],
+                                       kd=np.asarray(feedback.kd, float)[None], phase=phase))
     return _segment_data(arm, learner, reference, watch, index=index, phase=phase, t0=t0, Q=Q, QD=QD, QT=QT, E=E,
                          FB=FB, FF=FF, TAU=TAU, norms=norms if online else None, stride=stride, norm0=norm0)
 
@@ -556,8 +557,8 @@ class _Run:
                 self._report()
             else:
                 self._stop_run(trip)
-        if trial + 1 < self.trials:
-            self._segment(self.return_path, trial, "return", False)
+        if trial + 1 < self.trials:  # a learner with learns_returns learns the way back too
+            self._segment(self.return_path, trial, "return", learn and not w.frozen and self.learner.learns_returns)
             self._report()
             if w.stop:
                 self._stop_run(w.trip)

@@ -63,6 +63,7 @@ LEARNER_ROWS: tuple[LearnerRow, ...] = (
     LearnerRow("nl-mimo-fel", "nl-mimo-fel"),          # trial-wise: its end-of-trial work is in the row
     LearnerRow("nl-mimo-fel-online", "nl-mimo-fel-online"),
     LearnerRow("ilc", "ilc"),                          # trial-wise, likewise
+    LearnerRow("direct-inverse", "direct-inverse"),    # trial-wise, likewise
     LearnerRow("oracle", "oracle"),
 )
 

@@ -37,8 +37,9 @@ from fel_mj.sweep.runner import _batch_key, _Cache, _pd_config, _pd_key, _task_r
 __all__ = ["AtlasMap", "MAPS", "SIZES", "DEFAULT_LEARNERS", "atlas_grid", "run_atlas_map", "run_zero_shot",
            "envelope", "envelope_markdown", "ENVELOPE_PCT", "ZERO_SHOT_COLUMNS", "TEST_CHARACTERS"]
 
-#: The learners of an atlas unless told otherwise (each gets its own sweep per map).
-DEFAULT_LEARNERS: tuple[str, ...] = ("mimo-fel", "regressor-fel", "nl-mimo-fel", "ilc")
+#: The learners of an atlas unless told otherwise (each gets its own sweep per map): every learning one.
+DEFAULT_LEARNERS: tuple[str, ...] = ("nl-mimo-fel", "mimo-fel", "regressor-fel", "nl-mimo-fel-online", "ilc",
+                                     "direct-inverse")
 #: The sizes of a map: ``small`` proves the command, ``full`` is the atlas.
 SIZES: tuple[str, ...] = ("small", "full")
 #: The envelope's bound: the region where a learner's error stays at most this [% of PD].
