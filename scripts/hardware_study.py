@@ -95,7 +95,7 @@ def _speed(args) -> int:
         "hardware=None, supervisor off": dict(hardware=None, supervisor=Supervisor.off()),
         "hardware=None, supervisor on (default)": dict(hardware=None),
         "hardware='ideal', supervisor on": dict(hardware="ideal"),
-        "hardware='desktop' (per-step path)": dict(hardware="desktop"),
+        "hardware='desktop' (the engine, one arm)": dict(hardware="desktop"),
     }
     kinds = ("pd", "regressor-fel")
     res: dict = {(k, c): [] for k in kinds for c in cases}

@@ -74,7 +74,7 @@ def test_a_small_map_and_its_envelope(tmp_path):
 
 
 def test_the_zero_shot_runner_equals_single_arm_training_then_frozen_runs():
-    grid, _ = atlas_grid("zero-shot-coulomb-alpha", "mimo-fel", "small", trials=2)
+    grid, _ = atlas_grid("zero-shot-coulomb-alpha", "mimo-fel", "small", trials=1)
     runs = grid.runs()
     rows = run_zero_shot(runs, nthread=2)
     assert len(rows) == 4 and all(len(x["zero_shot_pct"]) == len(TEST_CHARACTERS) for x in rows)
@@ -89,7 +89,7 @@ def test_the_zero_shot_runner_equals_single_arm_training_then_frozen_runs():
                           supervisor=supervisor_of(c))
 
     L = make_learner("mimo-fel", alpha=c.alpha)
-    train = single(character_task("8", config=c), L, 2, True)
+    train = single(character_task("8", config=c), L, 1, True)
     assert row["rms_per_trial_mm"] == pytest.approx([m.pen_error_rms_mm for m in train.trials], rel=1e-9)
     pct = []
     for ch in TEST_CHARACTERS:

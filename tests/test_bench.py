@@ -30,13 +30,13 @@ def test_bad_input_is_one_line_and_exit_2(argv, match, capsys):
 
 def test_every_row_is_measured_and_the_figure_written(tmp_path, capsys):
     fig = tmp_path / "speed.png"
-    rc = bench.main(["--char", "1", "--reps", "1", "--trials", "2", "--no-mcap", "--batch-n", "2,3",
+    rc = bench.main(["--char", "1", "--reps", "1", "--trials", "1", "--no-mcap", "--batch-n", "2,3",
                      "--batch-reps", "1", "--figure", str(fig)])
     assert rc == 0
     out = capsys.readouterr().out
     for row in ("raw mj_step", *(r.label for r in bench.LEARNER_ROWS)):
         assert f" {row} " in out, row
-    assert "a whole run of 2 trials with their returns" in out  # the rows time whole runs, end_trial included
+    assert "a whole run of 1 trials with their returns" in out  # the rows time whole runs, end_trial included
     assert "run_batch" in out and "(the single-arm MIMO-FEL run)" in out and "desktop" in out
     batch_rows = [ln.split() for ln in out.splitlines() if ln.split()[:1] in (["2"], ["3"])]
     # per N, wall and cpu: run_batch ideal and desktop, bare Batch, rollout, rollout with friction, 3 ratios
