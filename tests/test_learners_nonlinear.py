@@ -16,7 +16,8 @@ from fel_mj.arm.loop import run_trials
 from fel_mj.arm.model import ArmModel
 from fel_mj.errors import ConfigError
 
-DURATION = 1.5  # s: short characters keep the test fast; the 3 s study numbers are in docs/learners.md
+DURATION = None  # the characters' own 3 s: on a 1.5 s character the Stribeck columns, excited only in the
+#                 short rests, take 1e-3 N m of noise-free junk (0.27 % of PD after 6 trials, docs/learners.md)
 LEARNER_FILES = [pathlib.Path(__file__).resolve().parents[1] / "fel_mj" / "arm" / "learners" / f
                  for f in ("nonlinear.py", "inverse.py", "bases.py", "sensitivity.py", "ilc.py")]
 
@@ -56,12 +57,12 @@ def _signals(ref, u_fb, kp=(10.0, 2.0), kd=(1.2, 0.25)):
 def test_learns_the_arm_from_u_fb_and_carries_it_to_unseen_characters(arm, refs, trained):
     """Trained on the 2 alone (6 trials), frozen on the 3 and the 7: near the exact inverse on the ideal arm.
 
-    Measured (1.5 s characters): the 2 at 0.01 % of PD; zero-shot 3 and 7 below 0.1 %.
+    Measured: the 2 at 0.0004 % of PD; zero-shot 3 at 0.0002 %, 7 at 0.0007 %.
     """
     for c in "237":
         pd = _rms(arm, make_learner("pd"), refs[c])[0]
         assert _rms(arm, trained, refs[c])[0] < 0.005 * pd, c
-    # the linear MIMO-FEL trained the same way does not (measured 11-15 %): the features carry over
+    # the linear MIMO-FEL trained the same way does not (measured 15 % on the 7): the features carry over
     lin = make_learner("mimo-fel")
     _rms(arm, lin, refs["2"], trials=3, learn=True)
     assert _rms(arm, lin, refs["7"])[0] > 10 * _rms(arm, trained, refs["7"])[0]
@@ -79,14 +80,14 @@ def test_the_update_is_driven_by_u_fb(refs):
         before = lr.params()
         lr.prepare(ref, learn=True)
         lr.end_trial(_signals(ref, np.zeros((ref.n_steps, 1, 2))))
-        np.testing.assert_allclose(lr.params()["theta"], before["theta"], rtol=1e-9, atol=1e-15)
+        np.testing.assert_allclose(lr.params()["theta"], before["theta"], rtol=1e-9, atol=1e-12)  # to rounding
     lr.prepare(ref, learn=True)
     lr.end_trial(_signals(ref, 0.01 * np.ones((ref.n_steps, 1, 2))))
     assert not np.array_equal(lr.params()["theta"], before["theta"])
 
 
 def test_its_parameters_converge(arm, refs):
-    """|theta_9 - theta_6| / |theta_9| on the 1.5 s 2 (ideal arm): measured 6e-6 (2.2 % from trial 3 to 6).
+    """|theta_9 - theta_6| / |theta_9| on the 2 (ideal arm): measured 6e-6.
 
     The issue's figure, |theta_20 - theta_10| / |theta_20| on the 8, is in docs/learners.md.
     """
@@ -98,23 +99,27 @@ def test_its_parameters_converge(arm, refs):
     assert np.linalg.norm(t9 - t6) < 1e-3 * np.linalg.norm(t9)
 
 
-def test_on_the_ideal_arm_the_friction_coefficients_go_to_zero(arm, refs, trained):
+def test_on_the_ideal_arm_the_friction_coefficients_go_to_zero(arm):
     """Friction is part of the default basis; the ideal arm has none, and the learner finds none.
 
-    Measured (the 2, 6 trials): |Coulomb| and |Stribeck| coefficients below 1e-5 N m; the arm's viscous
-    damping (MJCF 0.05 and 0.03 N m s/rad) is learned to within a few per cent.
+    Measured on the 8 (3 s, 10 trials): every Coulomb and Stribeck coefficient below 1e-6 N m, the viscous
+    damping equal to the MJCF's (0.05, 0.03 N m s/rad) to 1e-6, the inertia M(q2) = M0 + Mc cos q2 that of
+    mj_fullM (M0 + Mc = [[0.0874, 0.0162], [., 0.0116]] kg m^2 at q2 = 0).
     """
-    names = trained.basis.param_names()
-    theta = trained.params()["theta"][0]
-    dry = [i for i, n in enumerate(names) if n.startswith(("coulomb", "stribeck"))]
-    assert len(dry) == 6 and np.max(np.abs(theta[dry])) < 1e-4
-    damp = {n: theta[i] for i, n in enumerate(names) if n.startswith("damping")}
-    assert damp["damping_shoulder [N m s/rad]"] == pytest.approx(0.05, rel=0.05)
-    assert damp["damping_elbow [N m s/rad]"] == pytest.approx(0.03, rel=0.05)
+    lr = make_learner("nl-mimo-fel")
+    _rms(arm, lr, character_task("8"), trials=10, learn=True)
+    th = dict(zip(lr.basis.param_names(), lr.params()["theta"][0]))
+    dry = [v for k, v in th.items() if k.startswith(("coulomb", "stribeck"))]
+    assert len(dry) == 8 and max(abs(v) for v in dry) < 1e-5
+    assert th["damping_shoulder [N m s/rad]"] == pytest.approx(0.05, abs=1e-4)
+    assert th["damping_elbow [N m s/rad]"] == pytest.approx(0.03, abs=1e-4)
+    M = arm.mass_matrix(np.array([0.0, 0.0]))
+    assert th["M0_11 [kg m^2]"] + th["Mc_11 [kg m^2]"] == pytest.approx(M[0, 0], rel=2e-3)
+    assert th["M0_12 [kg m^2]"] + th["Mc_12 [kg m^2]"] == pytest.approx(M[0, 1], rel=2e-3)
 
 
 def test_coulomb_friction_is_learned_where_the_arm_has_it(arm, refs):
-    """A profile with Coulomb friction (0.03, 0.02) N m: the coefficients come out near it (measured 0.030, 0.020)."""
+    """A profile with Coulomb friction (0.03, 0.02) N m: the coefficients come out near it (measured 0.031, 0.020)."""
     prof = HardwareProfile(name="coulomb", coulomb_nm=(0.03, 0.02))
     lr = make_learner("nl-mimo-fel")
     _rms(arm, lr, refs["2"], trials=5, learn=True, hardware=prof)
@@ -129,7 +134,7 @@ def test_under_sensor_noise_the_fit_stays_unbiased(arm, refs):
     """3e-4 rad of angle noise (the issue's failing case for a fit on the measured motion): FEL on the plan's
     features is taught by u_fb alone, whose noise the plan does not correlate with.
 
-    Measured (the 2, 5 trials, seed 3): 0.6 % of the noisy PD on the 2, 1.1 % zero-shot on the 7.
+    Measured (the 2, 5 trials, seed 3): 0.43 % of the noisy PD on the 2, 1.03 % zero-shot on the 7.
     """
     from fel_mj.arm.loop import SensorOptions
 
@@ -163,14 +168,14 @@ def test_two_arms_equal_two_single_arm_learners(refs):
         one.reset(ref.dt)
         one.prepare(ref, learn=True)
         one.end_trial(_signals(ref, u_fb[:, a: a + 1]))
-        for k in ("theta", "info", "info_b"):
+        for k in ("theta", "info"):
             np.testing.assert_allclose(two.params()[k][a], one.params()[k][0], rtol=1e-10, atol=1e-12)
 
 
 def test_the_plain_fel_law_converges_too_but_slower(arm, refs):
     """law="fel": 001 eq. (7) integrated over a trial with the plan's information as gain (L0 = I assumed).
 
-    Measured on the 2: 4 trials bring it from 100 % to 4-8 % of PD, where the Gauss-Newton law is at 0.01 %.
+    Measured on the 2: 100, 15.1, 4.3, 1.8 % of PD over 4 trials, where the Gauss-Newton law is at 0.0005 %.
     """
     pd = _rms(arm, make_learner("pd"), refs["2"])[0]
     e = _rms(arm, make_learner("nl-mimo-fel", law="fel", lead=10), refs["2"], trials=4, learn=True)
@@ -207,9 +212,7 @@ def test_predicted_error_grows_off_the_training_set(trained, refs):
     """Know when it does not know: the predictive uncertainty of the feedforward, from the training information."""
     own = trained.predicted_error(refs["2"])
     assert own["relative"] < 1e-3
-    from fel_mj.arm.references import character_reference
-
-    far = character_reference("2", elbow="up", duration=DURATION)  # an elbow the 2 (elbow down) never visited
+    far = character_task("2", elbow="up", config=RunConfig())  # an elbow the 2 (elbow down) never visited
     assert trained.predicted_error(far)["relative"] > 10 * own["relative"]
 
 
@@ -332,17 +335,17 @@ def test_direct_inverse_is_identification_and_exact_on_the_ideal_arm(arm, refs):
     pd = _rms(arm, make_learner("pd"), refs["2"])[0]
     lr = make_learner("direct-inverse")
     e = _rms(arm, lr, refs["2"], trials=2, learn=True)
-    assert e[-1] < 0.002 * pd  # measured 0.01 % of PD after one fit
+    assert e[-1] < 0.002 * pd  # measured 0.009 % of PD after one fit (the 7 zero-shot: 0.013 %)
     assert _rms(arm, lr, refs["7"])[0] < 0.005 * _rms(arm, make_learner("pd"), refs["7"])[0]
 
 
 def test_quantization_does_not_bias_the_instrumental_variable_fit(arm, refs):
     """A 204,800-count encoder (the desktop's) and its velocity estimate: the IV fit stays within a stated bound.
 
-    The angle is quantized to 3.1e-5 rad. On the short 2 (1.5 s, 3 trials) the feedforward that the
-    instrumental-variable fit learns (with the velocity it takes by one backward difference of the
-    measured angle, ``velocity="angle"``) stays within 5 % RMS of the exact fit's torque along the path
-    (measured 2.8 %); least squares on the same data is off by 18.6 %: the errors-in-variables bias.
+    The angle is quantized to 3.1e-5 rad. On the 2 (3 trials) the feedforward that the instrumental-variable
+    fit learns (with the velocity it takes by one backward difference of the measured angle,
+    ``velocity="angle"``) stays within 1 % RMS of the exact fit's torque along the path (measured 0.03 %);
+    least squares on the same data is off by 7.1 %: the errors-in-variables bias.
     """
     ref = refs["2"]
     enc = HardwareProfile(name="encoder", encoder_counts=4096, gear_ratio=50.0, velocity_filter_hz=250.0)
@@ -355,8 +358,8 @@ def test_quantization_does_not_bias_the_instrumental_variable_fit(arm, refs):
         lr = make_learner("direct-inverse", estimator=est, velocity="angle")
         _rms(arm, lr, ref, trials=3, learn=True, hardware=enc)
         err[est] = np.sqrt(np.mean((Y @ lr.params()["theta"][0] - tau) ** 2) / np.mean(tau ** 2))
-    assert err["iv"] < 0.05, err
-    assert err["ls"] > 3 * err["iv"], err
+    assert err["iv"] < 0.01, err
+    assert err["ls"] > 10 * err["iv"], err
 
 
 def test_direct_inverse_refuses_a_basis_not_affine_in_the_acceleration():
@@ -402,9 +405,9 @@ def test_bad_options(kind, opts, match):
 
 
 @pytest.mark.parametrize("opts, fraction", [
-    ({"basis": "revolute"}, 0.05),                  # measured 0.3 % of PD after 3 trials on the short 2
-    ({"friction_v0": None, "stribeck": []}, 0.05),  # the Lagrangian basis without friction columns: 0.01 %
-    ({"basis": "rff"}, 0.6),                        # structure-free, slower: 100, 48, 39 % (19 % after 8)
+    ({"basis": "revolute"}, 0.01),                  # measured 100, 0.53, 0.16 % of PD over 3 trials on the 2
+    ({"friction_v0": None, "stribeck": []}, 0.01),  # the Lagrangian basis without friction columns: 0.0 %
+    ({"basis": "rff"}, 0.05),                       # structure-free, slower: 100, 1.56, 1.02 %
 ])
 def test_every_basis_learns(arm, refs, opts, fraction):
     pd = _rms(arm, make_learner("pd"), refs["2"])[0]

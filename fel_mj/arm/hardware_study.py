@@ -26,8 +26,10 @@ __all__ = ["DESKTOP_LEARNERS", "profile_table", "drift_study"]
 DESKTOP_LEARNERS: tuple[tuple[str, str, Mapping[str, Any]], ...] = (
     ("regressor FEL + Coulomb (v0 2 mrad/s)", "regressor-fel", {"coulomb": True, "friction_v0": 0.002}),
     ("regressor FEL (default, no Coulomb)", "regressor-fel", {}),
-    ("nonlinear MIMO-FEL + dry-friction features (v0 10 mrad/s)", "nl-mimo-fel", {"friction_v0": 0.01}),
-    ("nonlinear MIMO-FEL (default features)", "nl-mimo-fel", {}),
+    ("nonlinear MIMO-FEL (default: Lagrangian basis, Coulomb + Stribeck friction)", "nl-mimo-fel", {}),
+    ("nonlinear MIMO-FEL without dry friction", "nl-mimo-fel", {"friction_v0": None, "stribeck": []}),
+    ("nonlinear MIMO-FEL, revolute basis (trig x motion)", "nl-mimo-fel", {"basis": "revolute"}),
+    ("direct inverse modelling (IV, velocity from the angle)", "direct-inverse", {"velocity": "angle"}),
     ("linear MIMO-FEL (default)", "mimo-fel", {}),
 )
 

@@ -32,7 +32,7 @@ import numpy as np
 from fel_mj._check import finite_number
 from fel_mj.errors import ConfigError
 
-__all__ = ["Basis", "LagrangianBasis", "RevoluteBasis", "FourierFeatureBasis", "BASES", "make_basis", "MOTION_TERMS"]
+__all__ = ["Basis", "nonnegative_mask", "stribeck_mask", "LagrangianBasis", "RevoluteBasis", "FourierFeatureBasis", "BASES", "make_basis", "MOTION_TERMS"]
 
 #: The motion block of the revolute basis, per sample (tau_c-scaled): accelerations, velocities, velocity products.
 MOTION_TERMS = ("a1", "a2", "v1", "v2", "v1v1", "v1v2", "v2v2")
@@ -145,18 +145,44 @@ class DryFriction:
     def add_jv(self, Jv: np.ndarray, theta_f: np.ndarray, qd: np.ndarray) -> None:
         """Add d(tau_f)/dq' (diagonal) to Jv, where it is positive.
 
-        The loop model takes friction as a damping only: where the friction curve falls with speed
-        (a negative slope, the Stribeck effect that drives stick-slip) the linearisation would make
-        the model's loop unstable, which the arm's is not (its dry friction sticks instead).
+        The loop model takes dry friction as a damping only: where the friction curve falls with
+        speed (a negative slope, the Stribeck effect that drives stick-slip) a linearisation would
+        make the model's loop unstable, which the arm's is not (its dry friction sticks instead).
         """
         _, df = self.shapes(qd)
         k = self.per_joint
         for j in range(2):
-            c = np.asarray(theta_f[j * k: (j + 1) * k], float)
+            c = np.maximum(np.asarray(theta_f[j * k: (j + 1) * k], float), 0.0)
             Jv[:, j, j] += np.maximum(df[:, j] @ c, 0.0)
 
     def options(self) -> dict[str, Any]:
         return {"friction_v0": self.v0, "stribeck": list(self.stribeck)}
+
+
+def nonnegative_mask(basis: "Basis") -> np.ndarray:
+    """(p,) bool: the dry-friction coefficients, which physics keeps >= 0.
+
+    Friction opposes motion (a Coulomb coefficient below zero would push the joint along), and the
+    Stribeck columns carry the *excess* of friction near rest over its value in motion. A learner
+    projects them onto >= 0 after each update (parameter projection, a standard robust
+    modification of adaptive laws: Ioannou & Sun, *Robust Adaptive Control*, 1996, Section 8.5),
+    so that a path that barely excites them cannot drive them to an unphysical value.
+    """
+    m = np.zeros(basis.n_params, dtype=bool)
+    if getattr(basis, "friction", None) is not None:
+        m[basis.n_params - basis.friction.n_params:] = True
+    return m
+
+
+def stribeck_mask(basis: "Basis") -> np.ndarray:
+    """(p,) bool: the Stribeck columns, which live near rest and come last on a cold start."""
+    m = np.zeros(basis.n_params, dtype=bool)
+    f = getattr(basis, "friction", None)
+    if f is not None and f.stribeck:
+        start = basis.n_params - f.n_params
+        for j in range(2):
+            m[start + j * f.per_joint + 1: start + (j + 1) * f.per_joint] = True
+    return m
 
 
 def _shared_rows(phi: np.ndarray, friction: DryFriction | None, qd, n_params: int) -> np.ndarray:
@@ -338,8 +364,9 @@ class LagrangianBasis(Basis):
         \;\Rightarrow\; c = M'\dot q\, \dot q_2 - \tfrac12 e_2\, \dot q^T M' \dot q,
         \quad M' = \partial M / \partial q_2
 
-    with M_0, M_c, M_s symmetric (3 parameters each), D and C_c diagonal (viscous and Coulomb
-    friction per joint): 13 parameters. The Coriolis and centripetal terms are not free: they are
+    with M_0, M_c, M_s symmetric (3 parameters each), D diagonal (viscous friction per joint) and
+    the dry friction of :class:`DryFriction` per joint (Coulomb and, by default, three Stribeck
+    columns at v_s = 5, 20, 80 mrad/s, log-spaced over the range of geared joints): 19 parameters. The Coriolis and centripetal terms are not free: they are
     the Christoffel symbols of the same inertia (Lagrange's equations), so a path that turns
     the elbow teaches M's variation twice, through q'' and through the velocity products.
 
@@ -353,7 +380,9 @@ class LagrangianBasis(Basis):
     Parameters
     ----------
     friction_v0 : float [rad/s] or None
-        v0 of the Coulomb columns (default 2 mrad/s); None: none.
+        v0 of the Coulomb columns (default 2 mrad/s); None: no dry friction.
+    stribeck : tuple of float [rad/s]
+        The v_s of the Stribeck columns (default (0.005, 0.02, 0.08); () for Coulomb only).
     """
 
     name = "lagrangian"
@@ -365,7 +394,7 @@ class LagrangianBasis(Basis):
     #: (matrix, entry) of each inertia parameter: 0 = M0, 1 = Mc (cos q2), 2 = Ms (sin q2)
     _ENTRIES = ((0, 0), (0, 1), (1, 1))
 
-    def __init__(self, *, friction_v0: float | None = 0.002, stribeck=(0.01, 0.05)) -> None:
+    def __init__(self, *, friction_v0: float | None = 0.002, stribeck=(0.005, 0.02, 0.08)) -> None:
         self.friction = _friction(friction_v0, stribeck)
         self.friction_v0 = None if self.friction is None else self.friction.v0
         self.n_friction = 0 if self.friction is None else self.friction.n_params

@@ -46,7 +46,8 @@ from scipy.signal import butter, filtfilt
 
 from fel_mj._check import finite_number
 from fel_mj.arm.learners.base import TrialSignals, register_learner
-from fel_mj.arm.learners.nonlinear import _DEFAULT, BasisLearner
+from fel_mj.arm.learners.bases import nonnegative_mask
+from fel_mj.arm.learners.nonlinear import _DEFAULT, BasisLearner, bounded_solve
 from fel_mj.errors import ConfigError
 
 __all__ = ["DirectInverse", "ESTIMATORS"]
@@ -90,7 +91,10 @@ class DirectInverse(BasisLearner):
         self.cutoff = finite_number(cutoff, "cutoff", strict=True, must="must be a positive frequency [Hz]")
         self.regularization = finite_number(regularization, "regularization", strict=True,
                                             must="must be a positive number")
-        opts = dict(friction_v0=friction_v0, stribeck=stribeck)
+        # Coulomb friction only by default: a Stribeck column is a function of the measured velocity near
+        # rest, where a quantized angle's difference is mostly noise (and no instrument undoes a nonlinear
+        # function of a noisy regressor)
+        opts = dict(friction_v0=friction_v0, stribeck=() if stribeck is _DEFAULT else stribeck)
         if basis == "revolute":
             opts.update(time_scale=time_scale, harmonics=harmonics, base_angle=base_angle)
         elif any(v is not _DEFAULT for v in (time_scale, harmonics, base_angle)):
@@ -101,6 +105,7 @@ class DirectInverse(BasisLearner):
                               f"got {self.basis.name!r}")
         super().__init__(**kw)
         self._theta = self.p["theta"]
+        self._nonneg = nonnegative_mask(self.basis)
 
     def param_shapes(self):
         p = self.n_params
@@ -196,4 +201,5 @@ class DirectInverse(BasisLearner):
         G = szp.T @ W @ szp                                     # normal matrix of the projected regressor
         g = szp.T @ W @ szy
         mu = np.trace(G) / p
-        return np.linalg.solve(G + self.regularization * mu * np.eye(p), g)
+        # the dry friction >= 0, as in nl-mimo-fel (a path that barely excites a column cannot drive it unphysical)
+        return bounded_solve(G + self.regularization * mu * np.eye(p), g, self._nonneg)

@@ -28,13 +28,13 @@ from scipy.signal import butter, filtfilt
 
 from fel_mj._check import finite_number
 from fel_mj.arm.learners.base import Learner, TrialSignals, register_learner
-from fel_mj.arm.learners.bases import Basis, RevoluteBasis, make_basis
+from fel_mj.arm.learners.bases import Basis, RevoluteBasis, make_basis, nonnegative_mask, stribeck_mask
 from fel_mj.arm.learners.fel import _OnlineFel, excitation_gain
 from fel_mj.arm.learners.sensitivity import feedback_response
 from fel_mj.errors import ConfigError
 from fel_mj.lti.excitation import DEFAULT_RANK_RTOL, Excitation
 
-__all__ = ["NonlinearMimoFel", "OnlineNonlinearMimoFel", "NL_LAWS", "excitation_of", "unexcited_share",
+__all__ = ["NonlinearMimoFel", "OnlineNonlinearMimoFel", "NL_LAWS", "bounded_solve", "excitation_of", "unexcited_share",
            "nonlinear_features", "feature_names", "BasisLearner"]
 
 #: The trial-wise laws of :class:`NonlinearMimoFel` (``law=``).
@@ -107,6 +107,7 @@ class BasisLearner(Learner):
         self.n_params = self.basis.n_params
         self._cache: dict[int, tuple[Any, np.ndarray]] = {}
         self._gram = np.zeros((self.n_params, self.n_params))   # 001 eq. (22) M, summed over learned segments
+        self._grams: dict[int, tuple[Any, np.ndarray]] = {}
         self._learned_segments: list[str] = []
 
     def regressor(self, reference) -> np.ndarray:
@@ -127,9 +128,15 @@ class BasisLearner(Learner):
         return self.regressor(reference), None
 
     def _record_excitation(self, reference) -> None:
-        Y = self.regressor(reference)
-        f = Y.reshape(-1, self.n_params)
-        self._gram += f.T @ f * (reference.dt / max(reference.duration, reference.dt))  # 001 eq. (22)
+        """Add the segment's 001 eq. (22) M to the training record (computed once per reference, for the report)."""
+        hit = self._grams.get(id(reference))
+        if hit is None or hit[0] is not reference:
+            f = self.regressor(reference).reshape(-1, self.n_params)
+            hit = (reference, f.T @ f * (reference.dt / max(reference.duration, reference.dt)))
+            if len(self._grams) >= 16:
+                self._grams.clear()
+            self._grams[id(reference)] = hit
+        self._gram += hit[1]
         self._learned_segments.append(str(reference.name))
 
     def training_excitation(self, rtol: float = DEFAULT_RANK_RTOL) -> Excitation:
@@ -200,7 +207,8 @@ class NonlinearMimoFel(BasisLearner):
     Soderstrom 1983), so the parameters converge as the trials accumulate, noise averages out,
     and what one character taught is kept while the next one is learned. sigma_0 (``prior_std``)
     is a Gaussian prior on theta (in the basis's units), which holds the directions that no
-    trial excites at zero: 001 Theorem 1's Omega_2 stays put.
+    trial excites at zero: 001 Theorem 1's Omega_2 stays put. The dry-friction coefficients are
+    projected onto >= 0 after each update (:func:`~fel_mj.arm.learners.bases.nonnegative_mask`).
 
     **When it converges.** The Gauss-Newton iteration converges where the model's loop is close
     enough to the arm's that I - (S^T S)^-1 S^T S_true has spectral radius below one, the
@@ -222,6 +230,11 @@ class NonlinearMimoFel(BasisLearner):
         Self-consistency iterations of a trial's Gauss-Newton step (default 4).
     lead : int
         ``law="fel"`` only: u_fb(k + d + lead) answers u_ff(k) (a phase lead of the filtered error).
+    teach_cutoff : float [Hz] or None
+        A zero-phase low-pass (Butterworth, order 2, forward and backward) applied alike to u_fb and
+        to S before the fit: linear and on both sides, it keeps u_fb = S delta, but drops the sensor
+        noise the PD passes into u_fb above the band a character's motion occupies (default 10 Hz;
+        None: none).
     time_scale, harmonics, base_angle, friction_v0 :
         Options of the revolute basis (default friction_v0 = 2 mrad/s: Coulomb friction is learned).
     n_features, length_scale, scales, seed :
@@ -232,7 +245,7 @@ class NonlinearMimoFel(BasisLearner):
 
     def __init__(self, *, basis="lagrangian", law: str = "gauss-newton", gain: float = 1.0,
                  regularization: float = 1e-7, prior_std: float = 1.0, iterations: int = 4, lead: int = 0,
-                 teach_cutoff: float | None = 20.0,
+                 teach_cutoff: float | None = 10.0, projection: str = "clip",
                  time_scale=_DEFAULT, harmonics=_DEFAULT, base_angle=_DEFAULT, friction_v0=_DEFAULT,
                  stribeck=_DEFAULT, n_features=_DEFAULT, length_scale=_DEFAULT, scales=_DEFAULT, seed=_DEFAULT,
                  **kw) -> None:
@@ -251,6 +264,9 @@ class NonlinearMimoFel(BasisLearner):
         if isinstance(lead, bool) or not isinstance(lead, (int, np.integer)) or lead < 0:
             raise ConfigError(f"lead must be an integer number of samples >= 0, got {lead!r}")
         self.lead = int(lead)
+        if projection not in ("clip", "none"):
+            raise ConfigError(f"projection must be 'clip' or 'none', got {projection!r}")
+        self.projection = projection
         self.teach_cutoff = None if teach_cutoff is None else finite_number(
             teach_cutoff, "teach_cutoff", strict=True, must="must be a positive frequency [Hz] or None")
         name = basis if isinstance(basis, str) else getattr(basis, "name", basis)
@@ -270,8 +286,9 @@ class NonlinearMimoFel(BasisLearner):
         super().__init__(**kw)
         self._theta = self.p["theta"]     # (n_arms, p)
         self._info = self.p["info"]       # (n_arms, p, p): sum of W_i
-        self._info_b = self.p["info_b"]   # (n_arms, p): sum of W_i hat theta_i
         self._stride = max(1, int(round(self.n_params / 64)))  # rows of the normal equations (large bases)
+        self._nonneg = nonnegative_mask(self.basis)  # projected onto >= 0 after each update
+        self._later = stribeck_mask(self.basis)          # held at their values on a cold start
         # the prior's precision: theta_i ~ N(0, (prior_std x the basis's typical size of theta_i)^2)
         self._prior = np.diag(1.0 / (self.prior_std * self.basis.param_scale()) ** 2)
         self.last_fit: list[dict[str, Any]] = []
@@ -280,7 +297,7 @@ class NonlinearMimoFel(BasisLearner):
         # the information and its cross term are learned state too (as RLS keeps its P): a learner loaded
         # from a file continues the same fit
         p = self.n_params
-        return {"theta": (p,), "info": (p, p), "info_b": (p,)}
+        return {"theta": (p,), "info": (p, p)}
 
     def param_norm(self):
         """Norm of each arm's theta (n_arms,) (the information it holds is not a parameter size)."""
@@ -319,11 +336,15 @@ class NonlinearMimoFel(BasisLearner):
             if self.law == "fel":
                 self._fel_step(a, Y, u_fb)
                 continue
-            theta_hat, W, fit = self._gauss_newton(self._theta[a].copy(), Y, X, u_fb, kp, kd, ref.dt)
+            theta_j = self._theta[a].copy()
+            theta_hat, W, fit = self._gauss_newton(theta_j, Y, X, u_fb, kp, kd, ref.dt)
+            # recursive least squares: the new trial's estimate, weighted by its information against all before
             self._info[a] += W
-            self._info_b[a] += W @ theta_hat
-            new = np.linalg.solve(self._info[a] + self._prior, self._info_b[a])
-            self._theta[a] += self.gain * (new - self._theta[a])
+            step = _solve(self._info[a] + self._prior, W @ (theta_hat - theta_j))
+            new = theta_j + self.gain * step
+            if self.projection == "clip":  # the dry friction >= 0 (parameter projection)
+                new = np.where(self._nonneg, np.maximum(new, 0.0), new)
+            self._theta[a] = new
             self.last_fit.append(fit)
 
     def _fel_step(self, a: int, Y: np.ndarray, u_fb: np.ndarray) -> None:
@@ -340,6 +361,24 @@ class NonlinearMimoFel(BasisLearner):
         lam = np.trace(A) / p
         if lam > 0:
             self._theta[a] += self.gain * np.linalg.solve(A + self.regularization * lam * np.eye(p), g)
+
+    def _loop_model_or_none(self, theta, X, Y, kp, kd, dt):
+        """S of the model theta along the plan X, or None where the model cannot stand for the arm's loop
+        (no positive inertia, or a loop model that is singular or blows up)."""
+        if not np.all(np.isfinite(theta)):
+            return None
+        Ja, Jv, Jq = self.basis.linearize(theta, *X)
+        if not _positive_inertia(Ja):
+            return None
+        try:
+            S = feedback_response(Ja, Jv, Jq, kp, kd, self.delay, dt, Y)
+        except (np.linalg.LinAlgError, ValueError):
+            return None
+        # a stable closed loop answers a torque mismatch with a feedback torque of its order (|L0| of a
+        # few at most); a model whose loop is unstable along the plan answers with a blow-up
+        if not (np.all(np.isfinite(S)) and np.abs(S).max() <= 100.0 * np.abs(Y).max()):
+            return None
+        return S
 
     def loop_model(self, theta: np.ndarray, reference, kp, kd, inputs: np.ndarray | None = None):
         """u_fb's answer to each regressor column along ``reference`` in the model ``theta``: S (N, 2, p).
@@ -373,10 +412,10 @@ class NonlinearMimoFel(BasisLearner):
         if filt is not None:  # the same zero-phase low-pass on both sides keeps u_fb = S delta
             u_fb = filtfilt(*filt, u_fb, axis=0)
             fb = u_fb.reshape(-1)
+        s2 = max(float(np.mean(fb * fb)), 1e-14)  # the noise level, first bounded by u_fb itself
         for r in schedule:
-            Ja, Jv, Jq = self.basis.linearize(cand, *X)
-            if _positive_inertia(Ja):
-                S = feedback_response(Ja, Jv, Jq, kp, kd, self.delay, dt, Y)
+            S = self._loop_model_or_none(cand, X, Y, kp, kd, dt)
+            if S is not None:
                 used_model = True
             else:  # no inertia to model the loop with: u_fb taken as the delayed mismatch (L0 = I)
                 S = np.zeros_like(Y)
@@ -390,16 +429,25 @@ class NonlinearMimoFel(BasisLearner):
             if not lam > 0:
                 return theta_j, np.zeros((p, p)), {"used_model": False, "rms_unexplained": 0.0}
             Hr = H + r * lam * np.eye(p)
-            delta = np.linalg.solve(Hr, g)
+            # the MAP step: the prior (scaled to this trial's noise, s2 / n per sample) holds what the trial
+            # barely excites where the combination has it, so the model it linearises next stays sensible;
+            # a cold start learns the rigid body and the Coulomb friction first (the Stribeck columns held)
+            P = (s2 / n) * self._prior + (0.0 if warm else np.diag(np.where(self._later, 1e6 * lam, 0.0)))
+            delta = _solve(Hr + P, g - P @ theta_j)
             new = theta_j + delta
+            resid = fb - S.reshape(-1, p) @ delta
+            s2 = max(float(np.mean(resid * resid)), 1e-14)
+            if not np.all(np.isfinite(new)):  # a degenerate step: keep the last candidate
+                break
+            new = np.where(self._nonneg, np.maximum(new, 0.0), new)  # the model it linearises is physical
             done = r == eps and np.linalg.norm(new - cand) <= 1e-4 * max(np.linalg.norm(new), 1e-12)
             cand = new
             if done:
                 break
-        resid = fb - S.reshape(-1, p) @ delta
-        s2 = max(float(np.mean(resid * resid)), 1e-14)
+        # what this trial's data say, the prior left out (the combination holds it once): with u_fb = 0, nothing
+        theta_hat = theta_j + _solve(Hr, g)
         W = (n / s2) * Hr
-        return cand, W, {"used_model": used_model, "rms_unexplained": float(np.sqrt(s2)),
+        return theta_hat, W, {"used_model": used_model, "rms_unexplained": float(np.sqrt(s2)),
                          "rms_u_fb": float(np.sqrt(np.mean(fb * fb)))}
 
     def _teach_filter(self, dt: float):
@@ -434,6 +482,43 @@ class NonlinearMimoFel(BasisLearner):
         s_ff = float(np.sqrt(max(np.mean(var), 0.0)))
         s_tau = float(np.sqrt(np.mean(tau * tau)))
         return {"sigma_ff_nm": s_ff, "rms_tau_nm": s_tau, "relative": s_ff / s_tau if s_tau > 0 else float("inf")}
+
+
+def bounded_solve(A: np.ndarray, b: np.ndarray, nonneg: np.ndarray) -> np.ndarray:
+    """argmin_x x^T A x / 2 - b^T x subject to x_i >= 0 where ``nonneg``; A symmetric positive definite.
+
+    The primal active-set method for a bound-constrained convex quadratic program (Nocedal & Wright,
+    *Numerical Optimization*, 2nd ed., Algorithm 16.3): the KKT point in the metric of A, so a
+    solution that already satisfies the bounds is the unconstrained one, and one that stays optimal
+    when data that agree with it are added does not move.
+    """
+    p = b.shape[0]
+    active = np.zeros(p, dtype=bool)
+    x = _solve(A, b)
+    if not np.any(nonneg & (x < 0)):
+        return x
+    active = nonneg & (x < 0)
+    for _ in range(4 * p):
+        free = ~active
+        x = np.zeros(p)
+        x[free] = _solve(A[np.ix_(free, free)], b[free])
+        bad = nonneg & free & (x < 0)
+        if np.any(bad):
+            active |= bad
+            continue
+        lam = A @ x - b                          # the multipliers of the active bounds: >= 0 at the optimum
+        release = active & (lam < -1e-12 * max(1.0, np.abs(b).max()))
+        if not np.any(release):
+            return x
+        active[np.argmin(np.where(release, lam, np.inf))] = False
+    return np.where(nonneg, np.maximum(x, 0.0), x)
+
+
+def _solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:
+    try:
+        return np.linalg.solve(A, b)
+    except np.linalg.LinAlgError:
+        return np.linalg.lstsq(A, b, rcond=None)[0]
 
 
 def _positive_inertia(Ja: np.ndarray) -> bool:
