@@ -1,7 +1,13 @@
-"""The identification accuracy study of docs/identification.md (001 Section IV).
+"""The identification study of docs/identification.md (001 Section IV): a plant the user does not know.
 
-    python scripts/identification_study.py                 # tables as markdown on stdout
-    python scripts/identification_study.py --random 4 --seeds 3   # a shorter run
+    python scripts/identification_study.py                      # the hidden-style set, noise-free and noisy
+    python scripts/identification_study.py --no-noise           # the noise-free rows only (about a minute)
+    python scripts/identification_study.py --legacy --figure docs/identification_bode.png
+                                                                # issue 11's study (frequencies from the true plant)
+
+Every plant is identified by ``identify_by_fel(plant, k_fb=..., mu=...)`` with no other setting:
+the tool probes the loop, checks each frequency's convergence condition, picks the frequencies,
+the filter and the rates, and refuses in one line what the method cannot reach.
 """
 
 from __future__ import annotations
@@ -12,10 +18,13 @@ import sys
 
 def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--random", type=int, default=12, help="random plants besides 001's and the issue's (default 12)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the random plants (default 0)")
-    p.add_argument("--seeds", type=int, default=10, help="noise seeds per plant (default 10; 0 skips the noise study)")
-    p.add_argument("--figure", default=None, help="write a Bode figure of the issue plant's estimates to this PNG")
+    p.add_argument("--seed", type=int, default=None, help="seed of the drawn plants (default 17; legacy 0)")
+    p.add_argument("--no-noise", action="store_true", help="skip the rows with sensor noise")
+    p.add_argument("--legacy", action="store_true",
+                   help="issue 11's four-method study instead (its frequencies come from the true plant's corners)")
+    p.add_argument("--random", type=int, default=12, help="legacy: random plants (default 12)")
+    p.add_argument("--seeds", type=int, default=10, help="legacy: noise seeds per plant (default 10; 0 skips)")
+    p.add_argument("--figure", default=None, help="legacy: a Bode figure of the issue 11 plant's estimates (PNG)")
     return p
 
 
@@ -26,7 +35,16 @@ def main(argv=None) -> int:
         return 2
     from fel_mj.lti.experiments import identification_study as st
 
-    acc = st.accuracy_study(args.random, args.seed)
+    if not args.legacy:
+        def progress(row):
+            what = (f"{row['max_rel']:.1e} in {row['experiment']:.0f} s" if row["outcome"] == "identified"
+                    else f"{row['outcome']} ({row.get('condition', '')})")
+            print(f"  {row['label']}: {what}", file=sys.stderr, flush=True)
+        rows = st.unknown_plant_study(seed=17 if args.seed is None else args.seed, noisy=not args.no_noise,
+                                      progress=progress)
+        print(st.format_unknown(rows))
+        return 0
+    acc = st.accuracy_study(args.random, 0 if args.seed is None else args.seed)
     stops = st.stop_rule_study()
     noise = {}
     if args.seeds:
@@ -38,8 +56,7 @@ def main(argv=None) -> int:
     for name, res in noise.items():
         out += [f"### Sensor noise std 0.01 on y, {name}: worst relative coefficient error over seeds", "",
                 st.format_noise(res)]
-    out = "\n".join(out)
-    print(out)
+    print("\n".join(out))
     if args.figure:
         st.bode_figure(args.figure)
         print(f"figure: {args.figure}")

@@ -320,7 +320,7 @@ def test_a_logging_failure_never_fails_the_run(tmp_path, monkeypatch, capsys):
     assert mod.main(["wongsura_fig5", "wongsura_fig8", "--out", str(tmp_path)]) == 0
     cap = capsys.readouterr()
     assert "warning: MCAP log" in cap.err and "disk full" in cap.err and "MCAP log:" not in cap.out
-    assert "2 reproduction(s), 6/6 claims agree" in cap.out
+    assert "2 reproduction(s), 7/7 claims agree" in cap.out     # wongsura_fig5: 4 claims (issue 17), fig8: 3
     (folder,) = list(tmp_path.iterdir())
     # the file stays a finished, readable log of what was done before the failure
     by_topic, meta, _, _, _ = _read(folder / "reproduce.mcap")

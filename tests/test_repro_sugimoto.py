@@ -88,15 +88,57 @@ def test_fel_estimate_beats_the_papers_in_the_same_budget(result):
 
 def test_beating_the_paper_holds_only_in_a_band_of_alpha(result):
     # 001 prints no alpha. Measured coefficient errors in the paper's budgets (paper 0.867):
-    # 2: 6.7, 2.5: 1.5, 3: 0.22, 3.5: 0.053, 4: 0.18, 5: 0.48, 6: 0.87, 8: 2.1 -> band ~[2.6, 6.0]
+    # 2: 6.7, 2.5: 1.5, 3: 0.22, 3.5: 0.053, 4: 0.18, 5: 0.48, 6: 0.87, 8: 2.1 -> band ~[2.6, 6.0].
+    # The P_FEL row reports the whole range with the choice of alpha stated (issue 17), not one alpha
     sweep = result.settings["alpha_sweep"]
     paper = result.settings["coefficient_errors"]["paper_fel"]
     assert sweep[3.5] == result.settings["coefficient_errors"]["fel"]
     assert sweep[2.0] > paper and sweep[8.0] > paper               # outside the band it does not
     assert all(sweep[a] < paper for a in (3.0, 3.5, 4.0, 5.0))
     assert min(sweep, key=sweep.get) == 3.5
-    row = _row(result, "P_FEL vs alpha")
-    assert row.ok and "beats the paper for alpha in about [2.6, 6.0]" in row.measured
+    row = _row(result, "P_FEL (no K_fb")
+    assert row.ok and "beats the paper for alpha in about [2.6, 6.0], not outside" in row.measured
+    assert "alpha = 3.5 is the one that reproduces the printed Q_Theta1, Q_Theta2" in row.claim
+    for a in sweep:                                                # every alpha of the range is in the row
+        assert f"{a:g}: " in row.measured
+    assert not [r for r in result.rows if r.claim.startswith("P_FEL vs alpha")]   # merged into the one row
+
+
+def test_tracking_error_converges_exponentially_not_only_finally(result):
+    # 001 Theorem 1: ||e(t)|| <= phi exp(-sigma t). The lock-in amplitude of e per one-period window
+    # (every half period) falls log-linearly from its largest window on: measured sigma = 0.40/s
+    # (w = 1, R^2 0.958, 5 windows) and 0.24/s (w = 2, R^2 0.970, 24 windows)
+    from fel_mj.lti.experiments.sugimoto import exponential_decay
+
+    row = _row(result, "Theorem 1: the tracking error converges exponentially")
+    assert row.ok
+    for run in result.fel.runs:
+        mids, amps, sigma, r2 = exponential_decay(run.result.t, run.result.e, run.w)
+        assert sigma > 0.1 and r2 > 0.9
+        k = int(np.argmax(amps))
+        assert amps[-1] < 1e-2 * amps[k]                            # two decades down in the paper's budget
+    # the check fails on an error that does not decay (it would pass on "the final error is small")
+    t = np.linspace(0, 20, 20001)
+    flat = 1e-3 * np.sin(t)[:, None]
+    _, _, sigma, _ = exponential_decay(t, flat, 1.0)
+    assert not sigma > 0.1
+
+
+def test_min_max_solution_is_the_linear_program():
+    # min ||x||_inf s.t. J x = b, against scipy's linprog on random 4 x 10 systems (the LP of printed_q_rounding)
+    from scipy.optimize import linprog
+
+    from fel_mj.lti.experiments.sugimoto import min_max_solution
+
+    gen = np.random.default_rng(3)
+    n = 10
+    for _ in range(6):
+        J, b = gen.standard_normal((4, n)), gen.standard_normal(4)
+        x = min_max_solution(J, b)
+        lp = linprog(np.r_[np.zeros(n), 1.0], A_ub=np.r_[np.c_[np.eye(n), -np.ones(n)], np.c_[-np.eye(n), -np.ones(n)]],
+                     b_ub=np.zeros(2 * n), A_eq=np.c_[J, np.zeros(4)], b_eq=b, bounds=[(None, None)] * (n + 1))
+        np.testing.assert_allclose(J @ x, b, atol=1e-12)
+        assert np.abs(x).max() == pytest.approx(lp.x[-1], rel=1e-9)
 
 
 def test_conventional_estimate_is_exact_noise_free_and_needs_k_fb(result):

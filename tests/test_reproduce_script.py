@@ -18,9 +18,13 @@ def _run(*args, cwd=None):
 def test_list_names_every_reproduction():
     out = _run("--list")
     assert out.returncode == 0
-    for name in ("miyamura2002_fig3", "miyamura2002_fig4", "sugimoto_section5", "wongsura_fig5",
-                 "wongsura_fig6", "wongsura_fig7", "wongsura_fig8"):
+    names = ("miyamura2002_fig3", "miyamura2002_fig4", "sugimoto_section5", "sugimoto_arm", "wongsura_fig5",
+             "wongsura_fig6", "wongsura_fig7", "wongsura_fig8")
+    for name in names:
         assert name in out.stdout
+    # in the papers' order: 001 V-D (the arm) right after 001 Section V
+    listed = [line.split()[0] for line in out.stdout.splitlines() if line.strip()]
+    assert listed == list(names)
 
 
 @pytest.mark.parametrize("args", [("nosuchfig",), ()])
@@ -56,7 +60,7 @@ def test_all_runs_every_reproduction_and_reports_the_disagreements(tmp_path):
     (folder,) = list(tmp_path.iterdir())
     summary = json.loads((folder / "summary.json").read_text())
     names = [r["name"] for r in summary["reproductions"]]
-    assert len(names) == 7
+    assert len(names) == 8 and "sugimoto_arm" in names
     for r in summary["reproductions"]:
         assert (folder / r["figure"]).exists() and r["rows"]
     bad = {(r["name"], row["claim"]) for r in summary["reproductions"] for row in r["rows"] if not row["ok"]}
@@ -88,3 +92,56 @@ def test_an_unusable_out_folder_is_one_line_exit_2(where, tmp_path):
     assert out.stdout == ""
     if isinstance(where, Path):
         assert where.read_text() == "keep me"
+
+
+def test_reproduce_imports_only_what_it_uses(tmp_path):
+    # issue 17: lazy imports. --list needs none of matplotlib, numba, mujoco, scipy; a reproduction
+    # that draws a figure needs matplotlib but never pyplot, scipy.signal or scipy.stats
+    code = ("import sys; from fel_mj.cli.reproduce import main; rc = main(sys.argv[1:]); "
+            "print('MODULES', *sorted(m for m in ('matplotlib', 'matplotlib.pyplot', 'numba', 'mujoco', 'scipy', "
+            "'scipy.signal', 'scipy.stats', 'rerun') if m in sys.modules))")
+    from fel_mj.lti.loop import numba_cache_dir
+
+    env = {**__import__("os").environ, "XDG_CACHE_HOME": str(tmp_path / "cache"), "NUMBA_CACHE_DIR": numba_cache_dir()}
+    lst = subprocess.run([sys.executable, "-c", code, "--list"], capture_output=True, text=True, env=env, timeout=120)
+    mods = lst.stdout.split("MODULES", 1)[1].split()
+    assert lst.returncode == 0 and mods == [], mods
+    one = subprocess.run([sys.executable, "-c", code, "wongsura_fig5", "--out", str(tmp_path)], capture_output=True,
+                         text=True, env=env, timeout=300)
+    mods = one.stdout.split("MODULES", 1)[1].split()
+    assert "matplotlib" in mods and "numba" in mods
+    assert not {"matplotlib.pyplot", "scipy.signal", "scipy.stats", "mujoco"} & set(mods), mods
+
+
+def test_the_rerun_blueprint_is_built_once_and_then_copied_from_the_user_cache(tmp_path):
+    # importing rerun to build reproduce.rbl costs ~0.5 s; the blueprint depends only on the channels and
+    # rerun's version, so a second run copies it from $XDG_CACHE_HOME/fel_mj/rerun (and never imports rerun)
+    import os
+
+    from fel_mj.lti.loop import numba_cache_dir
+
+    env = {**os.environ, "XDG_CACHE_HOME": str(tmp_path / "cache"), "NUMBA_CACHE_DIR": numba_cache_dir()}
+    code = ("import sys; from fel_mj.cli.reproduce import main; rc = main(sys.argv[1:]); "
+            "print('RERUN', 'rerun' in sys.modules)")
+    runs = [subprocess.run([sys.executable, "-c", code, "wongsura_fig7", "--out", str(tmp_path / "out")],
+                           capture_output=True, text=True, env=env, timeout=300) for _ in range(2)]
+    assert all(r.returncode == 0 for r in runs), runs[0].stderr + runs[1].stderr
+    assert "RERUN True" in runs[0].stdout and "RERUN False" in runs[1].stdout
+    cached = list((tmp_path / "cache" / "fel_mj" / "rerun").glob("*.rbl"))
+    assert len(cached) == 1
+    folders = sorted((tmp_path / "out").iterdir())
+    blue = [(f / "reproduce.rbl").read_bytes() for f in folders]
+    assert blue[0] == blue[1] == cached[0].read_bytes() and len(blue[0]) > 100
+
+
+def test_numba_caches_the_kernel_outside_the_checkout(tmp_path):
+    from fel_mj.lti.loop import numba_cache_dir
+
+    repo = Path(__file__).resolve().parents[1]
+    code = "from fel_mj.lti.loop import numba_cache_dir; print(numba_cache_dir())"
+    import os
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         env={**env, "XDG_CACHE_HOME": str(tmp_path)}, timeout=60).stdout.strip()
+    assert out == str(tmp_path / "fel_mj" / "numba")
+    assert repo not in Path(numba_cache_dir()).resolve().parents

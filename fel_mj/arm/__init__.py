@@ -12,22 +12,44 @@ This subpackage never imports mcap or rerun. The public API, re-exported here:
   :func:`draw_ellipse`, :class:`RunConfig`.
 """
 
-from fel_mj.arm.api import (RunConfig, RunResult, ProgressBar, compare_controllers, draw_ellipse,
-                            format_table, run_task, write_character)
-from fel_mj.arm.feedback import DEFAULT_KD, DEFAULT_KP, PDFeedback, spr_margins
-from fel_mj.arm.learners import (Learner, MimoFel, NoFeedforward, OracleFeedforward, Prefilter, RegressorFel,
-                                 learner_class, learner_names, make_learner, register_learner,
-                                 two_link_regressor)
-from fel_mj.arm.hardware import HardwareProfile, load_profile
-from fel_mj.arm.kinematics import forward, inverse, jacobian
-from fel_mj.arm.loop import SensorOptions, run_trials
-from fel_mj.arm.metrics import trial_metrics
-from fel_mj.arm.model import DEFAULT_MODEL, HEAVY_MODEL, ArmModel
-from fel_mj.arm.params import load_into, read_params, save_params
-from fel_mj.arm.supervisor import Supervisor
-from fel_mj.arm.references import (character_reference, ellipse_reference, supported_characters,
-                                   transfer_reference)
-from fel_mj.arm.types import Reference, RunInfo, RunListener, RunSummary, TrialData, TrialMetrics
+import importlib
+
+# The public names, each imported from its module on first use (PEP 562): importing one part of the
+# arm (fel_mj.arm.identify, fel_mj.arm.types, ...) does not pay for all of it (the learners, the
+# references with scipy.interpolate/ndimage, ...: ~0.5 s).
+_EXPORTS = {
+    "fel_mj.arm.api": ("RunConfig", "RunResult", "ProgressBar", "compare_controllers", "draw_ellipse",
+                       "format_table", "run_task", "write_character"),
+    "fel_mj.arm.feedback": ("DEFAULT_KD", "DEFAULT_KP", "PDFeedback", "spr_margins"),
+    "fel_mj.arm.learners": ("Learner", "MimoFel", "NoFeedforward", "OracleFeedforward", "Prefilter", "RegressorFel",
+                            "learner_class", "learner_names", "make_learner", "register_learner",
+                            "two_link_regressor"),
+    "fel_mj.arm.hardware": ("HardwareProfile", "load_profile"),
+    "fel_mj.arm.kinematics": ("forward", "inverse", "jacobian"),
+    "fel_mj.arm.loop": ("SensorOptions", "run_trials"),
+    "fel_mj.arm.metrics": ("trial_metrics",),
+    "fel_mj.arm.model": ("DEFAULT_MODEL", "HEAVY_MODEL", "ArmModel"),
+    "fel_mj.arm.params": ("load_into", "read_params", "save_params"),
+    "fel_mj.arm.supervisor": ("Supervisor",),
+    "fel_mj.arm.references": ("character_reference", "ellipse_reference", "supported_characters",
+                              "transfer_reference"),
+    "fel_mj.arm.types": ("Reference", "RunInfo", "RunListener", "RunSummary", "TrialData", "TrialMetrics"),
+}
+_WHERE = {name: module for module, names in _EXPORTS.items() for name in names}
+
+
+def __getattr__(name):
+    module = _WHERE.get(name)
+    if module is None:
+        raise AttributeError(f"module 'fel_mj.arm' has no attribute {name!r}")
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_WHERE))
+
 
 __all__ = [
     "ArmModel", "DEFAULT_MODEL", "HEAVY_MODEL",

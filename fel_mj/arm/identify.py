@@ -46,7 +46,6 @@ from dataclasses import dataclass, field
 
 import mujoco
 import numpy as np
-from scipy.linalg import expm
 
 from fel_mj.errors import ConfigError
 from fel_mj.lti.identification import FrequencyPoint, LeftFactorization, fit_left_factorization, normalized_gain
@@ -56,7 +55,7 @@ from fel_mj.lti.parameterization import Feedforward, mimo_filter
 __all__ = ["DEFAULT_POSTURE", "DEFAULT_FREQUENCIES", "ArmFrequencyRun", "ArmIdentification", "Linearization",
            "fel_frequency_run", "identify_arm", "learned_response", "linearize", "spr_of_feedback",
            "smallest_spr_kd_scale", "model_based_pd", "spr_margins",
-           "compare", "bode_figure"]
+           "compare", "bode_figure", "sugimoto_arm", "REPRO_FREQUENCIES", "REPRO_PERIODS"]
 
 #: Posture of the study [rad]: shoulder 0.5, elbow 1.2 (the elbow bent: the joints are coupled).
 DEFAULT_POSTURE = (0.5, 1.2)
@@ -121,6 +120,23 @@ def _check_frequencies(frequencies, h: float) -> np.ndarray:
     return w
 
 
+def _expm(M: np.ndarray) -> np.ndarray:
+    """exp(M) of a small matrix by scaling and squaring a Taylor series (to round-off for the filters here);
+    numpy only: scipy.linalg would cost ``reproduce`` 0.1-0.4 s to import for this one 4 x 4 exponential."""
+    M = np.asarray(M, dtype=float)
+    norm = float(np.abs(M).sum(axis=1).max())
+    s = max(0, int(np.ceil(np.log2(norm / 0.25)))) if norm > 0.25 else 0
+    A = M / 2.0 ** s
+    E = np.eye(M.shape[0])
+    term = np.eye(M.shape[0])
+    for k in range(1, 20):       # ||A|| <= 1/4: the remainder of 20 terms is below 1e-24
+        term = term @ A / k
+        E = E + term
+    for _ in range(s):
+        E = E @ E
+    return E
+
+
 class _DiscreteFilter:
     """001 eq. (3)'s A_f, B_f (m = 2) discretized for a held input: xi(k+1) = Ad xi(k) + Bd v(k)."""
 
@@ -130,7 +146,7 @@ class _DiscreteFilter:
         aug = np.zeros((n + 2, n + 2))
         aug[:n, :n] = Af * h
         aug[:n, n:] = Bf * h
-        E = expm(aug)
+        E = _expm(aug)
         self.Ad, self.Bd = E[:n, :n].copy(), E[:n, n:].copy()
         self.n = n
 
@@ -579,16 +595,19 @@ def smallest_spr_kd_scale(model, kp, kd, scales=None) -> float | None:
 
 
 def bode_figure(ident: ArmIdentification, lin: Linearization, path, n_grid: int = 300) -> None:
-    """2 x 2 Bode plots (magnitude and phase per channel): linearization vs FEL identification."""
-    import matplotlib
+    """2 x 2 Bode plots (magnitude and phase per channel): linearization vs FEL identification, saved to ``path``."""
+    fig = _bode(ident, lin, n_grid)
+    fig.savefig(path, dpi=70)
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+
+def _bode(ident: ArmIdentification, lin: Linearization, n_grid: int = 300):
+    """The figure of :func:`bode_figure` (a matplotlib Figure, made without pyplot)."""
+    from fel_mj.lti.experiments._result import lean, new_figure
 
     w = np.geomspace(ident.frequencies.min() / 4, ident.frequencies.max() * 4, n_grid)
     Pl, Pc, Pm = lin.sampled(w), lin.continuous(w), ident.response(w)
     names = ("shoulder", "elbow")
-    fig, ax = plt.subplots(4, 2, figsize=(10, 10), sharex=True)
+    fig, ax = new_figure(4, 2, (10, 10), sharex=True)
     for i in range(2):
         for j in range(2):
             am, ap = ax[2 * i, j], ax[2 * i + 1, j]
@@ -614,9 +633,77 @@ def bode_figure(ident: ArmIdentification, lin: Linearization, path, n_grid: int 
     ax[0, 0].legend(fontsize=7)
     fig.suptitle(f"Arm at q0 = ({ident.posture[0]:g}, {ident.posture[1]:g}) rad: identified by FEL "
                  f"(001 Section IV) vs mjd_transitionFD (grey band: identified)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=70)
-    plt.close(fig)
+    lean(*ax.ravel())
+    fig.subplots_adjust(left=0.08, right=0.985, bottom=0.05, top=0.94, hspace=0.3, wspace=0.22)
+    return fig
+
+
+#: The reproduction's shorter experiment (``fel-mj reproduce sugimoto_arm``): three frequencies, six
+#: periods (at least 1 s) per run; ``fel-mj identify-arm`` runs the full study (four, forty, 10 s).
+REPRO_FREQUENCIES = (4.0, 8.0, 16.0)
+REPRO_PERIODS = 6
+
+
+def sugimoto_arm(*, frequencies=REPRO_FREQUENCIES, periods: int = REPRO_PERIODS, min_duration: float = 1.0):
+    """001 Section V-D, finished on the MuJoCo arm: FEL frequency-response identification and 000's SPR test.
+
+    001: "It is also possible to verify the proposed method by experiment with the two-link manipulator
+    ... The authors are currently analyzing the data, but have not finished identification of the
+    manipulator". Here :func:`identify_arm` (default posture and PD, ``frequencies``, ``periods`` per
+    run) against :func:`linearize` (``mujoco.mjd_transitionFD``, the comparison's only model access),
+    then :func:`spr_margins` of the default diagonal PD and of :func:`model_based_pd` on both models.
+
+    Returns
+    -------
+    ExperimentResult with ``rows``, ``plot(path)`` (the 2 x 2 Bode figure), ``ident``, ``lin``, ``cmp``.
+    """
+    from dataclasses import dataclass as _dc, field as _field
+
+    from fel_mj.arm.feedback import DEFAULT_KD, DEFAULT_KP
+    from fel_mj.arm.model import ArmModel
+    from fel_mj.lti.experiments._result import ClaimRow, ExperimentResult
+
+    @_dc(frozen=True, eq=False)
+    class ArmReproduction(ExperimentResult):
+        ident: object = _field(default=None, repr=False)
+        lin: object = _field(default=None, repr=False)
+        cmp: dict = _field(default_factory=dict, repr=False)
+
+        def _draw(self):
+            return _bode(self.ident, self.lin, 200)
+
+    arm = ArmModel()
+    ident = identify_arm(arm, frequencies=frequencies, periods=periods, min_duration=min_duration)
+    lin = linearize(arm, ident.posture)
+    c = compare(ident, lin)
+    Kp, Kd = model_based_pd(ident, 11.5, 0.7)
+    verdict = {(k, m): spr_margins(model, kp, kd)["ok"]
+               for k, kp, kd in (("default", DEFAULT_KP, DEFAULT_KD), ("model-based", Kp, Kd))
+               for m, model in (("identified", ident), ("linearization", lin))}
+    longest = max(r.t[-1] for r in ident.runs)
+    rows = [
+        ClaimRow("001 V-D: the two-link manipulator identified by FEL frequency response (001 eqs. (35)-(37), MIMO)",
+                 "not finished in 001",
+                 f"around q0 = ({ident.posture[0]:g}, {ident.posture[1]:g}) rad, {len(ident.runs)} runs at "
+                 f"{', '.join(f'{w:g}' for w in ident.frequencies)} rad/s ({periods} periods, longest "
+                 f"{longest:.3g} s): the 2x2 torque -> angle response within {100 * c['max_points_mag']:.2g} % in "
+                 f"magnitude ({c['max_points_phase_deg']:.2g} deg) of mujoco.mjd_transitionFD at the test "
+                 f"frequencies, the fitted model within {100 * c['max_model_mag']:.2g} % over the band; the "
+                 f"loop read only measured q, qd; largest |E|/|R| {max(r.error_ratio for r in ident.runs):.1e}",
+                 bool(c["max_points_mag"] < 0.01 and c["max_model_mag"] < 0.01)),
+        ClaimRow("000's SPR test of L = K_fb (I + P K_fb)^-1 P on the identified model agrees with the linearization",
+                 "(000 Theorem 1 applied to the identified arm)",
+                 "default diagonal PD: SPR " + ("yes" if verdict[("default", "identified")] else "no")
+                 + " (identified), " + ("yes" if verdict[("default", "linearization")] else "no")
+                 + " (linearization); PD proportional to the identified inertia, M_hat (11.5^2 + 2 0.7 11.5 s): "
+                 + ("yes" if verdict[("model-based", "identified")] else "no") + " / "
+                 + ("yes" if verdict[("model-based", "linearization")] else "no"),
+                 bool(verdict[("default", "identified")] == verdict[("default", "linearization")]
+                      and verdict[("model-based", "identified")] == verdict[("model-based", "linearization")]
+                      and verdict[("model-based", "identified")])),
+    ]
+    return ArmReproduction(name="sugimoto_arm", title="001 Section V-D on the MuJoCo arm: identification by FEL "
+                           "frequency response", rows=rows, ident=ident, lin=lin, cmp=c)
 
 
 def arm_study(arm=None, *, posture=DEFAULT_POSTURE, frequencies=DEFAULT_FREQUENCIES, amplitude: float = 0.02,

@@ -15,10 +15,10 @@ import sys
 import warnings
 from typing import Any, Callable
 
-from fel_mj.arm.feedback import DEFAULT_KD, DEFAULT_KP
-from fel_mj.arm.learners import MIMO_VARIANTS, learner_names
-from fel_mj.arm.learners.base import parse_option, parse_option_value
 from fel_mj.errors import ConfigError, DiskFullError, DivergedError, FelError
+
+# The arm room is imported where a function needs it, not here: commands that only parse options
+# (reproduce, replay, recover) would otherwise pay for mujoco, the learners and scipy.signal.
 
 __all__ = ["EXIT_OK", "EXIT_BAD_INPUT", "EXIT_DIVERGED", "EXIT_DISK_FULL", "EXIT_INTERRUPTED", "EXIT_TERMINATED",
            "Parser", "HelpFormatter", "pair", "controller_option", "parse_option_value", "run_parser",
@@ -35,8 +35,17 @@ EXIT_INTERRUPTED = 130
 EXIT_TERMINATED = 143
 
 
+def parse_option_value(text: str):
+    """:func:`fel_mj.arm.learners.base.parse_option_value` (imported when first used)."""
+    from fel_mj.arm.learners.base import parse_option_value as parse
+
+    return parse(text)
+
+
 def controller_option(text: str) -> tuple[str, Any]:
     """argparse type: ``KEY=VALUE`` -> (key, parsed value)."""
+    from fel_mj.arm.learners.base import parse_option
+
     try:
         return parse_option(text)
     except ConfigError as exc:
@@ -110,6 +119,9 @@ def guarded(prog: str, body: Callable[[], int], *, kept: str = "the logs written
 
 def run_parser(description: str, prog: str | None = None) -> argparse.ArgumentParser:
     """The options every arm task command shares."""
+    from fel_mj.arm.feedback import DEFAULT_KD, DEFAULT_KP
+    from fel_mj.arm.learners import MIMO_VARIANTS, learner_names
+
     p = Parser(prog=prog, description=description, formatter_class=HelpFormatter)
     g = p.add_argument_group("controller and run")
     g.add_argument("--controller", default="mimo-fel", metavar="NAME",

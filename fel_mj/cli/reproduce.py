@@ -20,6 +20,7 @@ raised), 2 for a bad command line.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 
@@ -83,16 +84,78 @@ class _McapLog:
         return ok
 
     def blueprint(self, channels):
-        """reproduce.rbl next to the log (Rerun plots the signals with it); None if it failed."""
+        """reproduce.rbl next to the log (Rerun plots the signals with it); None if it failed.
+
+        The blueprint depends only on the channels, the application id and the rerun-sdk version;
+        it is built once (importing rerun costs ~0.5 s) and kept in the user's cache
+        (:func:`blueprint_cache_path`), then copied.
+        """
+        import shutil
+
         rbl = self.path.with_suffix(".rbl")
         try:
+            cached = blueprint_cache_path(channels, self.path.stem)
+            if cached is not None and cached.is_file():
+                shutil.copyfile(cached, rbl)
+                return str(rbl)
             from fel_mj.record.lti_log import write_rerun_blueprint
 
-            return write_rerun_blueprint(rbl, channels, application_id=self.path.stem)
+            out = write_rerun_blueprint(rbl, channels, application_id=self.path.stem)
+            if cached is not None:
+                try:
+                    cached.parent.mkdir(parents=True, exist_ok=True)
+                    tmp = cached.with_suffix(f".tmp{os.getpid()}")
+                    shutil.copyfile(rbl, tmp)
+                    os.replace(tmp, cached)
+                except OSError:
+                    pass   # no cache: the next run builds it again
+            return out
         except Exception as exc:
             print(f"{PROG[0]}: warning: Rerun blueprint {rbl} not written: {type(exc).__name__}: {exc}",
                   file=sys.stderr, flush=True)
             return None
+
+
+#: Reproductions outside the LTI core (the arm room), listed with the LTI ones: name -> (module, factory, text).
+EXTRA = {"sugimoto_arm": ("fel_mj.arm.identify", "sugimoto_arm",
+                          "001 Section V-D on the MuJoCo arm: identification by FEL frequency response")}
+
+
+def _registry() -> dict:
+    """Every reproduction, in the papers' order (001 V-D after 001 Section V)."""
+    from fel_mj.lti import experiments
+
+    out = {}
+    for name, entry in experiments.EXPERIMENTS.items():
+        out[name] = entry
+        if name == "sugimoto_section5":
+            out.update(EXTRA)
+    return out
+
+
+def _factory(name: str):
+    import importlib
+
+    module, factory, _ = _registry()[name]
+    return getattr(importlib.import_module(module), factory)
+
+
+def blueprint_cache_path(channels, application_id: str):
+    """The cached blueprint for these channels: ``<user cache>/fel_mj/rerun/<sha256>.rbl``, or None
+    (no rerun-sdk installed). Keyed by the channels, the application id and the rerun-sdk version."""
+    import hashlib
+    import json
+    import pathlib
+    from importlib import metadata
+
+    try:
+        version = metadata.version("rerun-sdk")
+    except metadata.PackageNotFoundError:
+        return None
+    key = json.dumps({"channels": {k: [list(map(str, c)) for c in v] for k, v in sorted(channels.items())},
+                      "app": application_id, "rerun": version}, sort_keys=True)
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return pathlib.Path(base) / "fel_mj" / "rerun" / (hashlib.sha256(key.encode()).hexdigest()[:32] + ".rbl")
 
 
 def _table(result) -> str:
@@ -108,21 +171,21 @@ def main(argv=None, prog: str = "fel-mj reproduce") -> int:
     PROG[0] = prog
     args = _parser().parse_args(argv)
     from fel_mj.errors import FelError
-    from fel_mj.lti import experiments
 
+    registry = _registry()
     if args.list:
-        for name in experiments.names():
-            print(f"{name:<20} {experiments.EXPERIMENTS[name][2]}")
+        for name, entry in registry.items():
+            print(f"{name:<20} {entry[2]}")
         return 0
     if not args.names:
         print(f"{PROG[0]}: error: give a reproduction NAME or 'all' (see --list); accepted: "
-              + ", ".join(experiments.names()), file=sys.stderr)
+              + ", ".join(registry), file=sys.stderr)
         return 2
-    wanted = experiments.names() if "all" in args.names else list(dict.fromkeys(args.names))
-    unknown = [n for n in wanted if n not in experiments.EXPERIMENTS]
+    wanted = list(registry) if "all" in args.names else list(dict.fromkeys(args.names))
+    unknown = [n for n in wanted if n not in registry]
     if unknown:
         print(f"{PROG[0]}: error: unknown reproduction {unknown[0]!r}; accepted: all, "
-              + ", ".join(experiments.names()), file=sys.stderr)
+              + ", ".join(registry), file=sys.stderr)
         return 2
 
     from fel_mj.runs import check_writable_dir, git_commit, make_run_dir, write_json_atomic
@@ -180,7 +243,7 @@ def _run_all(wanted, run_dir, summary, mcap):
     for name in wanted:
         t0 = time.perf_counter()
         try:
-            result = experiments.run(name)
+            result = experiments.run(name) if name in experiments.EXPERIMENTS else _factory(name)()
         except FelError as exc:
             print(f"== {name}: error: {exc}\n", flush=True)
             summary["reproductions"].append({"name": name, "error": str(exc)})

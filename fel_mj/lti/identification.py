@@ -831,12 +831,24 @@ def normalized_gain(ff, w: float, gamma, rate: float, xi2_weight: float = 0.1) -
     return np.diag(rate * float(w) / ff.n_params / p)                    # Gamma of 000 Section 3.3
 
 
-def identify_by_fel(plant, ff, *, k_fb, frequencies, mu: int, alpha, budget, dt: float, tol: float = 1e-3,
-                    directions=None, n0=None, theta0=None, warm_start: bool = False,
+def identify_by_fel(plant, ff=None, *, k_fb, mu: int, frequencies=None, alpha=None, budget=None,
+                    dt: float | None = None, tol: float | None = None, band=None, max_time: float = 3000.0,
+                    n_extra=None, directions=None, n0=None, theta0=None, warm_start: bool = False,
                     theta_window: str = "instant", output_noise_std: float = 0.0, rng=None,
                     periods: int = 1, criterion: str = "error_and_q", gain: str = "fixed",
-                    weights: str = "none") -> FelIdentification:
+                    weights: str = "none"):
     """Closed-loop identification by FEL frequency response, the 6-step algorithm of 001 Section IV.
+
+    **A plant you do not know** (``frequencies`` not given): give the plant, ``k_fb``, its order
+    ``mu`` and, if you like, a ``band``; the tool probes the 1DOF loop, checks each candidate
+    frequency's convergence condition (Re T(j w) > 0 and a rate bound), scales K_fb or lowers the
+    rate where it fails, refuses in one line what the method cannot reach (before any FEL run),
+    then runs and fits: :func:`fel_mj.lti.identification_plan.identify_unknown` (SISO, continuous
+    time; ``dt`` default 1 ms, ``tol`` 1e-9, ``max_time`` per frequency, ``n_extra`` frequencies
+    beyond mu + 1, noise and rng as below). Returns an
+    :class:`~fel_mj.lti.identification_plan.UnknownPlantIdentification`.
+
+    **Your own settings** (``frequencies``, ``ff``, ``alpha``, ``budget`` and ``dt`` given):
 
     For every frequency omega_i and direction gamma^k: run FEL with
     r = gamma^k sin(omega_i t) (001 eq. (35)) under the learning law (7) for at most
@@ -911,6 +923,23 @@ def identify_by_fel(plant, ff, *, k_fb, frequencies, mu: int, alpha, budget, dt:
     """
     from fel_mj.lti.simulate import simulate_fel
 
+    if frequencies is None:
+        from fel_mj.lti.identification_plan import IdentificationRefused, identify_unknown
+
+        given = [name for name, v in (("ff", ff), ("alpha", alpha), ("budget", budget)) if v is not None]
+        if given:
+            raise IdentificationRefused("input", f"{', '.join(given)} given without frequencies: give frequencies, "
+                                        "ff, alpha, budget and dt together, or none of them (the tool chooses)")
+        return identify_unknown(plant, k_fb=k_fb, mu=mu, band=band, dt=1e-3 if dt is None else dt,
+                                tol=1e-9 if tol is None else tol, n_extra=n_extra, max_time=max_time,
+                                output_noise_std=output_noise_std, rng=rng)
+    missing = [name for name, v in (("ff", ff), ("alpha", alpha), ("budget", budget), ("dt", dt)) if v is None]
+    if missing:
+        raise FelValueError(f"with frequencies given, {', '.join(missing)} must be given too (or give no frequencies "
+                            "and let the tool choose)")
+    if band is not None:
+        raise FelValueError("band is for the automatic plan (no frequencies given); with frequencies, leave it out")
+    tol = 1e-3 if tol is None else tol
     if criterion not in ("error_and_q", "q_change", "error", "q_limit", "budget"):
         raise FelValueError(f"criterion must be 'error_and_q', 'q_change', 'error', 'q_limit' or 'budget', "
                             f"got {criterion!r}")

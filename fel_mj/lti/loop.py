@@ -23,8 +23,8 @@ plant inverse Q_Theta sees y, which depends on Q_Theta's output: there each stag
 small (n_b m) system :math:`(I - \Pi_\Theta E_p) p = \Pi_\Theta (E_z z + E_w w)`.
 
 Two steppers walk the same matrices: :func:`run_reference`, plain numpy (the test reference),
-and :func:`run`, the same arithmetic as a numba-compiled loop (compiled once, cached on disk;
-if numba is missing, :func:`run` falls back to the reference). Continuous time is classical
+and :func:`run`, the same arithmetic as a numba-compiled loop (compiled once, cached on disk outside the checkout,
+:func:`numba_cache_dir`; if numba is missing, :func:`run` falls back to the reference). Continuous time is classical
 RK4 at the fixed step h (the inputs given at the step start, half step and end; the noise is
 held over the step); discrete time is exact.
 """
@@ -40,7 +40,8 @@ import numpy as np
 
 from fel_mj.errors import ConfigError, ReferenceError_
 
-__all__ = ["ClosedLoop", "fel_loop", "run", "run_reference", "use_reference", "sample_signal", "HAVE_NUMBA"]
+__all__ = ["ClosedLoop", "fel_loop", "run", "run_reference", "use_reference", "sample_signal", "HAVE_NUMBA",
+           "numba_cache_dir"]
 
 #: the signals s, in this order, each (m,) except eta (l,)
 SIGNALS = ("y", "u_ff", "u_fb", "target", "u", "a", "eta")
@@ -508,12 +509,30 @@ except (ImportError, ValueError):  # pragma: no cover
 _COMPILED = []   # the numba-compiled kernel, made on the first run() (importing numba costs ~0.3 s)
 
 
+def numba_cache_dir() -> str:
+    """Where numba keeps the compiled kernel: ``$NUMBA_CACHE_DIR`` if set, else the user's cache
+    (``$XDG_CACHE_HOME`` or ``~/.cache``) under ``fel_mj/numba``: outside the checkout, so it is
+    compiled once per source version and machine, and a read-only checkout still caches."""
+    import os
+
+    env = os.environ.get("NUMBA_CACHE_DIR")
+    if env:
+        return env
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "fel_mj", "numba")
+
+
 def _compiled_kernel():
-    """The kernel compiled by numba (cached on disk by numba), or None without numba."""
+    """The kernel compiled by numba (cached on disk, :func:`numba_cache_dir`), or None without numba."""
     if not _COMPILED:
         if not HAVE_NUMBA:  # pragma: no cover - numba is a dependency; without it the reference runs
             _COMPILED.append(None)
         else:
+            import os
+            import sys
+
+            if "numba" not in sys.modules:   # numba reads its cache folder once, when it is imported
+                os.environ.setdefault("NUMBA_CACHE_DIR", numba_cache_dir())
             import numba
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore")  # numba's own deprecation notices

@@ -20,7 +20,31 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal
+
+
+class _LazySignal:
+    """``scipy.signal`` as this module uses it, without importing it (~0.5 s) until it is needed.
+
+    ``signal.tf2ss``-style calls import it. The ``lti``/``dlti`` classes serve isinstance checks
+    (:meth:`Plant.from_scipy`, :func:`as_plant`): an object of those classes can only exist once
+    ``scipy.signal`` is loaded, so while it is not, they are a class nothing is an instance of.
+    """
+
+    class _NoLti:
+        pass
+
+    def __getattr__(self, name):
+        import sys as _sys
+
+        if name in ("lti", "dlti", "TransferFunction", "ZerosPolesGain", "StateSpace") \
+                and "scipy.signal" not in _sys.modules:
+            return self._NoLti
+        import scipy.signal as _signal
+
+        return getattr(_signal, name)
+
+
+signal = _LazySignal()
 
 from fel_mj.errors import PlantError
 from fel_mj.lti._check import check_dt, check_matrix, check_poly
@@ -304,7 +328,7 @@ class Plant:
         nums = []
         den = None
         for j in range(self.n_inputs):
-            nj, den = signal.ss2tf(self.A, self.B, self.C, self.D, input=j)
+            nj, den = _ss2tf(self.A, self.B, self.C, self.D, j)
             nums.append(nj)
         if self.is_siso:
             num = np.atleast_1d(nums[0][0])
@@ -399,8 +423,32 @@ def _siso_ss(num, den, what: str):
     while k < num.size - 1 and abs(num[k] / den[0]) <= 1e-14:
         k += 1
     num = num[k:]
-    a, b, c, d = signal.tf2ss(num, den)
-    return a, b, c, d
+    return _tf2ss(num, den)
+
+
+def _tf2ss(num: np.ndarray, den: np.ndarray):
+    """Controller canonical form of num/den (den degree >= 1, deg num <= deg den): scipy.signal.tf2ss's form."""
+    num = np.asarray(num, dtype=float) / den[0]
+    den = np.asarray(den, dtype=float) / den[0]
+    n = den.size - 1
+    num = np.concatenate([np.zeros(den.size - num.size), num])
+    A = np.zeros((n, n))
+    A[0, :] = -den[1:]
+    A[1:, :-1] = np.eye(n - 1)
+    B = np.zeros((n, 1))
+    B[0, 0] = 1.0
+    C = (num[1:] - num[0] * den[1:])[None, :]
+    D = np.array([[num[0]]])
+    return A, B, C, D
+
+
+def _ss2tf(A, B, C, D, j: int):
+    """Numerators (p, n+1) from input j and the characteristic polynomial (n+1,): scipy.signal.ss2tf's formula,
+    num_i = poly(A - B_j C_i) + (D_ij - 1) poly(A)."""
+    den = np.poly(A)
+    b = B[:, j:j + 1]
+    nums = np.array([np.poly(A - b @ C[i:i + 1, :]) + (D[i, j] - 1.0) * den for i in range(C.shape[0])])
+    return nums, den
 
 
 def _resolve_dt(dt, discrete: bool):

@@ -37,7 +37,7 @@ from fel_mj.lti.parameterization import Feedforward
 from fel_mj.lti.plant import Plant, as_plant
 from fel_mj.lti.prefilter import Constraint, default_theta, prefilter_constraint
 
-__all__ = ["FelResult", "simulate_fel"]
+__all__ = ["FelResult", "simulate_fel", "PeriodSummary", "simulate_fel_periods"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -157,6 +157,23 @@ def _gain_plant(k_fb, m: int, dt) -> Plant:
     return K
 
 
+def _learned_start(ff: Feedforward, prefilter, alpha, theta0, m: int):
+    """(constraint, learned count, checked gain, initial learned Theta (m, lh)) of a run."""
+    con = None if prefilter is None else prefilter_constraint(prefilter, ff)  # carries W
+    lh = ff.n_params if con is None else con.n_learned
+    gain = check_gain(alpha, lh)
+    if theta0 is None:
+        # zeros; with a prefilter a stable start under the constraint (see prefilter.default_theta)
+        return con, lh, gain, (np.zeros((m, lh)) if con is None else con.reduce(default_theta(con, ff)))
+    th_full = ff.check_theta(theta0, "theta0")
+    if con is None:
+        return con, lh, gain, th_full
+    if con.residual(th_full) > 1e-9 * max(1.0, float(np.abs(th_full).max())):
+        raise ParameterError("theta0 does not satisfy the prefilter constraint d_bar = M d_hat + m "
+                             "(000 eq. (35)): build it with constraint.expand(theta_hat)")
+    return con, lh, gain, con.reduce(th_full)
+
+
 def simulate_fel(plant, ff: Feedforward, *, k_fb, reference, t_final: float, dt: float, alpha,
                  theta0=None, prefilter=None, learn: bool = True, disturbance=None,
                  output_noise_std: float = 0.0, rng=None, record_eta: bool = False,
@@ -218,21 +235,7 @@ def simulate_fel(plant, ff: Feedforward, *, k_fb, reference, t_final: float, dt:
     N = check_horizon(t_final, dt)  # t_final a whole number of steps: the run ends exactly there
     t = np.arange(N) * dt
 
-    con = None if prefilter is None else prefilter_constraint(prefilter, ff)  # carries W
-    lh = ff.n_params if con is None else con.n_learned
-    gain = check_gain(alpha, lh)
-    if theta0 is None:
-        # zeros; with a prefilter a stable start under the constraint (see prefilter.default_theta)
-        th_hat0 = np.zeros((m, lh)) if con is None else con.reduce(default_theta(con, ff))
-    else:
-        th_full = ff.check_theta(theta0, "theta0")
-        if con is None:
-            th_hat0 = th_full
-        else:
-            if con.residual(th_full) > 1e-9 * max(1.0, float(np.abs(th_full).max())):
-                raise ParameterError("theta0 does not satisfy the prefilter constraint d_bar = M d_hat + m "
-                                     "(000 eq. (35)): build it with constraint.expand(theta_hat)")
-            th_hat0 = con.reduce(th_full)
+    con, lh, gain, th_hat0 = _learned_start(ff, prefilter, alpha, theta0, m)
     if x0 is None:
         x0 = np.zeros(P.n_states)
     x0 = np.asarray(x0, dtype=float).reshape(-1)
@@ -292,3 +295,138 @@ def simulate_fel(plant, ff: Feedforward, *, k_fb, reference, t_final: float, dt:
 def loop_T(con, ff) -> np.ndarray:
     """T of Theta = Theta_hat T + O (000 eq. (35)); the identity without a prefilter."""
     return np.eye(ff.n_params) if con is None else con.T
+
+
+@dataclass(frozen=True, eq=False)
+class PeriodSummary:
+    """A long FEL run summarised per period (:func:`simulate_fel_periods`): what stays in memory.
+
+    Attributes
+    ----------
+    t : (K+1,) [s]  period boundaries (0, T, 2T, ...)
+    theta : (K+1, m, l)  Theta at the boundaries (the full Theta, prefilter part included)
+    error_rms : (K,)  RMS of e = target - y over each period
+    tracking_rms : (K,)  RMS of r - y over each period (= error_rms without a prefilter)
+    target_rms : (K,)  RMS of the target over each period
+    trace_t : (N',)  times [s] sampled every ``trace_every`` steps over the first ``trace_time`` s
+    trace_r, trace_target, trace_y, trace_uff, trace_ufb : (N', m)  r, the target, y, u_ff, u_fb at those
+        times (``trace_e`` = target - y); trace_theta : (N', m, l) Theta there; :meth:`trace_result` as a FelResult
+    eta_last : (n, l) or None  the regressor over the last period (for 000 Section 3.3's M)
+    z_end : (nz,)  the loop's state at the end (plant, filters, prefilter): ``z0`` of a continuation
+    dt, period : float [s]
+    constraint : Constraint or None
+    """
+
+    t: np.ndarray
+    theta: np.ndarray
+    error_rms: np.ndarray
+    tracking_rms: np.ndarray
+    target_rms: np.ndarray
+    trace_t: np.ndarray
+    trace_r: np.ndarray
+    trace_target: np.ndarray
+    trace_y: np.ndarray
+    trace_uff: np.ndarray
+    trace_ufb: np.ndarray
+    trace_theta: np.ndarray
+    eta_last: np.ndarray | None
+    z_end: np.ndarray
+    dt: float
+    period: float
+    constraint: Constraint | None = field(default=None, repr=False)
+
+    @property
+    def trace_e(self) -> np.ndarray:
+        return self.trace_target - self.trace_y
+
+    def trace_result(self) -> FelResult:
+        """The traced stretch as a :class:`FelResult` (for logs and figures)."""
+        return FelResult(t=self.trace_t.copy(), r=self.trace_r.copy(), target=self.trace_target.copy(),
+                         y=self.trace_y.copy(), e=self.trace_e, u_ff=self.trace_uff.copy(),
+                         u_fb=self.trace_ufb.copy(), theta=self.trace_theta.copy(), eta=None, dt=self.dt,
+                         constraint=self.constraint)
+
+
+def simulate_fel_periods(plant, ff: Feedforward, *, k_fb, reference, periods: int, period: float, dt: float, alpha,
+                         theta0=None, prefilter=None, xi2_input: str = "u_ff", trace_time: float = 0.0,
+                         trace_every: int = 1, keep_eta: bool = False, learn: bool = True, z0=None,
+                         t0: float = 0.0) -> PeriodSummary:
+    """The loop of :func:`simulate_fel`, run period by period for long horizons (10^4-10^5 s) in little memory.
+
+    Same matrices and compiled kernel (:func:`fel_mj.lti.loop.fel_loop`, :func:`fel_mj.lti.loop.run`), so
+    the trajectory is the one simulate_fel gives (tests/test_lti_simulate.py), but only Theta at each
+    period boundary, the RMS error per period, and optionally the first ``trace_time`` seconds of e are kept.
+    ``period`` [s] must be a whole number of steps ``dt``; ``reference`` a callable (evaluated per period).
+    No noise or disturbance. A continuation: ``z0`` (a previous run's ``z_end``), ``theta0`` (its last
+    Theta) and ``t0`` (its end time); ``learn=False`` freezes Theta.
+    """
+    P = as_plant(plant).require_square("FEL")
+    if not isinstance(ff, Feedforward):
+        raise ConfigError(f"ff must be a Feedforward, got {type(ff).__name__}")
+    m = P.n_inputs
+    if P.is_discrete or ff.is_discrete or ff.m != m:
+        raise ConfigError("simulate_fel_periods runs a continuous-time plant with a continuous Feedforward of its size")
+    if not callable(reference):
+        raise ReferenceError_("reference must be a callable t -> float/(m,) for simulate_fel_periods")
+    if xi2_input not in ("u_ff", "u"):
+        raise ConfigError(f"xi2_input must be 'u_ff' (001) or 'u' (000 eq. (12)), got {xi2_input!r}")
+    if isinstance(periods, bool) or not isinstance(periods, numbers.Integral) or periods < 1:
+        raise ConfigError(f"periods must be a positive integer, got {periods!r}")
+    dt = check_positive(dt, "dt")
+    n_per = check_horizon(check_positive(period, "period"), dt) - 1
+    K = _gain_plant(k_fb, m, None)
+    con, lh, gain, th_hat0 = _learned_start(ff, prefilter, alpha, theta0, m)
+    loop = fel_loop(P, K, ff, gain=gain, learn=learn, xi2_input=xi2_input, constraint=con)
+    sg = loop.signals
+    Tm = loop_T(con, ff)
+    O = 0.0 if con is None else con.O
+    z = np.zeros(loop.nz)
+    if z0 is not None:
+        z0 = np.asarray(z0, dtype=float).reshape(-1)
+        if z0.shape != z.shape or not np.all(np.isfinite(z0)):
+            raise ConfigError(f"z0 must be a finite ({loop.nz},) loop state (a previous run's z_end)")
+        z[:] = z0
+    th = np.array(th_hat0, dtype=float).reshape(m, lh)
+    S = np.empty((n_per, loop.ns))
+    TH = np.empty((n_per, m, lh))
+    W0 = np.zeros((n_per, 3 * m))
+    thetas = [th @ Tm + O]
+    e_rms, trk_rms, tg_rms = [], [], []
+    tr_t, tr_r, tr_g, tr_y, tr_uf, tr_ub, tr_th = [], [], [], [], [], [], []
+    eta_last = None
+    n_trace = int(round(trace_time / dt))
+    for k in range(periods):
+        t = t0 + (k * n_per + np.arange(n_per)) * dt
+        W0[:, :m] = sample_signal(reference, t, m, "reference")
+        WH = W0.copy()
+        WH[:, :m] = sample_signal(reference, t + 0.5 * dt, m, "reference")
+        W1 = W0.copy()
+        W1[:, :m] = sample_signal(reference, t + dt, m, "reference")
+        run(loop, z, th, dt, W0, WH, W1, S, TH, 0, n_per, n_per + 1)
+        e = S[:, sg["target"]] - S[:, sg["y"]]
+        if not (np.all(np.isfinite(e)) and np.all(np.isfinite(th))):
+            raise PhysicsError(f"the FEL simulation diverged in period {k + 1} (t <= {t[-1] + dt:.6g} s): lower alpha "
+                               "or the step dt")
+        e_rms.append(float(np.sqrt(np.mean(e ** 2))))
+        trk_rms.append(float(np.sqrt(np.mean((W0[:, :m] - S[:, sg["y"]]) ** 2))))
+        tg_rms.append(float(np.sqrt(np.mean(S[:, sg["target"]] ** 2))))
+        thetas.append(th @ Tm + O)
+        k0 = k * n_per
+        if k0 < n_trace:
+            sel = np.arange(0, min(n_per, n_trace - k0), trace_every)
+            tr_t.append(t[sel])
+            tr_r.append(W0[sel, :m].copy())
+            tr_g.append(S[sel, sg["target"]])
+            tr_y.append(S[sel, sg["y"]])
+            tr_uf.append(S[sel, sg["u_ff"]])
+            tr_ub.append(S[sel, sg["u_fb"]])
+            tr_th.append(TH[sel] @ Tm + O)
+        if keep_eta and k == periods - 1:
+            eta_last = S[:, sg["eta"]].copy()
+    cat = (lambda v, shape: np.concatenate(v) if v else np.zeros(shape))
+    return PeriodSummary(t=t0 + np.arange(periods + 1) * n_per * dt, theta=np.array(thetas),
+                         error_rms=np.array(e_rms), tracking_rms=np.array(trk_rms), target_rms=np.array(tg_rms),
+                         trace_t=cat(tr_t, (0,)), trace_r=cat(tr_r, (0, m)), trace_target=cat(tr_g, (0, m)),
+                         trace_y=cat(tr_y, (0, m)), trace_uff=cat(tr_uf, (0, m)), trace_ufb=cat(tr_ub, (0, m)),
+                         trace_theta=cat(tr_th, (0, m, ff.n_params)), eta_last=eta_last, z_end=z.copy(), dt=dt, period=n_per * dt,
+                         constraint=con)

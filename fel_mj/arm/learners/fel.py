@@ -14,7 +14,6 @@ from typing import Any
 
 import numpy as np
 from scipy.linalg import expm
-from scipy.signal import cont2discrete, lfilter, ss2tf
 
 from fel_mj._check import finite_number
 from fel_mj.arm.learners.base import Learner, register_learner
@@ -107,6 +106,8 @@ class Prefilter:
         # (piecewise-linear input): a zero-order hold would lag every state by dt/2,
         # which s^k W r amplifies by omega^k. Each state component of 001 eq. (3)
         # is a linear filter of the input; run it as one lfilter each, from rest at r0.
+        from scipy.signal import lfilter   # scipy.signal costs ~0.5 s to import: imported where used
+
         u = r_ext - r0
         xi = np.empty((k, u.shape[0], m))
         for i, (b, a) in enumerate(_component_filters(float(self.omega), k, float(dt))):
@@ -127,6 +128,8 @@ class Prefilter:
 @functools.lru_cache(maxsize=32)
 def _component_filters(omega: float, k: int, dt: float) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
     """(b, a) of each state of (sI - F)^{-1} g, d(s) = (s + omega)^k, first-order hold at dt (cached)."""
+    from scipy.signal import cont2discrete, ss2tf   # imported where used (~0.5 s)
+
     F, g = companion(np.poly(np.full(k, -omega)))
     out = []
     for i in range(k):

@@ -11,7 +11,6 @@ next to the FEL learners. It never reads the model.
 from __future__ import annotations
 
 import numpy as np
-from scipy.signal import butter, filtfilt
 
 from fel_mj._check import finite_number
 from fel_mj.arm.learners.base import Learner, TrialSignals, register_learner
@@ -148,6 +147,8 @@ class PdIlc(Learner):
         nyq = 0.5 / self.dt
         if not self.q_cutoff < nyq:
             raise ConfigError(f"q_cutoff must be below the Nyquist frequency {nyq:g} Hz, got {self.q_cutoff:g}")
+        from scipy.signal import butter   # imported where used (~0.5 s)
+
         self._q_filter = butter(self.q_order, self.q_cutoff / nyq)  # Q, run zero-phase by filtfilt
 
     def param_norm(self):
@@ -200,4 +201,6 @@ class PdIlc(Learner):
         shifted[n - s:] = learn_sig[-1:]
         b, a = self._q_filter
         new = self._u.transpose(1, 0, 2) + self.gain * shifted  # (N, n_arms, 2)
+        from scipy.signal import filtfilt
+
         self._u[...] = filtfilt(b, a, new, axis=0).transpose(1, 0, 2)  # Q: zero-phase (forward-backward)

@@ -30,7 +30,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from scipy.signal import butter, filtfilt
 
 from fel_mj._check import finite_number
 from fel_mj.arm.learners.base import Learner, TrialSignals, register_learner
@@ -410,6 +409,8 @@ class NonlinearMimoFel(_Features, Learner):
                                friction_v0=self.friction_v0)
         y = tau[:-1]
         if self.measure_cutoff is not None:
+            from scipy.signal import butter, filtfilt   # imported where used (~0.5 s)
+
             b, aa = butter(2, self.measure_cutoff * 2 * dt)
             P = filtfilt(b, aa, P, axis=0)  # the same linear filter on both sides keeps tau = phi Theta
             y = filtfilt(b, aa, y, axis=0)

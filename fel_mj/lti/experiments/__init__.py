@@ -17,6 +17,9 @@ wongsura_fig7            002 Fig. 7: DTFEL with a disturbance, no anti-fluctuato
 wongsura_fig8            002 Fig. 8: DTFEL with a disturbance and the anti-fluctuator
 =======================  ===============================================================
 
+``fel-mj reproduce`` adds ``sugimoto_arm`` (001 Section V-D on the MuJoCo arm,
+:func:`fel_mj.arm.identify.sugimoto_arm`), which lives in the arm room.
+
 Modules are imported when a factory is asked for, so listing names costs nothing and one
 experiment's import does not hold up another's.
 """

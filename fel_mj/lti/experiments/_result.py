@@ -13,7 +13,10 @@ import numpy as np
 
 from fel_mj.errors import ConfigError
 
-__all__ = ["ClaimRow", "ExperimentResult", "save_figure", "envelope"]
+__all__ = ["ClaimRow", "ExperimentResult", "save_figure", "envelope", "new_figure", "lean"]
+
+#: Resolution of the reproductions' PNGs [dots per inch].
+DPI = 90
 
 
 @dataclass(frozen=True)
@@ -92,11 +95,32 @@ class ExperimentResult:
         save_figure(fig, path)
 
 
-def save_figure(fig, path) -> None:
-    """Write a matplotlib figure to ``path`` as PNG, atomically (fel_mj._io); closes it."""
-    import io
+def new_figure(nrows: int, ncols: int, figsize, **subplots):
+    """A matplotlib Figure and its axes, without pyplot (no global state, ~0.1 s less to import).
 
-    import matplotlib.pyplot as plt
+    Returns ``(fig, axes)`` as :meth:`matplotlib.figure.Figure.subplots` gives them.
+    """
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(nrows, ncols, **subplots)
+
+
+def lean(*axes) -> None:
+    """No minor ticks on these axes: on a log axis they are most of matplotlib's drawing time
+    (a tick is a handful of artists), and the figure reads the same without them."""
+    from matplotlib.ticker import NullLocator
+
+    for ax in axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            if axis.get_scale() == "log":
+                axis.set_minor_locator(NullLocator())
+
+
+def save_figure(fig, path) -> None:
+    """Write a matplotlib figure to ``path`` as PNG, atomically (fel_mj._io); closes it if pyplot holds it."""
+    import io
+    import sys
 
     from fel_mj._io import write_bytes_atomic
 
@@ -106,10 +130,11 @@ def save_figure(fig, path) -> None:
         if not os.path.isdir(d):
             raise ConfigError(f"cannot write {path}: folder {d} does not exist")
         buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=110)
+        fig.savefig(buf, format="png", dpi=DPI)
         write_bytes_atomic(path, buf.getvalue())
     finally:
-        plt.close(fig)
+        if "matplotlib.pyplot" in sys.modules:
+            sys.modules["matplotlib.pyplot"].close(fig)
 
 
 def envelope(t, y, buckets: int = 2000):

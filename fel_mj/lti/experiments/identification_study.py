@@ -37,7 +37,8 @@ from fel_mj.lti.identification import (
 
 __all__ = ["ISSUE_PLANT", "SUGIMOTO_PLANT", "StudyPlant", "random_biproper_plant", "band_frequencies",
            "filter_for_band", "coefficient_sensitivity", "accuracy_study", "stop_rule_study", "noise_study",
-           "format_accuracy", "format_stops", "format_noise", "bode_figure"]
+           "format_accuracy", "format_stops", "format_noise", "bode_figure", "UnknownCase", "AUDIT_PLANTS",
+           "CATEGORIES", "unknown_plant_cases", "run_unknown_case", "unknown_plant_study", "format_unknown"]
 
 #: The issue's plant: 2 (s + 1)(s + 4) / (s^2 + 2 s + 10), high-frequency gain 2, poles -1 +- 3j
 ISSUE_PLANT = ((2.0, 10.0, 8.0), (1.0, 2.0, 10.0))
@@ -326,3 +327,228 @@ def bode_figure(path, plant=ISSUE_PLANT, dt: float = 1e-3) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=80)
     plt.close(fig)
+
+
+# =========================================================================== the unknown-plant study (issue 17)
+#
+# The study above picks its test frequencies and filter from the plant's own poles and zeros
+# (band_frequencies(_band(num, den))), which a user identifying an unknown plant does not have.
+# Below, every plant is identified by identify_by_fel(plant, k_fb=..., mu=...) with no other
+# setting: the probe, the plan and its checks (fel_mj.lti.identification_plan) choose the
+# frequencies, the filter and the rates. The set is drawn here (seeded) in the categories an
+# auditor would try, plus the audit's own plants and cases the method cannot reach (each must be
+# refused in one line before any FEL run).
+
+
+@dataclass(frozen=True)
+class UnknownCase:
+    """One case of the unknown-plant study.
+
+    Attributes
+    ----------
+    label, category : str
+    num, den : ndarray  the plant (highest power first); for a MIMO/discrete scope case see ``plant``
+    k_fb : float  the user's stabilizing gain
+    mu : int  the order given to the tool (a wrong one on purpose in an "order" case)
+    band : (lo, hi) or None  the band given to the tool
+    noise : float  sensor noise std on y
+    seed : int  noise seed
+    expect : str  "identify", or the refusal condition expected
+    max_time : float [s]  per frequency
+    plant : Plant or None  overrides num/den (scope cases)
+    """
+
+    label: str
+    category: str
+    num: np.ndarray
+    den: np.ndarray
+    k_fb: float
+    mu: int
+    band: tuple | None = None
+    noise: float = 0.0
+    seed: int = 0
+    expect: str = "identify"
+    max_time: float = 3000.0
+    plant: object = None
+
+
+#: The audit's plants (issue 17) and the two of the earlier study, with the audit's gains.
+AUDIT_PLANTS = (
+    ("audit wide band", "wide band", np.polymul([1, 0.2], [1, 20]), np.polymul([1, 0.1], [1, 50]), 5.0),
+    ("audit third order", "third order", np.array([1.5, 4, 7, 3.0]), np.array([1, 3, 5, 2.5]), 3.0),
+    ("audit non-minimum phase", "non-minimum phase", np.array([1, 2, -3.0]), np.array([1, 3, 2.0]), 0.5),
+    ("audit lightly damped", "lightly damped", np.array([4.0]), np.array([1, 0.2, 4.0]), 5.0),
+    ("001 Section V", "biproper", np.array(SUGIMOTO_PLANT[0]), np.array(SUGIMOTO_PLANT[1]), 5.0),
+    ("issue 11", "biproper", np.array(ISSUE_PLANT[0]), np.array(ISSUE_PLANT[1]), 5.0),
+)
+
+_GAINS = (5.0, 2.0, 1.0, 0.5, 0.2)
+
+
+def _stabilizing_gain(num, den) -> float:
+    """The first of 5, 2, 1, 0.5, 0.2 that stabilizes the loop (drawing the set may use the plant)."""
+    for k in _GAINS:
+        if np.max(np.roots(np.polyadd(den, k * np.asarray(num))).real) < -1e-3:
+            return k
+    raise ValueError("no gain of the list stabilizes the drawn plant")
+
+
+def _draw(gen, category: str):
+    """(num, den) of one drawn plant of a category (stable poles; zeros as the category says)."""
+    def real(lo, hi, n):
+        return -10 ** gen.uniform(lo, hi, n)
+
+    def pair(wn, zeta):
+        p = wn * (-zeta + 1j * np.sqrt(1 - zeta ** 2))
+        return [p, np.conj(p)]
+    n0 = gen.uniform(0.5, 3.0)
+    if category == "lightly damped":
+        poles = pair(10 ** gen.uniform(-0.3, 0.7), gen.uniform(0.02, 0.08)) + list(real(-0.3, 0.7, 1))
+        zeros = real(-0.3, 0.7, 3)
+    elif category == "lightly damped, strictly proper":
+        poles = pair(10 ** gen.uniform(-0.3, 0.7), gen.uniform(0.02, 0.08))
+        zeros = []
+    elif category == "wide band":
+        poles = list(real(-1.0, -0.5, 1)) + list(real(0.3, 0.8, 1)) + list(real(1.3, 1.7, 1))
+        zeros = list(real(-0.8, -0.3, 1)) + list(real(0.5, 1.0, 1)) + list(real(1.0, 1.5, 1))
+    elif category == "non-minimum phase":
+        poles = pair(10 ** gen.uniform(-0.2, 0.6), gen.uniform(0.3, 0.8)) + list(real(-0.3, 0.7, 1))
+        zeros = [10 ** gen.uniform(0.0, 0.7)] + list(real(-0.3, 0.7, 2))
+    elif category == "third order":
+        poles = pair(10 ** gen.uniform(-0.3, 0.7), gen.uniform(0.2, 0.9)) + list(real(-0.5, 1.0, 1))
+        zeros = real(-0.5, 1.0, 3)
+    elif category == "fourth order":
+        poles = pair(10 ** gen.uniform(-0.3, 0.3), gen.uniform(0.2, 0.7)) + \
+            pair(10 ** gen.uniform(0.4, 1.0), gen.uniform(0.2, 0.7))
+        zeros = real(-0.5, 1.0, 4)
+    elif category == "strictly proper, relative degree 1":
+        poles = pair(10 ** gen.uniform(-0.3, 0.7), gen.uniform(0.2, 0.9)) + list(real(-0.5, 1.0, 1))
+        zeros = real(-0.5, 1.0, 2)
+    elif category == "strictly proper, relative degree 2":
+        poles = pair(10 ** gen.uniform(-0.3, 0.7), gen.uniform(0.3, 0.9)) + list(real(-0.5, 1.0, 1))
+        zeros = real(-0.5, 1.0, 1)
+    else:  # pragma: no cover
+        raise ValueError(category)
+    num = n0 * np.real(np.poly(zeros)) if len(zeros) else np.array([n0 * 10 ** gen.uniform(0, 1)])
+    return num, np.real(np.poly(poles))
+
+
+#: Categories of the drawn set, and how many of each.
+CATEGORIES = (("lightly damped", 2), ("lightly damped, strictly proper", 1), ("wide band", 2),
+              ("non-minimum phase", 2), ("third order", 2), ("fourth order", 2),
+              ("strictly proper, relative degree 1", 1), ("strictly proper, relative degree 2", 1))
+#: Sensor noise of the noisy rows (1 % of the test sinusoid's amplitude).
+NOISE_STD = 0.01
+
+
+def unknown_plant_cases(seed: int = 17, noisy: bool = True) -> list[UnknownCase]:
+    """The hidden-style set: the audit's plants, drawn plants per category, refusal cases; each
+    identifiable plant also once with sensor noise (std :data:`NOISE_STD`) when ``noisy``."""
+    from fel_mj.lti.plant import Plant
+
+    gen = np.random.default_rng(seed)
+    cases = []
+    for label, cat, num, den, k in AUDIT_PLANTS:
+        cases.append(UnknownCase(label, cat, np.asarray(num, float), np.asarray(den, float), k, len(den) - 1))
+    for cat, n in CATEGORIES:
+        for i in range(n):
+            num, den = _draw(gen, cat)
+            cases.append(UnknownCase(f"{cat} #{i}", cat, num, den, _stabilizing_gain(num, den), len(den) - 1))
+    # an unstable plant that K_fb stabilizes: inside the method at single frequencies
+    cases.append(UnknownCase("unstable, stabilized by K_fb", "unstable plant", np.array([1.0, 2.0]),
+                             np.array([1.0, -1.0]), 2.0, 1))
+    if noisy:
+        cases += [UnknownCase(c.label + ", noise", c.category, c.num, c.den, c.k_fb, c.mu, noise=NOISE_STD, seed=i)
+                  for i, c in enumerate(list(cases))]
+    nmp = AUDIT_PLANTS[2]
+    refusals = [
+        UnknownCase("K_fb does not stabilize", "refusal", np.array([1.0, 1.0]), np.array([1.0, -0.5, 2.0]), 0.1, 2,
+                    expect="closed_loop_unstable"),
+        UnknownCase("non-minimum phase, band where Re T < 0", "refusal", nmp[2], nmp[3], nmp[4], 2,
+                    band=(0.05, 0.4), expect="positive_real"),
+        UnknownCase("lightly damped, max_time too short", "refusal", np.array([4.0]), np.array([1, 0.2, 4.0]), 5.0,
+                    2, band=(1.0, 10.0), max_time=150.0, expect="time"),
+        UnknownCase("third order given as mu = 2", "refusal", np.array([1.5, 4, 7, 3.0]), np.array([1, 3, 5, 2.5]),
+                    3.0, 2, expect="order"),
+        UnknownCase("discrete-time plant", "refusal", np.array([1.0, 0.2]), np.array([1.0, 0.3]), 0.5, 1,
+                    expect="scope", plant=Plant.tf([1.0, 0.2], [1.0, 0.3], dt=0.05)),
+        UnknownCase("2 x 2 plant", "refusal", np.array([1.0]), np.array([1.0, 1.0]), 1.0, 1, expect="scope",
+                    plant=Plant.ss(-np.eye(2), np.eye(2), np.eye(2), np.eye(2))),
+    ]
+    return cases + refusals
+
+
+def run_unknown_case(case: UnknownCase, dt: float = 1e-3) -> dict:
+    """Identify one case with the tool's own settings; the row of the study table."""
+    import time as _time
+
+    from fel_mj.lti.identification import identify_by_fel
+    from fel_mj.lti.identification_plan import IdentificationRefused, fit_sensitivity
+    from fel_mj.lti.plant import Plant
+
+    P = case.plant if case.plant is not None else Plant.tf(case.num, case.den)
+    c0 = _time.process_time()
+    row = dict(label=case.label, category=case.category, num=case.num, den=case.den, k_fb=case.k_fb, mu=case.mu,
+               noise=case.noise, expect=case.expect, band=case.band)
+    try:
+        ident = identify_by_fel(P, k_fb=case.k_fb, mu=case.mu, band=case.band, dt=dt, max_time=case.max_time,
+                                output_noise_std=case.noise, rng=case.seed)
+    except IdentificationRefused as exc:
+        row.update(outcome="refused", condition=exc.condition, message=str(exc), cpu=_time.process_time() - c0)
+        return row
+    if ident.estimate.mu != len(case.den) - 1:
+        row.update(outcome="identified with the wrong order", cpu=_time.process_time() - c0,
+                   message=f"fitted order {ident.estimate.mu}, true {len(case.den) - 1}")
+        return row
+    err = siso_coefficient_errors(ident.estimate, case.num, case.den)
+    row.update(outcome="identified", max_rel=err["max_rel"], max_abs=err["max_abs"], cpu=_time.process_time() - c0,
+               experiment=ident.experiment_time, probe=ident.plan.probe_time,
+               frequencies=[r.w for r in ident.runs], k_scales=[r.plan.k_scale for r in ident.runs],
+               retries=sum(len(r.attempts) - 1 for r in ident.runs), converged=sum(r.converged for r in ident.runs),
+               est_num=ident.estimate.num, est_den=ident.estimate.den,
+               kappa=fit_sensitivity(case.num, case.den, [r.w for r in ident.runs]),
+               pq=max(abs(r.xi[0] * P.freqresp([r.w]).ravel()[0] - 1) for r in ident.runs))
+    return row
+
+
+def unknown_plant_study(seed: int = 17, noisy: bool = True, dt: float = 1e-3, progress=None) -> list[dict]:
+    """Every case of :func:`unknown_plant_cases`, identified (or refused) by the tool's own settings."""
+    rows = []
+    for case in unknown_plant_cases(seed, noisy):
+        rows.append(run_unknown_case(case, dt=dt))
+        if progress is not None:
+            progress(rows[-1])
+    return rows
+
+
+def format_unknown(rows: list[dict]) -> str:
+    """Markdown tables of :func:`unknown_plant_study`: identified plants, then refusals."""
+    ok = [r for r in rows if r["outcome"] == "identified"]
+    L = ["| plant | num / den | K_fb | noise | worst rel. coef. error | max abs(PQ-1) | kappa (37) "
+         "| test w [rad/s] (K_fb x) | experiment [s] | of it probe [s] | CPU [s] |",
+         "|---|---|---|---|---|---|---|---|---|---|---|"]
+    for r in ok:
+        ws = ", ".join(f"{w:.3g}" + (f" (x{k:g})" if k != 1 else "") for w, k in zip(r["frequencies"], r["k_scales"]))
+        L.append(f"| {r['label']} | {_tf(r['num'], r['den'])} | {r['k_fb']:g} | {r['noise']:g} | {r['max_rel']:.1e} | "
+                 f"{r['pq']:.1e} | {r['kappa']:.0f} | {ws} | {r['experiment']:.0f} | {r['probe']:.0f} | {r['cpu']:.2f} |")
+    clean = [r for r in ok if r["noise"] == 0]
+    noisy = [r for r in ok if r["noise"] > 0]
+    L.append("")
+    for name, sel in (("noise-free", clean), ("with noise", noisy)):
+        if sel:
+            e = np.array([r["max_rel"] for r in sel])
+            L.append(f"- {name}: {len(sel)} plants, worst relative coefficient error: max {e.max():.2g}, median "
+                     f"{np.median(e):.2g}; {int(np.sum(e <= 1e-3))}/{len(sel)} at or below 0.1 %; experiment time "
+                     f"median {np.median([r['experiment'] for r in sel]):.0f} s (max "
+                     f"{max(r['experiment'] for r in sel):.0f}), CPU median {np.median([r['cpu'] for r in sel]):.2f} s "
+                     f"(max {max(r['cpu'] for r in sel):.2f})")
+    wrong = [r for r in rows if r["expect"] == "identify" and r["outcome"] != "identified"]
+    for r in wrong:
+        L.append(f"- {r['label']}: {r['outcome']}: {r.get('message', '')}")
+    ref = [r for r in rows if r["expect"] != "identify"]
+    if ref:
+        L += ["", "| case | expected | outcome | condition | the one line | CPU [s] |", "|---|---|---|---|---|---|"]
+        for r in ref:
+            L.append(f"| {r['label']} | {r['expect']} | {r['outcome']} | {r.get('condition', '-')} | "
+                     f"{r.get('message', '-')} | {r['cpu']:.2f} |")
+    return "\n".join(L) + "\n"

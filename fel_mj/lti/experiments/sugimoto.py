@@ -25,7 +25,7 @@ from fel_mj.lti.identification import (
     whole_period_window,
 )
 
-__all__ = ["SugimotoResult", "sugimoto_section5", "printed_q_rounding", "PAPER_P_FEL", "PAPER_P_CON", "PAPER_Q1", "PAPER_Q2", "PAPER_M",
+__all__ = ["SugimotoResult", "sugimoto_section5", "printed_q_rounding", "exponential_decay", "PAPER_P_FEL", "PAPER_P_CON", "PAPER_Q1", "PAPER_Q2", "PAPER_M",
            "ALPHA_SWEEP", "M_WINDOWS"]
 
 # 001 Section V, as printed: (num, den), highest power first
@@ -70,6 +70,44 @@ def _p_from_printed(v) -> np.ndarray:
     return np.array([n1, n2, d1, d2])
 
 
+def min_max_solution(J, b) -> np.ndarray:
+    r"""The x of least max_i |x_i| with J x = b (J (m, n) of rank m < n): the linear program, solved by its dual.
+
+    .. math:: \min_x \|x\|_\infty \;\text{s.t.}\; Jx = b \quad = \quad
+        \max_y \; b^T y \;\text{s.t.}\; \|J^T y\|_1 \le 1 .
+
+    The dual's polytope has its vertices where m - 1 components of J^T y vanish, so its maximum is
+    the largest |b^T v| / ||J^T v||_1 over the null vectors v of every m - 1 rows of J^T (for J 4 x 10,
+    120 choices). By complementary slackness x_i = t sign((J^T y)_i) where (J^T y)_i != 0, and the rest
+    of x solves J x = b. (Exact, and without scipy.optimize, which would cost ``reproduce`` 0.1-0.3 s to import.)
+    """
+    import itertools
+
+    J = np.asarray(J, float)
+    b = np.asarray(b, float)
+    m, n = J.shape
+    A = J.T
+    best, best_y = -1.0, None
+    for S in itertools.combinations(range(n), m - 1):
+        _, sv, vt = np.linalg.svd(A[list(S)])
+        if sv[-1] < 1e-12 * max(1.0, sv[0]):
+            continue
+        v = vt[-1]
+        norm1 = float(np.abs(A @ v).sum())
+        if norm1 <= 0:
+            continue
+        val = abs(float(b @ v)) / norm1
+        if val > best:
+            best, best_y = val, np.sign(float(b @ v)) * v / norm1
+    t = best
+    g = A @ best_y
+    free = np.abs(g) <= 1e-9 * np.abs(g).max()
+    x = np.where(free, 0.0, t * np.sign(g))
+    if free.any():
+        x[free], *_ = np.linalg.lstsq(J[:, free], b - J[:, ~free] @ x[~free], rcond=None)
+    return x
+
+
 def printed_q_rounding() -> dict:
     """How far 001's printed P_FEL is determined by its printed Q_Theta1, Q_Theta2 (four significant digits).
 
@@ -80,15 +118,13 @@ def printed_q_rounding() -> dict:
       that box, the least over 1500 seeded uniform draws inside it.
     * ``units_to_printed``: the smallest max |change|, in units of each last digit, that makes
       the Q's give the printed P_FEL to its printed digits (min-max by successive linear
-      programs; ``units_residual`` is what is left, below half a unit of P_FEL's last digit).
+      programs, :func:`min_max_solution`; ``units_residual`` is what is left, below half a unit of P_FEL's last digit).
 
     Returns
     -------
     dict
     """
     import itertools
-
-    from scipy.optimize import linprog
 
     v0 = np.r_[PAPER_Q1[0], PAPER_Q1[1][1:], PAPER_Q2[0], PAPER_Q2[1][1:]]
     true = np.r_[PLANT_NUM[1:], PLANT_DEN[1:]]
@@ -111,11 +147,7 @@ def printed_q_rounding() -> dict:
         r = target - _p_from_printed(v0 + u * x)
         J = np.column_stack([(_p_from_printed(v0 + u * (x + 1e-7 * e_i)) - _p_from_printed(v0 + u * x)) / 1e-7
                              for e_i in np.eye(u.size)])
-        n = u.size
-        res = linprog(np.r_[np.zeros(n), 1.0],
-                      A_ub=np.r_[np.c_[np.eye(n), -np.ones(n)], np.c_[-np.eye(n), -np.ones(n)]], b_ub=np.zeros(2 * n),
-                      A_eq=np.c_[J, np.zeros(4)], b_eq=r + J @ x, bounds=[(None, None)] * (n + 1))
-        x = res.x[:n]
+        x = min_max_solution(J, r + J @ x)
     resid = float(np.abs(target - _p_from_printed(v0 + u * x)).max())
     return dict(cond=float(np.linalg.cond(A)), err_printed_q=err(np.zeros(u.size)), err_range=(lo, hi),
                 units_to_printed=float(np.abs(x).max()), units_residual=resid)
@@ -147,6 +179,32 @@ def _band_below(a, e, level: float):
     lo = cross(i - 1, i) if i > 0 else float(a[i])
     hi = cross(j, j + 1) if j < a.size - 1 else float(a[j])
     return lo, hi
+
+
+def exponential_decay(t, e, w: float):
+    """The error's amplitude at w per one-period window (windows every half period) and its exponential fit.
+
+    Theorem 1 of 001 bounds ||e(t)|| <= phi exp(-sigma t): the lock-in amplitude |E(jw)| of e over
+    one-period windows is fitted by log |E| = a - sigma t over the windows from the largest one on.
+
+    Returns
+    -------
+    (mid-times (K,) [s], amplitudes (K,), sigma [1/s], R^2 of the fit)
+    """
+    t = np.asarray(t, float)
+    e = np.asarray(e, float).reshape(t.size, -1)[:, 0]
+    per = 2 * np.pi / w
+    starts = np.arange(0.0, t[-1] - t[0] - per + 1e-9, per / 2) + t[0]
+    amps = np.array([abs(phasor(e, t, w, (t >= a - 1e-12) & (t <= a + per + 1e-12))) for a in starts])
+    mids = starts + per / 2
+    k = int(np.argmax(amps))
+    if amps.size - k < 3:
+        return mids, amps, float("nan"), float("nan")
+    y = np.log(amps[k:])
+    A = np.polyfit(mids[k:], y, 1)
+    ss = np.sum((y - y.mean()) ** 2)
+    r2 = 1.0 - np.sum((y - np.polyval(A, mids[k:])) ** 2) / ss if ss > 0 else 1.0
+    return mids, amps, float(-A[0]), float(r2)
 
 
 def _spread(e) -> str:
@@ -199,18 +257,15 @@ class SugimotoResult(ExperimentResult):
     def _draw(self):
         """Figs. 4-7 of 001 in one figure: errors, learned inverses and estimates (Bode magnitude and
         phase, as 001's Figs. 5-6 are), estimation errors."""
-        import matplotlib
+        from fel_mj.lti.experiments._result import envelope, lean, new_figure
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        fig, ax = plt.subplots(3, 2, figsize=(11, 11))
+        fig, ax = new_figure(3, 2, (11, 11))
         for run, ls in zip(self.fel.runs, ("-", "--")):
             res = run.result
-            ax[0, 0].plot(res.t, np.asarray(res.e)[:, 0], ls, lw=0.8, label=f"e, w = {run.w:g} rad/s")
+            ax[0, 0].plot(*envelope(res.t, np.asarray(res.e)[:, 0], 1000), ls, lw=0.8, label=f"e, w = {run.w:g} rad/s")
         ax[0, 0].set(xlabel="t [s]", ylabel="e [-]", title="Fig. 4: tracking errors, noise-free")
         ax[0, 0].legend()
-        w = np.logspace(-1, 2, 400)
+        w = np.logspace(-1, 2, 200)
         s = 1j * w
         Ptrue = np.polyval(PLANT_NUM, s) / np.polyval(PLANT_DEN, s)
         ff = self.settings["ff"]
@@ -251,8 +306,9 @@ class SugimotoResult(ExperimentResult):
             ax[0, 1].loglog(w, np.maximum(np.abs(Ptrue - val), 1e-16), st, lw=0.9, label=lab)
         ax[0, 1].set(xlabel="w [rad/s]", ylabel="|P - P_est|", title="Fig. 7: estimation error")
         ax[0, 1].legend(fontsize=8)
+        lean(*ax.ravel())
         fig.suptitle(self.title)
-        fig.tight_layout()
+        fig.subplots_adjust(left=0.07, right=0.985, bottom=0.05, top=0.94, hspace=0.35, wspace=0.2)
         return fig
 
 
@@ -349,6 +405,15 @@ def sugimoto_section5(*, alpha: float = ALPHA, dt: float = 1e-3, tol: float = 1e
             paper=f"around t_{tag} = {tb:g} s",
             measured=f"|E(jw)|/|R| over the last period before {tb:g} s: {amp:.1e}",
             ok=bool(amp < 1e-2)))
+    decays = [exponential_decay(r.result.t, r.result.e, r.w) for r in fel.runs]
+    rows.append(ClaimRow(
+        claim="Theorem 1: the tracking error converges exponentially (Fig. 4), not only its final value",
+        paper="||e(t)|| <= phi exp(-sigma t), sigma > 0",
+        measured="; ".join(f"w = {r.w:g}: |E(jw)| per period falls at sigma = {d[2]:.3g}/s (time constant "
+                           f"{1 / d[2]:.3g} s; R^2 {d[3]:.3f} of the log-linear fit from the largest period on, "
+                           f"{d[1].size} windows: {d[1].max():.2g} -> {d[1][-1]:.1g})"
+                           for r, d in zip(fel.runs, decays)),
+        ok=bool(all(d[2] > 0 and d[3] > 0.9 for d in decays))))
     for run, tag, printed in zip(fel.runs, ("1", "2"), (PAPER_Q1, PAPER_Q2)):
         gap = np.linalg.norm(run.theta - theta0) / np.linalg.norm(theta0)
         q_err = abs(run.xi[0] * plant.freqresp([run.w])[0] - 1)
@@ -386,13 +451,21 @@ def sugimoto_section5(*, alpha: float = ALPHA, dt: float = 1e-3, tol: float = 1e
         return ", ".join(f"w={r.w:g}: " + (f"stop met at {r.t_converged:.1f} s" if r.converged
                                            else f"stop not met, Theta at {r.t_converged:.0f} s") for r in runs)
     n_conv = [sum(f.converged for f in fn.runs) for fn in fel_n]
+    a_s = np.array(sorted(sweep)) if sweep else np.array([alpha])
+    e_s = np.array([sweep[a] for a in a_s]) if sweep else np.array([e_fel])
+    band = _band_below(a_s, e_s, paper_fel)
     rows.append(ClaimRow(
-        claim=f"P_FEL (no K_fb knowledge), max |coefficient error|, same budget, alpha = {alpha:g}",
+        claim="P_FEL (no K_fb knowledge), max |coefficient error|, same budgets and stop, over alpha "
+              f"(001 prints no alpha; alpha = {alpha:g} is the one that reproduces the printed Q_Theta1, Q_Theta2)",
         paper=f"{_tf_str(*PAPER_P_FEL)}: {paper_fel:.3g}",
-        measured=f"{_tf_str(fel.estimate.num, fel.estimate.den)}: {e_fel:.2g} ({stops(fel.runs)}); "
+        measured="coefficient error " + ", ".join(f"{a:g}: {e:.2g}" for a, e in zip(a_s, e_s))
+                 + f" (median {np.median(e_s):.2g}); "
+                 + (f"beats the paper for alpha in about [{band[0]:.1f}, {band[1]:.1f}], not outside"
+                    if band else "never beats the paper")
+                 + f"; at alpha = {alpha:g}: {_tf_str(fel.estimate.num, fel.estimate.den)}, {e_fel:.2g} ({stops(fel.runs)}); "
                  f"noise {noise_std:g}, {seeds} seeds: " + _spread(e_fel_n)
                  + f" ({sum(n_conv)}/{2 * seeds} runs met the stop)",
-        ok=bool(e_fel < paper_fel)))
+        ok=bool(band is not None and band[0] <= alpha <= band[1])))
     rnd = printed_q_rounding()
     lo, hi = rnd["err_range"]
     rows.append(ClaimRow(
@@ -403,17 +476,6 @@ def sugimoto_section5(*, alpha: float = ALPHA, dt: float = 1e-3, tol: float = 1e
                  f"ranges over [{lo:.1g}, {hi:.2g}], and changes of at most {rnd['units_to_printed']:.2f} units "
                  f"of the last digits give the printed P_FEL to its digits: agreement up to rounding",
         ok=bool(lo < paper_fel < hi and rnd["units_to_printed"] < 2.0 and rnd["units_residual"] < 5e-5)))
-    if sweep:
-        a_s = np.array(sorted(sweep))
-        e_s = np.array([sweep[a] for a in a_s])
-        band = _band_below(a_s, e_s, paper_fel)
-        rows.append(ClaimRow(
-            claim="P_FEL vs alpha (001 prints no alpha), same budgets and stop",
-            paper=f"{paper_fel:.3g} (alpha unknown)",
-            measured="coefficient error " + ", ".join(f"{a:g}: {e:.2g}" for a, e in zip(a_s, e_s))
-                     + (f"; beats the paper for alpha in about [{band[0]:.1f}, {band[1]:.1f}]" if band
-                        else "; never beats the paper"),
-            ok=bool(band is not None and band[0] <= alpha <= band[1])))
     e_long = err(fel_long.estimate)
     rows.append(ClaimRow(
         claim="more time gives a better FEL estimate",

@@ -23,19 +23,31 @@ choices here, common to all four figures (stated in every result's ``settings``)
   and zero (-0.3) close together; moving both together barely changes Q, so that direction
   of Theta is weakly excited by any reference and converges over ~10^4 samples although the
   tracking error is small after ~100;
-* disturbance (Figs. 7-8): seeded white Gaussian noise of std 0.5 at the plant input, from
-  5 s on, after a clean learning phase; the AF acts from the same instant. The figure shows
-  seed 0; the claim rows give the spread over seeds 0-7 (``N_SEEDS``);
-* xi_2 filters the plant input u in Figs. 5, 7 and 8, as 002 eq. (16) writes. In Fig. 6 it
-  filters u_ff (001 footnote 3), a deviation from 002: with xi_2 of u and the prefilter, 002's
-  own error system L1 (eq. (66)) is unstable at K_1 = 0.5 (stable only for K_1 <= 0.37), and the
-  loop diverges once Theta is off Theta_0 (tests/test_repro_wongsura.py); with u_ff it converges;
+* Fig. 5's input carries two short pulses between 7 and 8 s ("the pulses in the error between 7
+  seconds and 8 seconds can be considered as the unusual performance of the input", 002 Fig. 5):
+  r + 1.5 on [7.2, 7.3) s and r - 1.5 on [7.6, 7.7) s (two samples each); the before/after comparison
+  is made with and without that second. The pulses take alpha max |eta|^2 past 002 Theorem 2's
+  step bound, a sufficient condition: the SPR row checks it on the rest of the input;
+* disturbance (Figs. 7-8): seeded white Gaussian noise of std 1.0 at the plant input, from 5 s on,
+  after a clean learning phase; the AF acts from the same instant. 002 prints no size; "the fluctuated
+  disturbance perturbs the input to the extent that the input is indistinguishable" (Fig. 7; "the
+  input" is r(k), 002's name for the reference) is met from about this size on: the disturbance's part
+  of y is 0.8-1.0 times r in rms over seeds 0-7, and r explains at most 60 % of y's variance. Twice as
+  large and the learning loop without AF diverges for some seeds ("DTFEL alone is very sensitive to
+  the system disturbance and it may cause the system to be unstable", 002's abstract). The figure
+  shows seed 0; the claim rows give the spread over seeds 0-7 (``N_SEEDS``);
+* xi_2 filters the plant input u in every figure, as 002 eq. (16) writes. With the prefilter (Fig. 6)
+  002's own error system L1 (eq. (66)) is strictly proper for every K_1, so never SPR (Theorem 4's
+  premise fails), and at K_1 = 0.5 it is even unstable: the loop with Theta frozen off Theta_w
+  diverges. The learning loop converges all the same, from every start tried, at K_1 = 0.5 and 0.3
+  (tests/test_repro_wongsura.py);
 * the anti-fluctuator's raised gain beta acts on the inverse path only (A = U - beta P^-1 Y),
   as 002's closing remark says (see :mod:`fel_mj.lti.anti_fluctuator`).
 """
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -52,17 +64,26 @@ ALPHA = 0.2
 FILTER_POLY = (1.0, -0.5)   # d(z) = z - 0.5
 FREQS_HZ = (0.5, 6.0)
 AMPS = (1.0, 0.5)
-D_STD = 0.5                 # disturbance std (Figs. 7-8)
+D_STD = 1.0                 # disturbance std (Figs. 7-8): "the input is indistinguishable" (module docstring)
 T_DIST = 5.0                # [s] disturbance and AF start
 T_LONG = 2000.0             # [s] horizon of the parameter-convergence check (Theorems 3-4 are asymptotic)
-XI2 = "u"                   # 002 eq. (16): xi_2(k+1) = F xi_2(k) + g u(k) (Figs. 5, 7, 8)
-XI2_FIG6 = "u_ff"           # Fig. 6 deviates (see the module docstring)
+XI2 = "u"                   # 002 eq. (16): xi_2(k+1) = F xi_2(k) + g u(k), every figure
+PULSES = ((7.2, 7.3, 1.5), (7.6, 7.7, -1.5))   # [s], [s], height: Fig. 5's "unusual performance of the input"
 N_SEEDS = 8                 # disturbance seeds for the spread of Figs. 7-8
 
 
 def reference(t):
     """r(t) [-] of every 002 reproduction here."""
     return sum(a * np.sin(2 * np.pi * f * t) for a, f in zip(AMPS, FREQS_HZ))
+
+
+def reference_fig5(t):
+    """Fig. 5's r(t): :func:`reference` with the two pulses of :data:`PULSES` between 7 and 8 s."""
+    t = np.asarray(t, dtype=float)
+    r = reference(t)
+    for t0, t1, h in PULSES:
+        r = r + h * ((t >= t0 - 1e-9) & (t < t1 - 1e-9))
+    return r
 
 
 def _rms(x) -> float:
@@ -87,12 +108,9 @@ class WongsuraResult(ExperimentResult):
     figure: str = ""
 
     def _draw(self):
-        import matplotlib
+        from fel_mj.lti.experiments._result import new_figure
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-
-        fig, ax = plt.subplots(2, 1, figsize=(9, 6.5), sharex=True)
+        fig, ax = new_figure(2, 1, (9, 6.5), sharex=True)
         if "fel" in self.runs:
             res = self.runs["fel"]
             target = np.asarray(res.target)[:, 0]
@@ -121,7 +139,7 @@ class WongsuraResult(ExperimentResult):
         ax[0].legend(fontsize=8, loc="upper right")
         ax[1].legend(fontsize=8, loc="upper right")
         fig.suptitle(self.title, fontsize=10)
-        fig.tight_layout()
+        fig.subplots_adjust(left=0.08, right=0.98, bottom=0.08, top=0.9, hspace=0.15)
         return fig
 
 
@@ -140,16 +158,30 @@ def _settings(**extra) -> dict:
     return s
 
 
-def _tracking_rows(res, long_res, ff, plant, prefilter, target_name: str, spr):
+def _tracking_rows(res, long_res, ff, plant, prefilter, target_name: str, spr, pulses: bool = False):
     t = res.t
     e = np.asarray(res.e)[:, 0]
-    before, after = _rms(e[t < T_SPLIT]), _rms(e[t >= T_SPLIT])
+    calm = ~((t >= 7.0 - 1e-9) & (t < 8.0 - 1e-9)) if pulses else np.ones(t.size, bool)
+    before, after = _rms(e[t < T_SPLIT]), _rms(e[(t >= T_SPLIT) & calm])
+    after_all = _rms(e[t >= T_SPLIT])
     rows = [ClaimRow(
         claim="tracking after adaptation much better than before",
         paper=f"adaptation done at about {T_SPLIT} s",
         measured=f"rms e: {before:.3g} on [0, {T_SPLIT}) s, {after:.3g} on [{T_SPLIT}, {T_FINAL:g}] s "
-                 f"(ratio {after / before:.2f})",
+                 + ("without the unusual input's second [7, 8) s " if pulses else "")
+                 + f"(ratio {after / before:.2f})" + (f"; {after_all:.3g} with it" if pulses else ""),
         ok=bool(after < 0.25 * before))]
+    if pulses:
+        quiet = (t >= T_SPLIT) & calm
+        pulse_max = float(np.abs(e[~calm]).max())
+        quiet_max = float(np.abs(e[quiet]).max())
+        late = _rms(e[t >= 8.5 - 1e-9])
+        rows.append(ClaimRow(
+            claim="error pulses between 7 and 8 s from the unusual input; the system stays stable",
+            paper="pulses at 7-8 s; 'the system still be stable'",
+            measured=f"max |e| {pulse_max:.3g} on [7, 8) s against {quiet_max:.3g} elsewhere after {T_SPLIT} s; "
+                     f"rms e on [8.5, 10] s {late:.3g} (on [{T_SPLIT}, 7) s {_rms(e[(t >= T_SPLIT) & (t < 7.0)]):.3g})",
+            ok=bool(pulse_max > 2 * quiet_max and late < 2 * _rms(e[(t >= T_SPLIT) & (t < 7.0)]))))
     theta0 = ff.ideal_theta(plant, prefilter=prefilter)
     w = 2 * np.pi * np.asarray(FREQS_HZ)
     q0 = ff.freqresp(theta0, w)
@@ -163,7 +195,7 @@ def _tracking_rows(res, long_res, ff, plant, prefilter, target_name: str, spr):
         measured=f"|Q/({target_name}) - 1| at the reference frequencies: "
                  + ", ".join(f"{v:.1e}" for v in rel) + f" at {T_FINAL:g} s, "
                  + ", ".join(f"{v:.1e}" for v in rel_long) + f" at {T_LONG:g} s; |Theta-Theta_0|/|Theta_0| = "
-                 f"{gap:.2f} at {T_FINAL:g} s, {gap_long:.2f} at {T_LONG:g} s",
+                 f"{gap:.2f} at {T_FINAL:g} s, {gap_long:.2g} at {T_LONG:g} s",
         ok=bool(gap_long < 0.1 and gap_long <= gap + 1e-12 and np.all(rel_long < 0.05))))
     if prefilter is None:
         rows.append(ClaimRow(
@@ -173,7 +205,7 @@ def _tracking_rows(res, long_res, ff, plant, prefilter, target_name: str, spr):
     else:
         # A strictly proper L(z) analytic in |z| >= 1 has mean of Re L(e^{j theta}) over the
         # circle equal to L(inf) = 0, so it cannot be positive everywhere: no K1 makes it SPR.
-        spr_002, spr_sim, k_stable = spr
+        spr_002, k_stable, starts = spr
 
         def proper(rep):
             return "strictly proper" if np.allclose(rep.L0.D, 0.0) else "biproper"
@@ -187,14 +219,14 @@ def _tracking_rows(res, long_res, ff, plant, prefilter, target_name: str, spr):
             paper="such K1 always exists",
             measured=f"no: G has W^-1, so L1 is {proper(spr_002)} for every K1 and Re L1(e^jw) averages to "
                      f"L1(inf) = 0" + (f"; at the K1 = {K1:g} chosen here it is also unstable (poles "
-                                       f"{poles(spr_002)}); it is stable for K1 <= {k_stable:.3f}, and still "
-                                       "not SPR there" if unstable else "")
-                     + f". The loop simulated here (xi_2 of u_ff, 001 footnote 3): L0 {proper(spr_sim)}, poles "
-                     f"{poles(spr_sim)}, SPR {spr_sim.ok}; FEL converges anyway (rows above)",
-            ok=bool(spr_002.ok or spr_sim.ok),
+                                       f"{poles(spr_002)}; stable for K1 <= {k_stable:.3f}, and still not SPR "
+                                       "there): the loop with Theta frozen off Theta_w diverges" if unstable else "")
+                     + f". The learning loop converges anyway: max |Theta - Theta_w| at {T_LONG:g} s from "
+                     + ", ".join(f"{name}: {v:.1e}" for name, v in starts),
+            ok=bool(spr_002.ok),
             finding="with W of relative degree >= 1, G contains W^-1, so L1 is strictly proper for every "
                     "K1; the mean of Re L1 over the unit circle is L1(inf) = 0, so no K1 makes it SPR: "
-                    "Theorem 4's sufficient condition is void here, yet the loop converges"))
+                    "Theorem 4's sufficient condition is void here, yet the learning loop converges"))
     return rows
 
 
@@ -202,55 +234,73 @@ def wongsura_fig5() -> WongsuraResult:
     """002 Fig. 5: DTFEL on the stable, stably invertible P(z) = (z + 0.2)/(z + 0.3).
 
     The loop of 002 Fig. 1 with the parameterization (15)-(17) (xi_2 of u, eq. (16)) and the law (23)/(27)
-    (generalised to u_fb, :mod:`fel_mj.lti.laws`); claims: tracking after adaptation
-    (5.7-10 s) far better than before; K2 approaches P^-1 (Theorem 3) where the reference
-    excites it; the SPR/step condition of Theorem 2 holds for the chosen K1, alpha.
+    (generalised to u_fb, :mod:`fel_mj.lti.laws`); the input carries the pulses between 7 and 8 s
+    (:func:`reference_fig5`). Claims: tracking after adaptation (5.7-10 s) far better than before;
+    the error pulses at 7-8 s come from the input and the system stays stable ("It is interested
+    that the system still be stable"); K2 approaches P^-1 (Theorem 3) where the reference excites it;
+    the SPR/step condition of Theorem 2 holds for the chosen K1, alpha.
     """
     from fel_mj.lti.simulate import simulate_fel
     from fel_mj.lti.spr import fel_spr_check
 
     Plant, ff = _setup()
     plant = Plant.tf([1.0, 0.2], [1.0, 0.3], dt=DT)
-    res = simulate_fel(plant, ff, k_fb=K1, reference=reference, t_final=T_FINAL, dt=DT, alpha=ALPHA,
+    res = simulate_fel(plant, ff, k_fb=K1, reference=reference_fig5, t_final=T_FINAL, dt=DT, alpha=ALPHA,
                        record_eta=True, xi2_input=XI2)                                   # 002 eq. (16)
-    spr = fel_spr_check(plant, K1, ff, alpha=ALPHA, eta_sq_max=float((res.eta ** 2).sum(axis=1).max()),
-                        xi2_input=XI2)
-    long_res = simulate_fel(plant, ff, k_fb=K1, reference=reference, t_final=T_LONG, dt=DT, alpha=ALPHA,
+    eta_sq = (res.eta ** 2).sum(axis=1)
+    calm = ~((res.t >= 7.0 - 1e-9) & (res.t < 8.0 + 1e-9))
+    # Theorem 2's step bound (eq. (8)) on the input without its unusual second; with it, see the pulse row
+    spr = fel_spr_check(plant, K1, ff, alpha=ALPHA, eta_sq_max=float(eta_sq[calm].max()), xi2_input=XI2)
+    long_res = simulate_fel(plant, ff, k_fb=K1, reference=reference_fig5, t_final=T_LONG, dt=DT, alpha=ALPHA,
                             xi2_input=XI2)
-    rows = _tracking_rows(res, long_res, ff, plant, None, "P^-1", spr)
+    rows = _tracking_rows(res, long_res, ff, plant, None, "P^-1", spr, pulses=True)
+    pulse = rows[1]
+    rows[1] = ClaimRow(pulse.claim, pulse.paper, pulse.measured + f"; alpha max |eta|^2 = {ALPHA * eta_sq.max():.3g} in "
+                       f"the pulses against {ALPHA * eta_sq[calm].max():.3g} elsewhere (Theorem 2's step bound is "
+                       "sufficient only)", pulse.ok)
     return WongsuraResult(name="wongsura_fig5", title="002 Fig. 5: DTFEL, P(z) = (z+0.2)/(z+0.3)", rows=rows,
-                          runs={"fel": res}, settings=_settings(plant="(z+0.2)/(z+0.3)"), figure="5")
+                          runs={"fel": res}, settings=_settings(plant="(z+0.2)/(z+0.3)", pulses=PULSES), figure="5")
 
 
-def wongsura_fig6() -> WongsuraResult:
+def fig6_starts(con, theta_w):
+    """The three starts of Fig. 6's convergence check: Theta_hat = 0 (the default), Theta_w + 0.5, Theta_w - 1."""
+    th = con.reduce(theta_w)
+    return {"Theta_hat = 0": con.expand(np.zeros_like(th)), "Theta_w + 0.5": con.expand(th + 0.5),
+            "Theta_w - 1": con.expand(th - 1.0)}
+
+
+def wongsura_fig6(*, k1: float = K1) -> WongsuraResult:
     """002 Fig. 6: DTFEL on the strictly proper P(z) = 1/(z + 0.3) with the prefilter W(z) = 1/(z + 0.2).
 
-    Target W r (002 Fig. 2), feedforward K2 -> P^-1 W = (z + 0.3)/(z + 0.2) (eq. (29)),
-    the constrained parameterization of eqs. (34)-(37)/(50)-(51) (here n = k = 1, so the
-    constraint fixes d completely). Deviation from 002: xi_2 filters u_ff here, not u (eq. (16)):
-    002's own loop is unstable at this K_1 (see the module docstring and the Theorem 4 row). Claims: tracking after adaptation far better; K2
-    approaches P^-1 W (Theorem 4); and what the SPR check says of Theorem 4's premise.
+    As printed: target W r (002 Fig. 2), feedforward K2 -> P^-1 W = (z + 0.3)/(z + 0.2) (eq. (29)), the
+    constrained parameterization of eqs. (34)-(37)/(50)-(51) (here n = k = 1, so the constraint fixes d
+    completely), xi_2 of the plant input u (eq. (16) with u = u_ff + K1 e, eq. (18)), the learning law
+    (51). Claims: tracking after adaptation far better; K2 approaches P^-1 W (Theorem 4); and what the SPR
+    check says of Theorem 4's premise (strictly proper for every K1, unstable at this K1, yet the learning
+    loop converges from three starts, :func:`fig6_starts`).
     """
+    from fel_mj.lti.prefilter import prefilter_constraint
     from fel_mj.lti.simulate import simulate_fel
     from fel_mj.lti.spr import fel_spr_check
 
     Plant, ff = _setup()
     plant = Plant.tf([1.0], [1.0, 0.3], dt=DT)
     W = Plant.tf([1.0], [1.0, 0.2], dt=DT)
-    res = simulate_fel(plant, ff, k_fb=K1, reference=reference, t_final=T_FINAL, dt=DT, alpha=ALPHA,
-                       prefilter=W, record_eta=True, xi2_input=XI2_FIG6)  # not 002 eq. (16): see the module doc
-    # 002 eq. (66)'s L1 is the error system of 002's loop, where xi_2 filters u (eq. (16)); the loop
-    # simulated here filters u_ff (001 footnote 3), whose error system is the other L0: check both
-    spr_002 = fel_spr_check(plant, K1, ff, prefilter=W, xi2_input="u")
-    spr_sim = fel_spr_check(plant, K1, ff, prefilter=W, xi2_input="u_ff")
-    long_res = simulate_fel(plant, ff, k_fb=K1, reference=reference, t_final=T_LONG, dt=DT, alpha=ALPHA,
-                            prefilter=W, xi2_input=XI2_FIG6)
+    kw = dict(k_fb=k1, reference=reference, dt=DT, alpha=ALPHA, prefilter=W, xi2_input=XI2)   # 002 eq. (16)
+    res = simulate_fel(plant, ff, t_final=T_FINAL, record_eta=True, **kw)
+    spr_002 = fel_spr_check(plant, k1, ff, prefilter=W, xi2_input="u")       # 002 eq. (66)'s L1
+    con = prefilter_constraint(W, ff)
+    theta_w = ff.ideal_theta(plant, prefilter=W, constraint=con)
+    long_runs = {name: simulate_fel(plant, ff, t_final=T_LONG, theta0=th, **kw)
+                 for name, th in fig6_starts(con, theta_w).items()}
+    long_res = long_runs["Theta_hat = 0"]
+    starts = [(name, float(np.abs(r.theta[-1] - theta_w).max())) for name, r in long_runs.items()]
     k_stable = _largest_stable_k1(plant, ff, W)
-    rows = _tracking_rows(res, long_res, ff, plant, W, "P^-1 W", (spr_002, spr_sim, k_stable))
+    rows = _tracking_rows(res, long_res, ff, plant, W, "P^-1 W", (spr_002, k_stable, starts))
     return WongsuraResult(name="wongsura_fig6", title="002 Fig. 6: DTFEL, P(z) = 1/(z+0.3), W(z) = 1/(z+0.2)",
                           rows=rows, runs={"fel": res},
-                          settings=_settings(plant="1/(z+0.3)", prefilter="1/(z+0.2)", xi2_input=XI2_FIG6,
-                                             spr_l1_002=spr_002, spr_l0_simulated=spr_sim), figure="6")
+                          settings=_settings(plant="1/(z+0.3)", prefilter="1/(z+0.2)", k1=k1, spr_l1_002=spr_002,
+                                             starts=dict(starts)), figure="6")
 
 
 def _largest_stable_k1(plant, ff, W, lo: float = 0.01, hi: float = K1) -> float:
@@ -276,14 +326,38 @@ def _disturbance(seed: int) -> np.ndarray:
     return d
 
 
+def _lfilter(b, a, x) -> np.ndarray:
+    """y = (b(z)/a(z)) x from rest, coefficients in powers of z^-1 (scipy.signal.lfilter's convention).
+
+    A plain loop: the signals here have a few thousand samples, and it spares the import of
+    scipy.signal (half a second) in ``reproduce``.
+    """
+    b = np.asarray(b, dtype=float) / a[0]
+    a = np.asarray(a, dtype=float) / a[0]
+    n = max(a.size, b.size)
+    b = np.concatenate([b, np.zeros(n - b.size)])
+    a = np.concatenate([a, np.zeros(n - a.size)])
+    x = np.asarray(x, dtype=float)
+    y = np.zeros_like(x)
+    for k in range(x.size):
+        acc = 0.0
+        for i in range(n):
+            if k - i < 0:
+                break
+            acc += b[i] * x[k - i] - (a[i] * y[k - i] if i else 0.0)
+        y[k] = acc
+    return y
+
+
 def _predicted_gain(plant, k: float, af_factor: float = 1.0) -> float:
     """H2 norm of af_factor * P/(1 + P K): rms(y) per rms(d) for white d (long-run)."""
-    from scipy import signal
-
     num, den = (np.asarray(c, dtype=float).ravel() for c in plant.tf_coeffs())
+    num = np.concatenate([np.zeros(den.size - num.size), num])
     cl_den = np.polyadd(den, k * num)
-    _, h = signal.dimpulse((num, cl_den, DT), n=2000)
-    return af_factor * float(np.sqrt(np.sum(h[0] ** 2)))
+    impulse = np.zeros(2000)
+    impulse[0] = 1.0
+    h = _lfilter(num, cl_den, impulse)       # the same degree for num and den: powers of z^-1 as given
+    return af_factor * float(np.sqrt(np.sum(h ** 2)))
 
 
 def _disturbance_study(seed: int):
@@ -315,8 +389,6 @@ def _lti_gain(plant, ff, d, mask, k: float, beta: float | None = None) -> float:
     of u_ff). Then dY = P/(1 + P K_eff) D without AF, and P/(1 + beta + 2 P K_eff) D with the AF's
     gain beta on P^-1 Y (002 eqs. (67)-(68): (1 + beta) Y = P (2U + D)).
     """
-    from scipy import signal
-
     num, den = (np.asarray(c, dtype=float).ravel() for c in plant.tf_coeffs())
     num = np.concatenate([np.zeros(den.size - num.size), num])
     dz = np.asarray(FILTER_POLY, dtype=float)
@@ -329,19 +401,36 @@ def _lti_gain(plant, ff, d, mask, k: float, beta: float | None = None) -> float:
     c, c2 = (1.0, 1.0) if beta is None else (1.0 + beta, 2.0)
     cl_num = np.polymul(num, kd)
     cl_den = np.polyadd(c * np.polymul(den, kd), c2 * np.polymul(num, kn))
-    dy = signal.lfilter(cl_num, cl_den, d)
+    dy = _lfilter(cl_num, cl_den, d)
     return _rms(dy[mask]) / _rms(d[mask])
+
+
+def _r2(y, r) -> float:
+    """The share of y's variance the reference explains (squared correlation)."""
+    return float(np.corrcoef(np.asarray(y, float).ravel(), np.asarray(r, float).ravel())[0, 1] ** 2)
+
+
+@functools.lru_cache(maxsize=2)
+def _seed_spread_cached(d_std: float):
+    out = []
+    for seed in range(N_SEEDS):
+        plant, _ff, d, runs, mask, gains = _disturbance_study(seed)
+        dy = runs["disturbed"].y[mask] - runs["clean"].y[mask]
+        out.append((gains["no_af"], gains["af"], _lti_gain(plant, _ff, d, mask, K1), _rms(runs["clean"].e[mask]),
+                    _rms(runs["disturbed"].e[mask]), _rms(runs["af_disturbed"].e[mask]),
+                    _r2(runs["disturbed"].y[mask], runs["disturbed"].r[mask]),
+                    _r2(runs["af_disturbed"].y[mask], runs["af_disturbed"].r[mask]),
+                    _rms(dy) / _rms(runs["clean"].r[mask])))
+    a = np.array(out)
+    a.setflags(write=False)
+    return a
 
 
 def _seed_spread():
     """Per seed 0..N_SEEDS-1, the columns: gain without AF, gain with AF, LTI prediction without AF,
-    rms e after T_DIST clean, disturbed without AF, disturbed with AF."""
-    out = []
-    for seed in range(N_SEEDS):
-        plant, _ff, d, runs, mask, gains = _disturbance_study(seed)
-        out.append((gains["no_af"], gains["af"], _lti_gain(plant, _ff, d, mask, K1), _rms(runs["clean"].e[mask]),
-                    _rms(runs["disturbed"].e[mask]), _rms(runs["af_disturbed"].e[mask])))
-    return np.array(out)
+    rms e after T_DIST clean, disturbed without AF, disturbed with AF, R^2 of y on r without AF, with AF,
+    rms(dy)/rms(r) without AF. Computed once per disturbance size (Figs. 7 and 8 share it)."""
+    return _seed_spread_cached(float(D_STD))
 
 
 def _spread(v) -> str:
@@ -376,6 +465,12 @@ def wongsura_fig7(*, seed: int = 0) -> WongsuraResult:
                           f"its H2 norm (long-run) {pred:.3f}. Nothing is attenuated (ratio >= 1 for every seed); the "
                           "excess is Theta's own reaction to d (learning stays on)",
                  ok=bool(np.all(spread[:, 0] / spread[:, 2] > 0.95))),
+        ClaimRow(claim="the disturbance makes the input indistinguishable in the output",
+                 paper="'the input is indistinguishable' (Fig. 7; the input is r(k))",
+                 measured=f"after {T_DIST:g} s, over seeds 0-{N_SEEDS - 1}: the disturbance's part of y is "
+                          f"{_spread(spread[:, 8])} times r in rms, and r explains {_spread(spread[:, 6])} of y's "
+                          f"variance (R^2; clean: {_r2(runs['clean'].y[mask], runs['clean'].r[mask]):.3f})",
+                 ok=bool(np.all(spread[:, 8] >= 0.75) and np.all(spread[:, 6] <= 0.65))),
     ]
     return WongsuraResult(name="wongsura_fig7", title="002 Fig. 7: DTFEL with a disturbance, no anti-fluctuator",
                           rows=rows, runs={"clean": runs["clean"], "disturbed": runs["disturbed"]},
@@ -422,8 +517,11 @@ def wongsura_fig8(*, seed: int = 0) -> WongsuraResult:
         ClaimRow(claim="robust DTFEL tracks better under the disturbance",
                  paper="significant improvement (Fig. 8 vs Fig. 7)",
                  measured=f"rms e after {T_DIST:g} s: {e_af:.3g} with AF, {e_no:.3g} without (seed {seed}); "
-                          f"with/without over seeds 0-{N_SEEDS - 1}: {_spread(spread[:, 5] / spread[:, 4])}",
-                 ok=bool(e_af < 0.75 * e_no and np.all(spread[:, 5] < 0.75 * spread[:, 4]))),
+                          f"with/without over seeds 0-{N_SEEDS - 1}: {_spread(spread[:, 5] / spread[:, 4])}; r explains "
+                          f"{_spread(spread[:, 7])} of y's variance with AF, {_spread(spread[:, 6])} without "
+                          "(the fluctuation is still obvious)",
+                 ok=bool(e_af < 0.75 * e_no and np.all(spread[:, 5] < 0.75 * spread[:, 4])
+                         and np.all(spread[:, 7] > spread[:, 6]))),
         ClaimRow(claim="with the exact inverse: factor 1/2; raising the gain on P^-1 Y suppresses more",
                  paper="1/2 for beta = 1; 'increase the gain of the signal passing through the inverse'",
                  measured=f"beta = 1: {exact[1.0] / exact[0.0]:.6f}; beta = 3 on P^-1 Y only: "
