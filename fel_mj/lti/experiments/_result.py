@@ -100,21 +100,28 @@ def new_figure(nrows: int, ncols: int, figsize, **subplots):
 
     Returns ``(fig, axes)`` as :meth:`matplotlib.figure.Figure.subplots` gives them.
     """
+    import matplotlib
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=figsize)
-    return fig, fig.subplots(nrows, ncols, **subplots)
+    # titles at a fixed height (axes.titley = 1): matplotlib otherwise places each title above the
+    # tight bounding box of its axis at every draw, a third of the figures' drawing time
+    with matplotlib.rc_context({"axes.titley": 1.0}):
+        return fig, fig.subplots(nrows, ncols, **subplots)
 
 
 def lean(*axes) -> None:
-    """No minor ticks on these axes: on a log axis they are most of matplotlib's drawing time
-    (a tick is a handful of artists), and the figure reads the same without them."""
-    from matplotlib.ticker import NullLocator
+    """Fewer ticks on these axes: no minor ticks on a log axis, at most about five major ones on a
+    linear axis. Ticks are most of matplotlib's drawing time (a tick is a handful of artists, each
+    reading the rc parameters), and the figures read the same with fewer."""
+    from matplotlib.ticker import MaxNLocator, NullLocator
 
     for ax in axes:
         for axis in (ax.xaxis, ax.yaxis):
             if axis.get_scale() == "log":
                 axis.set_minor_locator(NullLocator())
+            elif axis.get_scale() == "linear":
+                axis.set_major_locator(MaxNLocator(nbins=5, steps=[1, 2, 2.5, 5, 10]))
 
 
 def save_figure(fig, path) -> None:
@@ -130,6 +137,7 @@ def save_figure(fig, path) -> None:
         if not os.path.isdir(d):
             raise ConfigError(f"cannot write {path}: folder {d} does not exist")
         buf = io.BytesIO()
+        lean(*fig.axes)
         fig.savefig(buf, format="png", dpi=DPI)
         write_bytes_atomic(path, buf.getvalue())
     finally:
