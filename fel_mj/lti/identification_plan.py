@@ -49,10 +49,12 @@ frequencies calls it):
      ln(1/tol) / min(rate, sigma_cl) plus a few periods; with noise, a second phase at a tenth of the rate
      averages Theta.
 
-   The test frequencies are the valid candidates spread over the band in which the probe's model of
-   the plant has its corners (that model, P = G / K_fb, is used for this choice only, never in the
-   estimate). A condition that leaves fewer frequencies than eq. (37) needs is refused
-   (:class:`IdentificationRefused`, one line naming it), before any FEL run.
+   The test band is the user's, or a decade beyond the corners of the probe's model of the plant
+   (P = G / K_fb, used for the design only, never in the estimate); of its valid candidates, mu + 2
+   (2 mu + 2 under noise) are kept by backward elimination of the one whose removal worsens eq. (37)'s
+   conditioning least (:func:`fit_sensitivity` on that model). A condition that leaves fewer
+   frequencies than eq. (37) needs is refused (:class:`IdentificationRefused`, one line naming it),
+   before any FEL run.
 3. **FEL runs** (:func:`run_frequency`): 001 eq. (7) with the planned Gamma, stepped in chunks of one
    period; a run stops at the first period boundary where the error at w has vanished and the
    extrapolated remaining change of Q(j w) is below tol (the test of
