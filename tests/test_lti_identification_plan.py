@@ -196,3 +196,19 @@ def test_every_noise_free_case_of_the_hidden_set_within_0_1_percent_and_every_re
             assert row["outcome"] == "identified" and row["max_rel"] <= 1e-3, row
         else:
             assert row["outcome"] == "refused" and row["condition"] == case.expect, row
+
+
+def test_under_noise_the_probe_estimates_the_sensor_noise_and_the_plan_its_accuracy():
+    # y_meas = y + n reaches the probe through the loop's sensitivity 1 - T: the neighbours of the grid
+    # bins over |1 - T| give std(n) (measured 0.0090-0.0095 for 0.01); the plan then lengthens the
+    # averaging phases for the asked accuracy (within max_time) and states the error it expects
+    P = Plant.tf(*THIRD)
+    plan = ip.plan_identification(P, k_fb=3.0, mu=3, output_noise_std=0.01, rng=0)
+    assert plan.noisy and plan.probe.noise_std == pytest.approx(0.01, rel=0.2)
+    assert len(plan.frequencies) == 2 * 3 + 2                      # 2 mu + 2 frequencies under noise
+    assert all(f.time - f.phase1 >= 600.0 - 1e-6 for f in plan.frequencies)
+    assert 0 < plan.predicted_error < 1e-2 and plan.kappa > 1
+    quiet = ip.plan_identification(P, k_fb=3.0, mu=3)
+    assert not quiet.noisy and quiet.predicted_error == 0 and len(quiet.frequencies) == 3 + 2
+    with pytest.raises(IdentificationRefused, match="accuracy"):
+        ip.plan_identification(P, k_fb=3.0, mu=3, accuracy=-1.0)

@@ -833,7 +833,7 @@ def normalized_gain(ff, w: float, gamma, rate: float, xi2_weight: float = 0.1) -
 
 def identify_by_fel(plant, ff=None, *, k_fb, mu: int, frequencies=None, alpha=None, budget=None,
                     dt: float | None = None, tol: float | None = None, band=None, max_time: float = 3000.0,
-                    n_extra=None, directions=None, n0=None, theta0=None, warm_start: bool = False,
+                    n_extra=None, accuracy: float = 1e-3, directions=None, n0=None, theta0=None, warm_start: bool = False,
                     theta_window: str = "instant", output_noise_std: float = 0.0, rng=None,
                     periods: int = 1, criterion: str = "error_and_q", gain: str = "fixed",
                     weights: str = "none"):
@@ -845,7 +845,8 @@ def identify_by_fel(plant, ff=None, *, k_fb, mu: int, frequencies=None, alpha=No
     rate where it fails, refuses in one line what the method cannot reach (before any FEL run),
     then runs and fits: :func:`fel_mj.lti.identification_plan.identify_unknown` (SISO, continuous
     time; ``dt`` default 1 ms, ``tol`` 1e-9, ``max_time`` per frequency, ``n_extra`` frequencies
-    beyond mu + 1, noise and rng as below). Returns an
+    beyond mu + 1, ``accuracy`` the coefficient accuracy the averaging is lengthened for under noise,
+    noise and rng as below). Returns an
     :class:`~fel_mj.lti.identification_plan.UnknownPlantIdentification`.
 
     **Your own settings** (``frequencies``, ``ff``, ``alpha``, ``budget`` and ``dt`` given):
@@ -932,7 +933,7 @@ def identify_by_fel(plant, ff=None, *, k_fb, mu: int, frequencies=None, alpha=No
                                         "ff, alpha, budget and dt together, or none of them (the tool chooses)")
         return identify_unknown(plant, k_fb=k_fb, mu=mu, band=band, dt=1e-3 if dt is None else dt,
                                 tol=1e-9 if tol is None else tol, n_extra=n_extra, max_time=max_time,
-                                output_noise_std=output_noise_std, rng=rng)
+                                output_noise_std=output_noise_std, rng=rng, accuracy=accuracy)
     missing = [name for name, v in (("ff", ff), ("alpha", alpha), ("budget", budget), ("dt", dt)) if v is None]
     if missing:
         raise FelValueError(f"with frequencies given, {', '.join(missing)} must be given too (or give no frequencies "

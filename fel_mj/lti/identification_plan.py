@@ -295,7 +295,7 @@ class ProbeResult:
     ----------
     w : (K,) ndarray [rad/s]  the grid, integer multiples of ``w0``
     T : (K,) complex ndarray  measured closed-loop response Y/R (y as the sensor gives it)
-    noise_std : float  the sensor noise std estimated from what the grid does not explain
+    noise_std : float  the sensor noise std on y, from the DFT bins next to the grid's, divided by |1 - T|
     duration : float [s]  simulated time of the probe
     periods : int  base periods run
     settle_change : float  max relative change of T between the last two base periods
@@ -369,6 +369,7 @@ def probe_closed_loop(plant, k_fb, *, band, mu: int, dt: float, k_scale: float =
     # neighbours of each grid bin that are not grid bins: their power is the noise (colored by the loop)
     # at that frequency once the transient has gone
     grid = set(mult.tolist())
+    noise_limited = False
     nb = [[b for b in (n - 2, n - 1, n + 1, n + 2) if 0 < b <= n0 // 2 and b not in grid] for n in mult]
     for periods in range(1, max_periods + 1):
         _t, r, y, *_ = loop.step(n0)
@@ -396,6 +397,7 @@ def probe_closed_loop(plant, k_fb, *, band, mu: int, dt: float, k_scale: float =
                 lev = np.sqrt(0.5 * (local[-1] ** 2 + local[-2] ** 2))
                 floor = float(np.max(6.0 * np.sqrt(2.0) * lev / (np.abs(R[mult]) * np.abs(Ts[-1]))))
             if periods >= min_periods and change <= max(settle_tol, floor):
+                noise_limited = floor > settle_tol
                 break
             if periods >= 4 and rms_y[-1] > 3 * rms_y[-2] > 9 * rms_y[-3]:
                 raise IdentificationRefused(
@@ -408,15 +410,34 @@ def probe_closed_loop(plant, k_fb, *, band, mu: int, dt: float, k_scale: float =
             f"the 1DOF loop with K_fb (x{k_scale:g}) did not settle in {max_periods} base periods "
             f"({max_periods * n0 * dt:.4g} s; T still changes by {change:.2g} per period): it is unstable or "
             "too lightly damped for this band; give a higher band or a K_fb with more damping")
-    T = np.mean(Ts[-2:], axis=0)
+    first = len(Ts) - 2                       # the settled periods: from the last two on
+    if noise_limited:
+        # under noise, average further base periods until the mean T is known to ~1e-3 (the plan's
+        # design needs it: the conditioning of eq. (37) on the probe's model), within max_duration
+        per_std = float(np.max(6.0 * np.sqrt(0.5 * (local[-1] ** 2 + local[-2] ** 2))
+                               / (np.abs(R[mult]) * np.abs(Ts[-1])))) / 6.0
+        need = int(np.ceil((per_std / 1e-3) ** 2))
+        while len(Ts) - first < need and (periods + 1) * n0 * dt <= max_duration:
+            _t, r, y, *_ = loop.step(n0)
+            if not np.all(np.isfinite(y)):
+                raise IdentificationRefused("closed_loop_unstable", "the 1DOF loop diverged during the probe")
+            Y, R = np.fft.rfft(y), np.fft.rfft(r)
+            Ts.append(Y[mult] / R[mult])
+            local.append(np.array([np.sqrt(np.mean(np.abs(Y[b]) ** 2)) if b else 0.0 for b in nb]))
+            periods += 1
+    T = np.mean(Ts[first:], axis=0)
     w = mult * w0
+    # the sensor noise itself: y_meas = y + n carries n through the loop's sensitivity 1 - T, so the
+    # neighbours' level over |1 - T(jw)| estimates std(n) (white: E|Y_b|^2 = N0 std^2) at every grid point
+    lev = np.sqrt(np.mean(np.array(local[first:]) ** 2, axis=0))
+    raw = lev / np.sqrt(n0) / np.maximum(np.abs(1.0 - T), 1e-9)
     mu_T = int(mu) + K.n_states
     fit = fit_left_factorization(points_from_response(w, T), mu_T, weights="equilibrate")
     model = _RationalT(fit.num, fit.den)
     fit_err = float(np.max(np.abs(model.response(1.0)(w) - T) / np.abs(T)))
-    noise_std_est = float(np.median(noise[-2:]))
-    # T's own precision: the scatter of the mean of two periods, from the neighbours' power
-    floor = float(np.max(6.0 * local[-1] / (np.abs(np.fft.rfft(r)[mult]) * np.abs(T))))
+    noise_std_est = float(np.median(raw))
+    # T's own precision: the scatter of the mean of the settled periods, from the neighbours' power
+    floor = float(np.max(6.0 * lev / (np.abs(np.fft.rfft(r)[mult]) * np.abs(T)))) / np.sqrt(len(Ts) - first)
     # the fit of the right order matches to the precision of T (its change per period, the noise floor)
     if fit_err > max(1e-4, 30 * change, 10 * floor):
         raise IdentificationRefused(
@@ -473,6 +494,12 @@ class IdentificationPlan:
     candidates : list of dict  every candidate frequency, with the reason it was kept or dropped
     noisy : bool  noise detected by the probe: the runs average in a second phase
     plant_model : LeftFactorization  the probe's model of P (design only, never the estimate)
+    kappa : float  eq. (37)'s conditioning at the chosen frequencies, on that model (:func:`fit_sensitivity`)
+    predicted_error : float  the worst relative coefficient error the plan expects under the measured
+        noise (0 noise-free): kappa x the error of a lock-in of the averaging phase's second half,
+        3 sigma sqrt(2 dt / T) (3: the loop colours the noise; measured 1.3-2.8 on the study's plants)
+    accuracy : float  the coefficient accuracy asked; the averaging phases were lengthened for it,
+        within max_time
     """
 
     mu: int
@@ -485,6 +512,9 @@ class IdentificationPlan:
     candidates: list
     noisy: bool
     plant_model: object = field(repr=False)
+    kappa: float = 0.0
+    predicted_error: float = 0.0
+    accuracy: float = 1e-3
 
     @property
     def probe_time(self) -> float:
@@ -494,7 +524,9 @@ class IdentificationPlan:
         """The plan as text: one line per test frequency."""
         L = [f"probe: {self.probe.w.size} frequencies over [{self.probe.w[0]:.3g}, {self.probe.w[-1]:.3g}] rad/s, "
              f"{self.probe.duration:.4g} s; sigma_cl = {self.probe.sigma_cl:.3g}/s; noise std ~ "
-             f"{self.probe.noise_std:.2g}; test band [{self.band[0]:.3g}, {self.band[1]:.3g}] rad/s",
+             f"{self.probe.noise_std:.2g}; test band [{self.band[0]:.3g}, {self.band[1]:.3g}] rad/s; eq. (37)'s "
+             f"kappa {self.kappa:.3g}" + (f"; expected coefficient error under this noise {self.predicted_error:.2g} "
+                                         f"(asked {self.accuracy:g})" if self.noisy else ""),
              "   w [rad/s]  K x   Re T/|T|   lambda0   bound    rate [1/s]  sigma_cl  time [s]"]
         for f in self.frequencies:
             L.append(f"  {f.w:9.4g}  {f.k_scale:4g}  {f.T.real / abs(f.T):8.3f}  {f.lambda0:8.3g}  "
@@ -644,7 +676,7 @@ def _select(plans, n: int, pmodel) -> list:
 
 def plan_identification(plant, *, k_fb, mu: int, band=None, dt: float = 1e-3, tol: float = 1e-9, n_extra=None,
                         max_time: float = 3000.0, output_noise_std: float = 0.0, rng=None,
-                        avg_time: float = 600.0) -> IdentificationPlan:
+                        avg_time: float = 600.0, accuracy: float = 1e-3) -> IdentificationPlan:
     r"""Choose and check the experiment for an unknown SISO plant: probe, frequencies, K_fb scalings, rates.
 
     Parameters
@@ -662,6 +694,8 @@ def plan_identification(plant, *, k_fb, mu: int, band=None, dt: float = 1e-3, to
     output_noise_std : float  sensor noise std on y (the probe detects it as well)
     rng : Generator | int | None  seed of the noise
     avg_time : float [s]  the averaging phase under noise (at least; 20 periods at the least)
+    accuracy : float  under noise, the relative coefficient accuracy the averaging phases are lengthened
+        for (within max_time): T = 4 dt (3 sigma kappa / accuracy)^2; the plan states what it expects
 
     Raises
     ------
@@ -674,6 +708,7 @@ def plan_identification(plant, *, k_fb, mu: int, band=None, dt: float = 1e-3, to
 
     P, K, mu, band, user_band, dt, tol, n_extra, max_time = _check_inputs(
         plant, k_fb, mu, band, dt, tol, n_extra, max_time, output_noise_std)
+    accuracy = _positive(accuracy, "accuracy")
     gen = check_rng(rng)
     probe = probe_closed_loop(P, K, band=band, mu=mu, dt=dt, noise_std=output_noise_std, rng=gen)
     noisy = probe.noise_std > NOISE_FLOOR
@@ -718,6 +753,19 @@ def plan_identification(plant, *, k_fb, mu: int, band=None, dt: float = 1e-3, to
                  f"rad/s meet {what}; eq. (37) needs {mu + 1} (mu + 1, N_0 unknown): give another band"
                  + (" or a longer max_time" if key == "time" else " or another K_fb"))
     chosen = _select(plans, need, pmodel)
+    kappa = fit_sensitivity(pmodel.num, pmodel.den, [p.w for p in chosen])
+    predicted = 0.0
+    if noisy:
+        sig = 3.0 * probe.noise_std
+        t_need = 4.0 * dt * (sig * kappa / accuracy) ** 2          # the second half's lock-in meets it
+        longer = []
+        for p in chosen:
+            per = 2 * np.pi / p.w
+            avg = p.time - p.phase1
+            avg = max(avg, min(per * np.ceil(t_need / per), per * np.floor((max_time - p.phase1) / per)))
+            longer.append(FrequencyPlan(**{**p.__dict__, "time": float(p.phase1 + avg)}))
+            predicted = max(predicted, kappa * sig * np.sqrt(2 * dt / (0.5 * avg)))
+        chosen = longer
     extra = {}
     for kappa in sorted({p.k_scale for p in chosen} - {1.0}):
         # a scaled K_fb is verified by a probe of its own before any FEL run with it
@@ -736,7 +784,8 @@ def plan_identification(plant, *, k_fb, mu: int, band=None, dt: float = 1e-3, to
         verified.append(p)
     return IdentificationPlan(mu=mu, dt=dt, tol=tol, band=tuple(float(b) for b in test_band), probe=probe,
                               extra_probes=extra, frequencies=tuple(verified), candidates=cands, noisy=noisy,
-                              plant_model=pmodel)
+                              plant_model=pmodel, kappa=float(kappa), predicted_error=float(predicted),
+                              accuracy=float(accuracy))
 
 
 # --------------------------------------------------------------------------- 3. the runs
@@ -888,7 +937,8 @@ class UnknownPlantIdentification:
 
 def identify_unknown(plant, *, k_fb, mu: int, band=None, dt: float = 1e-3, tol: float = 1e-9, n_extra=None,
                      max_time: float = 3000.0, output_noise_std: float = 0.0, rng=None,
-                     amplitude: float = 1.0, avg_time: float = 600.0) -> UnknownPlantIdentification:
+                     amplitude: float = 1.0, avg_time: float = 600.0,
+                     accuracy: float = 1e-3) -> UnknownPlantIdentification:
     """Identify an unknown SISO plant by FEL: the probe and plan of :func:`plan_identification`, then the runs.
 
     Parameters as :func:`plan_identification`; ``amplitude`` is that of each test sinusoid.
@@ -905,7 +955,7 @@ def identify_unknown(plant, *, k_fb, mu: int, band=None, dt: float = 1e-3, tol: 
     gen = check_rng(rng)
     plan = plan_identification(plant, k_fb=k_fb, mu=mu, band=band, dt=dt, tol=tol, n_extra=n_extra,
                                max_time=max_time, output_noise_std=output_noise_std, rng=gen,
-                               avg_time=avg_time)
+                               avg_time=avg_time, accuracy=accuracy)
     runs, points = [], []
     for fp in plan.frequencies:
         lam0, attempts = fp.lambda0, []

@@ -507,6 +507,7 @@ def run_unknown_case(case: UnknownCase, dt: float = 1e-3) -> dict:
                retries=sum(len(r.attempts) - 1 for r in ident.runs), converged=sum(r.converged for r in ident.runs),
                est_num=ident.estimate.num, est_den=ident.estimate.den,
                kappa=fit_sensitivity(case.num, case.den, [r.w for r in ident.runs]),
+               predicted=ident.plan.predicted_error,
                pq=max(abs(r.xi[0] * P.freqresp([r.w]).ravel()[0] - 1) for r in ident.runs))
     return row
 
@@ -524,13 +525,14 @@ def unknown_plant_study(seed: int = 17, noisy: bool = True, dt: float = 1e-3, pr
 def format_unknown(rows: list[dict]) -> str:
     """Markdown tables of :func:`unknown_plant_study`: identified plants, then refusals."""
     ok = [r for r in rows if r["outcome"] == "identified"]
-    L = ["| plant | num / den | K_fb | noise | worst rel. coef. error | max abs(PQ-1) | kappa (37) "
-         "| test w [rad/s] (K_fb x) | experiment [s] | of it probe [s] | CPU [s] |",
-         "|---|---|---|---|---|---|---|---|---|---|---|"]
+    L = ["| plant | num / den | K_fb | noise | worst rel. coef. error | the plan expected | max abs(PQ-1) "
+         "| kappa (37) | test w [rad/s] (K_fb x) | experiment [s] | of it probe [s] | CPU [s] |",
+         "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in ok:
         ws = ", ".join(f"{w:.3g}" + (f" (x{k:g})" if k != 1 else "") for w, k in zip(r["frequencies"], r["k_scales"]))
+        exp_ = f"{r['predicted']:.1e}" if r["noise"] > 0 else "-"
         L.append(f"| {r['label']} | {_tf(r['num'], r['den'])} | {r['k_fb']:g} | {r['noise']:g} | {r['max_rel']:.1e} | "
-                 f"{r['pq']:.1e} | {r['kappa']:.0f} | {ws} | {r['experiment']:.0f} | {r['probe']:.0f} | {r['cpu']:.2f} |")
+                 f"{exp_} | {r['pq']:.1e} | {r['kappa']:.0f} | {ws} | {r['experiment']:.0f} | {r['probe']:.0f} | {r['cpu']:.2f} |")
     clean = [r for r in ok if r["noise"] == 0]
     noisy = [r for r in ok if r["noise"] > 0]
     L.append("")
