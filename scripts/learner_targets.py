@@ -41,7 +41,7 @@ CASES = {
     "desktop": [("desktop", {"hardware": "desktop", "seed": 0})],
     "harsh": [("harsh", {"hardware": "harsh", "seed": 0})],
 }
-DIGITS = "0123456789"
+DIGITS = tuple("0123456789")
 
 
 def measure(learner: str, kw: dict, trials: int = 10) -> dict:
