@@ -142,17 +142,17 @@ def test_the_study_predicts_where_zero_shot_fails():
     for c, v in row["zero_shot"].items():
         if v > 3.0:
             assert pr["flag"][c], (c, v, pr["predicted_pct"][c])
-    assert all(c.endswith("@elbow=up,center=None") for c in row["zero_shot"])
+    assert all(c.endswith("@elbow up") for c in row["zero_shot"])
     assert pr["train_relative_uncertainty"] < min(pr["relative_uncertainty"].values())
 
 
 def test_the_generalization_curve_trains_growing_sets():
     from fel_mj.arm.generalize import format_curve, generalization_curve
 
-    res = generalization_curve(("nl-mimo-fel",), sets=("2", "2+3", "all-but-test"), tests="237", trials=2,
-                               duration=DURATION)
+    res = generalization_curve(("nl-mimo-fel",), sets=("2", "2+3", "all-but-test"), tests="237", trials=3)
     c = res["rows"][0]["curve"]
     assert set(c["2"]["zero_shot"]) == {"3", "7"} and set(c["2+3"]["zero_shot"]) == {"7"}
     assert set(c["all-but-test"]["zero_shot"]) == {"2", "3", "7"}
-    assert all(v < 5.0 for s in c.values() for v in s["zero_shot"].values())  # the ideal arm: near the oracle
+    # the ideal arm: near the exact inverse (measured at most 0.0011 % of PD)
+    assert all(v < 0.05 for s in c.values() for v in s["zero_shot"].values())
     assert "all-but-test" in format_curve(res)

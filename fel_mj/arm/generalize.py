@@ -274,7 +274,9 @@ def zero_shot_study(learners: Sequence[str] = DEFAULT_LEARNERS, *, train: Sequen
         raise ConfigError(f"trials must be a positive integer, got {trials!r}")
     tasks = tasks or StudyTasks(config, duration)
     if test_elbow is not None or test_center is not None:
-        tag = f"elbow={test_elbow or 'default'},center={test_center}"
+        parts = ([f"elbow {test_elbow}"] if test_elbow is not None else []) + \
+                ([f"at {test_center[0]:g},{test_center[1]:g}"] if test_center is not None else [])
+        tag = " ".join(parts)
         tasks.variant(tag, elbow=test_elbow, center=test_center)
         tests = tuple(f"{c}@{tag}" for c in tests)
     for name in (*train, *tests):  # every reference (and its reach) before the first run

@@ -227,7 +227,8 @@ class NonlinearMimoFel(BasisLearner):
     prior_std : float
         sigma_0 of the prior on theta (default 1).
     iterations : int
-        Self-consistency iterations of a trial's Gauss-Newton step (default 4).
+        Self-consistency iterations of a warm trial's Gauss-Newton step (default 2; a cold start adds its
+        relaxation of the regularisation).
     lead : int
         ``law="fel"`` only: u_fb(k + d + lead) answers u_ff(k) (a phase lead of the filtered error).
     teach_cutoff : float [Hz] or None
@@ -244,7 +245,7 @@ class NonlinearMimoFel(BasisLearner):
     name = "nl-mimo-fel"
 
     def __init__(self, *, basis="lagrangian", law: str = "gauss-newton", gain: float = 1.0,
-                 regularization: float = 1e-7, prior_std: float = 1.0, iterations: int = 4, lead: int = 0,
+                 regularization: float = 1e-7, prior_std: float = 1.0, iterations: int = 2, lead: int = 0,
                  teach_cutoff: float | None = 10.0, projection: str = "clip",
                  time_scale=_DEFAULT, harmonics=_DEFAULT, base_angle=_DEFAULT, friction_v0=_DEFAULT,
                  stribeck=_DEFAULT, n_features=_DEFAULT, length_scale=_DEFAULT, scales=_DEFAULT, seed=_DEFAULT,
