@@ -156,3 +156,17 @@ def test_the_generalization_curve_trains_growing_sets():
     # the ideal arm: near the exact inverse (measured at most 0.0011 % of PD)
     assert all(v < 0.05 for s in c.values() for v in s["zero_shot"].values())
     assert "all-but-test" in format_curve(res)
+
+
+def test_a_learner_that_diverges_in_training_is_a_row_not_a_crash():
+    """The supervisor stops a training run (alpha 1e4): the study records it and goes on."""
+    from fel_mj.arm.generalize import format_curve, generalization_curve
+
+    cfg = RunConfig(controller="mimo-fel", alpha=1e4)
+    res = zero_shot_study(("mimo-fel", "pd"), train=("2",), tests=("7",), trials=3, config=cfg, duration=DURATION)
+    bad, pd = res["rows"]
+    assert bad["note"].startswith("training diverged") and bad["zero_shot"]["7"] == float("inf")
+    assert pd["zero_shot"]["7"] == pytest.approx(100.0)
+    assert "training diverged" in format_zero_shot(res)
+    curve = generalization_curve(("mimo-fel",), sets=("2",), tests="27", trials=3, config=cfg, duration=DURATION)
+    assert curve["rows"][0]["curve"]["2"]["max"] == float("inf") and "diverged" in format_curve(curve)

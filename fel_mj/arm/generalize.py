@@ -216,6 +216,22 @@ def _prediction(learner, tasks: "StudyTasks", train: Sequence[str], trained_pct:
     return out
 
 
+def _train(tasks: "StudyTasks", learner, train: Sequence[str], trials: int, row: dict | None = None) -> str:
+    """Learn every training task in order; the supervisor's reason if it stopped one ('' otherwise)."""
+    from fel_mj.errors import DivergedError, PhysicsError
+
+    for t in train:
+        try:
+            s = tasks.run(learner, t, trials=trials, learn=learner.learns)
+        except (DivergedError, PhysicsError) as exc:
+            if row is not None:
+                row["trained"][t] = float("inf")
+            return f"{t}: {exc}"
+        if row is not None:
+            row["trained"][t] = tasks.pct(t, s.trials[-1].pen_error_rms_mm)
+    return ""
+
+
 def _frozen_pct(tasks: "StudyTasks", learner, label: str, c: str) -> tuple[float, float, str]:
     """(% of PD, RMS [mm], note) of one frozen trial; a diverged one is inf with the supervisor's reason."""
     from fel_mj.errors import DivergedError, PhysicsError
@@ -288,9 +304,15 @@ def zero_shot_study(learners: Sequence[str] = DEFAULT_LEARNERS, *, train: Sequen
         label, learner = _learner(lname, config, tasks.arm)
         row: dict[str, Any] = {"learner": label, "trained": {}, "trained_frozen": {}, "zero_shot": {},
                                "zero_shot_mm": {}, "diverged": {}}
-        for t in train:
-            s = tasks.run(learner, t, trials=trials, learn=learner.learns)
-            row["trained"][t] = tasks.pct(t, s.trials[-1].pen_error_rms_mm)
+        failed = _train(tasks, learner, train, trials, row)
+        if failed:  # the supervisor stopped the training: nothing frozen to test
+            for c in tests:
+                row["zero_shot"][c], row["zero_shot_mm"][c] = float("inf"), float("inf")
+            row["trained_frozen"] = {t: float("inf") for t in train}
+            row.update(prediction=None, zero_shot_mean_digits=float("inf"), zero_shot_max_digits=float("inf"),
+                       excitation=None, note=f"training diverged: {failed}")
+            out["rows"].append(row)
+            continue
         for t in train:
             row["trained_frozen"][t], _, _ = _frozen_pct(tasks, learner, label, t)
         for c in tests:
@@ -361,15 +383,17 @@ def generalization_curve(learners: Sequence[str] = DEFAULT_LEARNERS, *, sets: Se
         row: dict[str, Any] = {"learner": lname, "curve": {}}
         for st, jobs in plan.items():
             zs: dict[str, float] = {}
+            notes = []
             for tr, te in jobs:
                 label, learner = _learner(lname, config, tasks.arm)
-                for t in tr:
-                    tasks.run(learner, t, trials=trials, learn=learner.learns)
+                failed = _train(tasks, learner, tr, trials)
                 for c in te:
-                    zs[c], _, _ = _frozen_pct(tasks, learner, label, c)
+                    zs[c] = float("inf") if failed else _frozen_pct(tasks, learner, label, c)[0]
+                if failed:
+                    notes.append(f"training on {'+'.join(tr)} diverged: {failed}")
             vals = list(zs.values())
             row["curve"][st] = {"zero_shot": zs, "mean": float(np.mean(vals)) if vals else None,
-                                "max": float(np.max(vals)) if vals else None}
+                                "max": float(np.max(vals)) if vals else None, "notes": notes}
             if progress is not None:
                 progress(f"{lname}: {st} done")
         out["rows"].append(row)
@@ -389,6 +413,10 @@ def format_curve(res: Mapping[str, Any]) -> str:
             c = r["curve"][s_]
             cells.append(f"{c['mean']:.2f} / {c['max']:.2f}" if c["mean"] is not None else "-")
         lines.append(f"{r['learner']:<{w}}" + "".join(f"{c:>26}" for c in cells))
+    for r in res["rows"]:
+        for s_ in sets:
+            for note in r["curve"][s_].get("notes", []):
+                lines.append(f"{r['learner']}, {s_}: {note}")
     return "\n".join(lines)
 
 
