@@ -659,8 +659,8 @@ def draw_ellipse(*, center=None, semi_axes=None, rotation=None, period=None, loo
 
 
 #: The rows of :func:`compare_controllers`: a controller kind, or ``"mimo-fel <variant>"``.
-COMPARE_ROWS: tuple[str, ...] = ("pd", "oracle", "regressor-fel", "mimo-fel", "mimo-fel 001", "nl-mimo-fel",
-                                  "nl-mimo-fel-online", "ilc")
+COMPARE_ROWS: tuple[str, ...] = ("pd", "oracle", "nl-mimo-fel", "direct-inverse", "regressor-fel", "mimo-fel",
+                                  "mimo-fel 001", "nl-mimo-fel-online", "ilc")
 
 
 def compare_controllers(reference: Reference, *, trials: int = 10, config: RunConfig = RunConfig(),
