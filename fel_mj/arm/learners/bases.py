@@ -458,10 +458,11 @@ class LagrangianBasis(Basis):
         q, qd, qdd = (np.asarray(x, float) for x in (q, qd, qdd))
         theta = np.asarray(theta, float)
         f, df, ddf = self._trig(q[:, 1])
-        w = theta[:9]
-        M = np.einsum("np,p,pij->nij", f, w, self._E)                    # inertia (N, 2, 2)
-        Mp = np.einsum("np,p,pij->nij", df, w, self._E)                  # dM/dq2
-        Mpp = np.einsum("np,p,pij->nij", ddf, w, self._E)                # d2M/dq2^2
+        E = self._E.reshape(9, 4) * theta[:9, None]                      # theta_p E_p, flattened
+        n = q.shape[0]
+        M = (f @ E).reshape(n, 2, 2)                                     # inertia (N, 2, 2)
+        Mp = (df @ E).reshape(n, 2, 2)                                   # dM/dq2
+        Mpp = (ddf @ E).reshape(n, 2, 2)                                 # d2M/dq2^2
         v2 = qd[:, 1]
         Mpv = np.einsum("nij,nj->ni", Mp, qd)                            # M' q'
         # c = M' q' q2' - 1/2 e2 q'^T M' q';  dc_i/dq'_l = M'_il q2' + d_l2 (M' q')_i - d_i2 (M' q')_l

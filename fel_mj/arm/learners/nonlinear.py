@@ -21,6 +21,7 @@ fel_mj.arm.learners. The measured comparison is in docs/learners.md.
 
 from __future__ import annotations
 
+import functools
 from typing import Any
 
 import numpy as np
@@ -310,6 +311,10 @@ class NonlinearMimoFel(BasisLearner):
                 "teach_cutoff": self.teach_cutoff,
                 **self.basis.options(), "param_names": self.basis.param_names()}
 
+    def reset(self, dt):
+        super().reset(dt)
+        self._teach_filter(self.dt)  # a cutoff at or above the Nyquist frequency is refused before the run
+
     def prepare(self, reference, *, learn):
         target = super().prepare(reference, learn=learn)
         self._Y = self.regressor(reference)
@@ -454,10 +459,7 @@ class NonlinearMimoFel(BasisLearner):
     def _teach_filter(self, dt: float):
         if self.teach_cutoff is None:
             return None
-        nyq = 0.5 / dt
-        if not self.teach_cutoff < nyq:
-            raise ConfigError(f"teach_cutoff must be below the Nyquist frequency {nyq:g} Hz, got {self.teach_cutoff:g}")
-        return butter(2, self.teach_cutoff / nyq)
+        return _butter(float(self.teach_cutoff), float(dt))
 
     # ------------------------------------------------------------------ what it knows
     def posterior_covariance(self, arm: int = 0) -> np.ndarray:
@@ -513,6 +515,15 @@ def bounded_solve(A: np.ndarray, b: np.ndarray, nonneg: np.ndarray) -> np.ndarra
             return x
         active[np.argmin(np.where(release, lam, np.inf))] = False
     return np.where(nonneg, np.maximum(x, 0.0), x)
+
+
+@functools.lru_cache(maxsize=16)
+def _butter(cutoff: float, dt: float):
+    """The teaching signal's zero-phase filter (Butterworth, order 2), designed once per (cutoff, dt)."""
+    nyq = 0.5 / dt
+    if not cutoff < nyq:
+        raise ConfigError(f"teach_cutoff must be below the Nyquist frequency {nyq:g} Hz, got {cutoff:g}")
+    return butter(2, cutoff / nyq)
 
 
 def _solve(A: np.ndarray, b: np.ndarray) -> np.ndarray:

@@ -68,8 +68,55 @@ def loop_matrix(Ja: np.ndarray, Jv: np.ndarray, Jq: np.ndarray, kp, kd, delay: i
     return ab, (lo, up)
 
 
+def _forward(Ainv, C1, C2, kpd, kdt, kp, kd, dt, d, inputs, E, out):  # pragma: no cover - compiled by numba
+    """The sampled error dynamics stepped forward (E[m + d + 2] = e(m), zeros before), and u_fb: see loop_matrix."""
+    n = inputs.shape[0]
+    nc = inputs.shape[2]
+    for k in range(n):
+        for c in range(nc):
+            r0 = inputs[k, 0, c]
+            r1 = inputs[k, 1, c]
+            a0 = E[k + d + 2, 0, c]
+            a1 = E[k + d + 2, 1, c]          # e(k)
+            b0 = E[k + d + 1, 0, c]
+            b1 = E[k + d + 1, 1, c]          # e(k - 1)
+            r0 -= C1[k, 0, 0] * a0 + C1[k, 0, 1] * a1 + C2[k, 0, 0] * b0 + C2[k, 0, 1] * b1
+            r1 -= C1[k, 1, 0] * a0 + C1[k, 1, 1] * a1 + C2[k, 1, 0] * b0 + C2[k, 1, 1] * b1
+            r0 -= kpd[0] * E[k + 2, 0, c] - kdt[0] * E[k + 1, 0, c]     # the feedback on e(k - d), e(k - d - 1)
+            r1 -= kpd[1] * E[k + 2, 1, c] - kdt[1] * E[k + 1, 1, c]
+            E[k + d + 3, 0, c] = Ainv[k, 0, 0] * r0 + Ainv[k, 0, 1] * r1   # e(k + 1)
+            E[k + d + 3, 1, c] = Ainv[k, 1, 0] * r0 + Ainv[k, 1, 1] * r1
+            out[k, 0, c] = kp[0] * E[k + 2, 0, c] + kd[0] * (E[k + 2, 0, c] - E[k + 1, 0, c]) / dt
+            out[k, 1, c] = kp[1] * E[k + 2, 1, c] + kd[1] * (E[k + 2, 1, c] - E[k + 1, 1, c]) / dt
+
+
+_COMPILED: list = []
+
+
+def _compiled():
+    """The numba-compiled :func:`_forward` (cached on disk outside the checkout), or None without numba."""
+    if not _COMPILED:
+        try:
+            import os
+            import sys
+            import warnings
+
+            from fel_mj.lti.loop import numba_cache_dir
+
+            if "numba" not in sys.modules:   # numba reads its cache folder once, when it is imported
+                os.environ.setdefault("NUMBA_CACHE_DIR", numba_cache_dir())
+            import numba
+
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore")
+                _COMPILED.append(numba.njit(cache=True, nogil=True)(_forward))
+        except ImportError:  # pragma: no cover - numba is a dependency; without it the banded solver runs
+            _COMPILED.append(None)
+    return _COMPILED[0]
+
+
 def feedback_response(Ja: np.ndarray, Jv: np.ndarray, Jq: np.ndarray, kp, kd, delay: int, dt: float,
-                      inputs: np.ndarray) -> np.ndarray:
+                      inputs: np.ndarray, *, method: str = "auto") -> np.ndarray:
     """u_fb's answer to torque mismatches along a plan, through the linearised closed loop.
 
     Parameters
@@ -83,6 +130,10 @@ def feedback_response(Ja: np.ndarray, Jv: np.ndarray, Jq: np.ndarray, kp, kd, de
     dt : float [s]
     inputs : (N, 2, C) ndarray [N m]
         C torque-mismatch sequences delta (e.g. one regressor column each).
+    method : {"auto", "forward", "banded"}
+        ``"forward"``: the rows stepped forward in a numba kernel (the system is lower triangular but
+        for each step's 2 x 2 inertia block); ``"banded"``: LAPACK's banded solver on the same matrix;
+        ``"auto"`` (default): forward where numba is there.
 
     Returns
     -------
@@ -92,6 +143,24 @@ def feedback_response(Ja: np.ndarray, Jv: np.ndarray, Jq: np.ndarray, kp, kd, de
     n = Ja.shape[0]
     c = inputs.shape[2]
     d = int(delay)
+    kernel = _compiled() if method in ("auto", "forward") else None
+    if kernel is not None:  # forward substitution, the same arithmetic as the banded system's rows
+        idt, idt2 = 1.0 / dt, 1.0 / (dt * dt)
+        A = Ja * idt2
+        det = A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0]
+        if not np.all(np.abs(det) > 0):
+            raise np.linalg.LinAlgError("singular inertia in the loop model")
+        Ainv = np.empty_like(A)
+        Ainv[:, 0, 0], Ainv[:, 1, 1] = A[:, 1, 1] / det, A[:, 0, 0] / det
+        Ainv[:, 0, 1], Ainv[:, 1, 0] = -A[:, 0, 1] / det, -A[:, 1, 0] / det
+        C1 = -2.0 * A + Jv * idt + Jq
+        C2 = A - Jv * idt
+        kp_, kd_ = np.asarray(kp, float), np.asarray(kd, float)
+        E = np.zeros((n + d + 3, 2, c))
+        out = np.empty((n, 2, c))
+        kernel(np.ascontiguousarray(Ainv), np.ascontiguousarray(C1), np.ascontiguousarray(C2), kp_ + kd_ * idt,
+               kd_ * idt, kp_, kd_, float(dt), d, np.ascontiguousarray(inputs, dtype=float), E, out)
+        return out
     ab, lu = loop_matrix(Ja, Jv, Jq, kp, kd, d, dt)
     x = solve_banded(lu, ab, inputs.reshape(2 * n, c), overwrite_ab=True, check_finite=False)
     e = np.zeros((n + 2, 2, c))      # e[m + 1] = e(m), m = -1 .. N; e(-1) = e(0) = 0 (rest)
