@@ -155,10 +155,21 @@ def summary_of(segments: list[TrialData]) -> RunSummary:
                       sim_time_s=float(segments[-1].t[-1]))
 
 
-def play(listeners, info: RunInfo, segments: list[TrialData], fail_at: int | None = None) -> None:
+def make_baselines(n_steps: int = 1500, rng: np.random.Generator | int | None = 5) -> dict[str, TrialData]:
+    """The PD and oracle trials a run logs for scale (``on_baseline``): one write segment each."""
+    rng = np.random.default_rng(rng)
+    return {"pd": make_segment(0, "write", 0.0, n_steps, rng), "oracle": make_segment(8, "write", 0.0, n_steps, rng)}
+
+
+def play(listeners, info: RunInfo, segments: list[TrialData], fail_at: int | None = None,
+         baselines: dict[str, TrialData] | None = None) -> None:
     """Drive listeners like the arm loop does (on_run_end also on an exception)."""
     for li in listeners:
         li.on_run_start(info)
+    for kind, seg in (baselines or {}).items():  # after on_run_start, before the first segment
+        for li in listeners:
+            if hasattr(li, "on_baseline"):
+                li.on_baseline(kind, seg)
     for li in listeners:  # the loop's run-start event (fel_mj.arm.loop.run_trials)
         li.on_event(0.0, "info", f"run start: {info.controller} on fake, {len(segments)} segment(s), learning")
     try:
@@ -172,7 +183,7 @@ def play(listeners, info: RunInfo, segments: list[TrialData], fail_at: int | Non
                     li.on_event(float(seg.t[-1]), "info", seg.metrics.describe(seg.index))
             if seg.metrics is not None and seg.metrics.feedback_share > 0.9:
                 for li in listeners:
-                    li.on_event(float(seg.t[-1]), "warning", f"trial {seg.index}: feedback still dominates")
+                    li.on_event(float(seg.t[-1]), "warning", f"trial {seg.index + 1}: feedback still dominates")
     except BaseException as exc:
         for li in listeners:
             li.on_run_end(None, exc)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import pathlib
 
 import numpy as np
 
@@ -19,6 +20,7 @@ from fel_mj.record.urdf import chain_from_mjcf
 import _fake_run as fr
 
 N_TRIALS, N_STEPS = 3, 1200
+REPO = pathlib.Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
@@ -26,22 +28,22 @@ def segments():
     return fr.make_segments(N_TRIALS, N_STEPS, rng=0)
 
 
-def write_log(folder, segments, name="run.mcap", fail_at=None, **kw):
+def write_log(folder, segments, name="run.mcap", fail_at=None, baselines=None, **kw):
     os.makedirs(folder, exist_ok=True)
     info = fr.make_info(str(folder))
     w = McapRunWriter(os.path.join(folder, name), **kw)
     if fail_at is None:
-        fr.play([w], info, segments)
+        fr.play([w], info, segments, baselines=baselines)
     else:
         with pytest.raises(RuntimeError):
-            fr.play([w], info, segments, fail_at=fail_at)
+            fr.play([w], info, segments, fail_at=fail_at, baselines=baselines)
     return os.path.join(folder, name), info
 
 
 @pytest.fixture(scope="module")
 def logged(tmp_path_factory, segments):
     folder = tmp_path_factory.mktemp("run")
-    path, info = write_log(str(folder), segments)
+    path, info = write_log(str(folder), segments, baselines=fr.make_baselines(N_STEPS))
     return path, info, read_run(path)
 
 
@@ -77,7 +79,7 @@ def test_metadata_config_and_attachments(logged, segments):
     for k, v in segments[-1].params.items():
         np.testing.assert_array_equal(params[k], v)
     trials = json.loads(log.attachments["trials.json"])
-    assert [t["trial"] for t in trials] == list(range(N_TRIALS))
+    assert [t["trial"] for t in trials] == list(range(1, N_TRIALS + 1))  # trials are numbered from 1
     assert log.run_end["status"] == "ok" and log.run_end["n_trials"] == str(N_TRIALS)
     assert "<robot" in log.robot_description and 'name="elbow"' in log.robot_description
 
@@ -114,14 +116,17 @@ def test_per_step_topics_are_the_decimated_signals(logged, segments):
     np.testing.assert_array_equal(it["u_ff"], cat("tau_ff"))
     np.testing.assert_array_equal(it["u_fb"], cat("tau_fb"))
     np.testing.assert_array_equal(it["param_norm"], cat("param_norm"))
-    np.testing.assert_array_equal(it["trial"], np.concatenate([np.full(i.size, s.index) for s, i in zip(segments, idx)]))
+    np.testing.assert_array_equal(it["trial"], np.concatenate([np.full(i.size, s.index + 1) for s, i in zip(segments, idx)]))
+    np.testing.assert_allclose(it["pen_error"], np.concatenate(
+        [np.linalg.norm(s.pen[i] - s.pen_ref[i], axis=1) for s, i in zip(segments, idx)]), rtol=0, atol=1e-15)
     np.testing.assert_array_equal(it["phase"], np.concatenate(
         [np.full(i.size, schemas.PHASE_CODES[s.phase]) for s, i in zip(segments, idx)]))
-    # per trial
+    # per trial: trial 2 is the second (index 1)
     k1 = [n for n, s in enumerate(segments) if s.phase == "write" and s.index == 1][0]
-    np.testing.assert_array_equal(log.internals_of(1)["u_fb"], segments[k1].tau_fb[idx[k1]])
-    np.testing.assert_array_equal(log.trial(1).arrays["q"], segments[k1].q)
-    with pytest.raises(LogFormatError, match="no trial 9"):
+    np.testing.assert_array_equal(log.internals_of(2)["u_fb"], segments[k1].tau_fb[idx[k1]])
+    np.testing.assert_array_equal(log.trial(2).arrays["q"], segments[k1].q)
+    assert log.trial(2).trial == 2 and log.trial(2).index == 1 and log.trials[0].trial == 1
+    with pytest.raises(LogFormatError, match="no trial 9 .*numbered from 1"):
         log.trial(9)
     # /tf: the pen frame in the world equals forward kinematics of the logged angles
     chain = chain_from_mjcf(info.model_xml_path)
@@ -135,7 +140,7 @@ def test_per_step_topics_are_the_decimated_signals(logged, segments):
     pen = chain.world_positions(q, ["shoulder", "elbow"])["pen"]
     np.testing.assert_allclose(pen[:, :2], cat("pen"), atol=1e-12)  # the fake pen is exact 2-link FK
     # pen paths of each trial (float32 points)
-    assert [k for k, _ in log.pen_traces] == list(range(N_TRIALS))
+    assert [k for k, _ in log.pen_traces] == list(range(1, N_TRIALS + 1))
     writes = [(s, i) for s, i in zip(segments, idx) if s.phase == "write"]
     for (k, pts), (s, i) in zip(log.pen_traces, writes):
         np.testing.assert_allclose(pts[:, :2], s.pen[i], atol=1e-6)
@@ -147,54 +152,97 @@ def test_every_step_at_view_rate_zero(tmp_path, segments):
     np.testing.assert_array_equal(log.joint_states.position, np.concatenate([s.q for s in segments[:2]]))
 
 
-def test_fixed_layouts_match_the_reference_encoders():
-    from mcap_ros2._dynamic import generate_dynamic
+def _jazzy():
+    """rosbags' own ROS2_JAZZY typestore, with the interface package's .msg files registered from ros2/."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
+    store = get_typestore(Stores.ROS2_JAZZY)
+    for name in ("Segment", "ControllerState"):
+        text = (REPO / "ros2" / "fel_mj_msgs" / "msg" / f"{name}.msg").read_text()
+        store.register(get_types_from_msg(text, f"fel_mj_msgs/msg/{name}"))
+    return store
+
+
+def test_fixed_layouts_match_rosbags_typestore_byte_for_byte():
+    """The numpy per-step encoders (JointState, ControllerState, Clock) equal rosbags' serializer."""
+    store = _jazzy()
+    T = store.types
     rng = np.random.default_rng(3)
-    lay = schemas.joint_state_layout(["shoulder", "elbow"])
+    lay = schemas.joint_state_layout(("shoulder", "elbow"))
     v = {"sec": rng.integers(0, 1000, 4), "nanosec": rng.integers(0, 10 ** 9, 4)}
     for k in ("position", "velocity", "effort"):
         for i in range(2):
             v[f"{k}_{i}"] = rng.standard_normal(4)
     rows = lay.encode(4, v)
-    enc = schemas._ros2_encoder("sensor_msgs/msg/JointState", schemas.JOINT_STATE_MSGDEF)
-    dec = generate_dynamic("sensor_msgs/msg/JointState", schemas.JOINT_STATE_MSGDEF)["sensor_msgs/msg/JointState"]
+
+    def stamp(r):
+        return T["builtin_interfaces/msg/Time"](sec=int(v["sec"][r]), nanosec=int(v["nanosec"][r]))
+
     for r in range(4):
-        msg = {"header": {"stamp": {"sec": int(v["sec"][r]), "nanosec": int(v["nanosec"][r])}, "frame_id": ""},
-               "name": ["shoulder", "elbow"], **{k: [float(v[f"{k}_{i}"][r]) for i in range(2)]
-                                                 for k in ("position", "velocity", "effort")}}
-        assert rows[r].tobytes() == enc(msg)
-        assert list(dec(rows[r].tobytes()).position) == msg["position"]
+        msg = T["sensor_msgs/msg/JointState"](
+            header=T["std_msgs/msg/Header"](stamp=stamp(r), frame_id=""), name=["shoulder", "elbow"],
+            **{k: np.array([v[f"{k}_{i}"][r] for i in range(2)]) for k in ("position", "velocity", "effort")})
+        assert rows[r].tobytes() == bytes(store.serialize_cdr(msg, "sensor_msgs/msg/JointState"))
+        back = store.deserialize_cdr(rows[r].tobytes(), "sensor_msgs/msg/JointState")
+        assert list(back.position) == [v["position_0"][r], v["position_1"][r]]
     cs = schemas.controller_state_layout(2)
-    vals = {"t": 1.25, "trial": 4, "phase": 2, "param_norm": 0.5, "e_0": 1e-3, "e_1": -2e-3,
-            "u_ff_0": 0.1, "u_ff_1": 0.2, "u_fb_0": -0.3, "u_fb_1": 0.4}
-    m = schemas.fel_message_classes()["ControllerState"]()
-    m.ParseFromString(cs.encode(1, vals)[0].tobytes())
-    assert (m.t, m.trial, m.phase, m.param_norm) == (1.25, 4, 2, 0.5)
-    assert list(m.e) == [1e-3, -2e-3] and list(m.u_ff) == [0.1, 0.2] and list(m.u_fb) == [-0.3, 0.4]
+    vals = {"sec": v["sec"], "nanosec": v["nanosec"], "trial": 4, "phase": 2, "pen_error": 2.5e-4,
+            "param_norm": rng.standard_normal(4), "e_0": 1e-3, "e_1": -2e-3, "u_ff_0": 0.1, "u_ff_1": 0.2,
+            "u_fb_0": -0.3, "u_fb_1": 0.4}
+    rows = cs.encode(4, vals)
+    for r in range(4):
+        msg = T["fel_mj_msgs/msg/ControllerState"](
+            header=T["std_msgs/msg/Header"](stamp=stamp(r), frame_id=""), trial=4, phase=2,
+            e=np.array([1e-3, -2e-3]), u_ff=np.array([0.1, 0.2]), u_fb=np.array([-0.3, 0.4]), pen_error=2.5e-4,
+            param_norm=float(vals["param_norm"][r]))
+        assert rows[r].tobytes() == bytes(store.serialize_cdr(msg, "fel_mj_msgs/msg/ControllerState"))
+    back = cs.decode(rows)
+    assert back["trial"].tolist() == [4] * 4 and back["phase"].tolist() == [2] * 4
+    clock = schemas.clock_layout().encode(4, {"sec": v["sec"], "nanosec": v["nanosec"]})
+    for r in range(4):
+        assert clock[r].tobytes() == bytes(store.serialize_cdr(T["rosgraph_msgs/msg/Clock"](clock=stamp(r)),
+                                                                "rosgraph_msgs/msg/Clock"))
 
 
-def test_batched_messages_equal_per_message_writing(tmp_path, segments, monkeypatch):
-    """add_rows (numpy) and the library's add_message give the same messages and indexes."""
+def test_record_blocks_equal_per_message_writing(tmp_path, segments, monkeypatch):
+    """The fast path (record blocks, the chunk at ZSTD_LEVEL) and the library's add_message and chunks give
+    the same records: every message, every chunk's uncompressed bytes, the indexes and the statistics."""
     from mcap.reader import make_reader
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
 
-    a, _ = write_log(str(tmp_path / "a"), segments[:2])
     from fel_mj.record import mcap_writer
 
-    cls = mcap_writer._batch_writer_class()
-    monkeypatch.setattr(mcap_writer, "_batch_writer_class", lambda: type("Slow", (cls,), {"_private": lambda s: None}))
+    a, _ = write_log(str(tmp_path / "a"), segments[:2])
+    make = mcap_writer._batch_writer_class()
+
+    def slow(stream, chunk_size):
+        w = make(stream, chunk_size)
+        w.fast = False
+        return w
+
+    monkeypatch.setattr(mcap_writer, "_batch_writer_class", lambda: slow)
     b, _ = write_log(str(tmp_path / "b"), segments[:2])
 
     def dump(path):
-        with open(path, "rb") as f:
-            r = make_reader(f)
-            per_topic = {}
-            for topic in ("/joint_states", "/tf", "/fel/internals"):  # through the message indexes
-                per_topic[topic] = [(m.log_time, m.sequence, bytes(m.data)) for _, _, m in r.iter_messages(topics=[topic])]
-            stats = r.get_summary().statistics
-            return per_topic, stats.message_count, dict(stats.channel_message_counts)
+        import zstandard
 
-    assert dump(a) == dump(b)
+        with open(path, "rb") as f:
+            r = make_reader(f, validate_crcs=True)
+            per_topic = {}
+            for topic in mcap_writer.PER_STEP_TOPICS + ("/fel/segment",):  # through the message indexes
+                per_topic[topic] = [(m.log_time, m.sequence, bytes(m.data)) for _, _, m in r.iter_messages(topics=[topic])]
+            s = r.get_summary()
+            chunks = [(ci.message_start_time, ci.message_end_time, ci.uncompressed_size, sorted(ci.message_index_offsets))
+                      for ci in s.chunk_indexes]
+        with open(path, "rb") as f:
+            raw = [zstandard.decompress(c.data, max_output_size=c.uncompressed_size)
+                   for c in StreamReader(f, emit_chunks=True).records if isinstance(c, Chunk)]
+        return per_topic, s.statistics.message_count, dict(s.statistics.channel_message_counts), chunks, raw
+
+    da, db = dump(a), dump(b)
+    assert da[0] == db[0] and da[1:3] == db[1:3] and da[3] == db[3]
+    assert da[4] == db[4]  # the uncompressed records of every chunk, byte for byte
 
 
 def test_file_is_chunked_compressed_indexed_and_flushed_per_segment(logged):
@@ -230,7 +278,7 @@ def test_file_is_chunked_compressed_indexed_and_flushed_per_segment(logged):
                         elif seen:
                             assert r.channel_id not in (ids["/joint_states"], ids["/tf"], ids["/fel/internals"])
     assert n_seg == len(log.segments)
-    assert s.statistics.metadata_count == 3 and s.statistics.attachment_count == 3
+    assert s.statistics.metadata_count == 4 and s.statistics.attachment_count == 3  # fel_mj, config, rosbag2, run_end
 
 
 def test_never_overwrites(tmp_path, segments):
@@ -286,7 +334,7 @@ def test_reader_rejects_bad_files(tmp_path, logged):
     path = logged[0]
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(open(path, "rb").read()[: os.path.getsize(path) // 2])
-    with pytest.raises(LogFormatError, match=r"truncated .* scripts/recover_mcap.py"):
+    with pytest.raises(LogFormatError, match=r"truncated .* fel-mj recover"):
         read_run(cut)
     with pytest.raises(LogFormatError, match="is not a file"):
         read_run(tmp_path)
@@ -355,33 +403,45 @@ def test_no_seed_is_absent_not_empty(tmp_path, segments):
     assert log.meta["seed"] is None and log.meta["git_commit"] is None
 
 
-def test_tf_layout_matches_the_reference_encoder():
+def test_tf_layout_matches_rosbags_typestore_byte_for_byte():
+    store = _jazzy()
+    T = store.types
     rng = np.random.default_rng(5)
-    frames = [("world", "upper_arm"), ("upper_arm", "forearm"), ("forearm", "pen")]
+    frames = (("world", "upper_arm"), ("upper_arm", "forearm"), ("forearm", "pen"))
     lay = schemas.tf_layout(frames)
     v = {"sec": np.array([3, 4]), "nanosec": np.array([5, 999_999_999])}
     for k in range(3):
         for c in ("tx", "ty", "tz", "qx", "qy", "qz", "qw"):
             v[f"{c}_{k}"] = rng.standard_normal(2)
     rows = lay.encode(2, v)
-    enc = schemas._ros2_encoder("tf2_msgs/msg/TFMessage", schemas.TF_MESSAGE_MSGDEF)
     for r in range(2):
-        msg = {"transforms": [
-            {"header": {"stamp": {"sec": int(v["sec"][r]), "nanosec": int(v["nanosec"][r])}, "frame_id": p},
-             "child_frame_id": c,
-             "transform": {"translation": {a: float(v[f"t{a}_{k}"][r]) for a in "xyz"},
-                           "rotation": {a: float(v[f"q{a}_{k}"][r]) for a in "xyzw"}}}
-            for k, (p, c) in enumerate(frames)]}
-        assert rows[r].tobytes() == enc(msg)
+        msg = T["tf2_msgs/msg/TFMessage"](transforms=[T["geometry_msgs/msg/TransformStamped"](
+            header=T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=int(v["sec"][r]),
+                                                                                    nanosec=int(v["nanosec"][r])),
+                                            frame_id=p), child_frame_id=c,
+            transform=T["geometry_msgs/msg/Transform"](
+                translation=T["geometry_msgs/msg/Vector3"](**{a: float(v[f"t{a}_{k}"][r]) for a in "xyz"}),
+                rotation=T["geometry_msgs/msg/Quaternion"](**{a: float(v[f"q{a}_{k}"][r]) for a in "xyzw"})))
+            for k, (p, c) in enumerate(frames)])
+        assert rows[r].tobytes() == bytes(store.serialize_cdr(msg, "tf2_msgs/msg/TFMessage"))
     back = lay.decode(rows)
     np.testing.assert_array_equal(back["nanosec"], v["nanosec"])
     np.testing.assert_array_equal(back["qw_2"], v["qw_2"])
 
 
-# --- ROS 2 conformance (issue 10 item 2) ---------------------------------------------------------
+# --- ROS 2 conformance (issue 10 item 2, issue 16 item 1) ----------------------------------------
 
-def test_the_log_is_a_ros2_bag_with_qos_and_latched_static_frames(logged):
-    """Profile ros2, every channel ROS 2 with rosbag2's offered_qos_profiles; fixed frames once on /tf_static."""
+#: REP-2016 type hashes as ROS 2 Jazzy reports them (``ros2 topic info --verbose``, "Topic type hash").
+JAZZY_HASHES = {
+    "sensor_msgs/msg/JointState": "RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e",
+    "sensor_msgs/msg/PointCloud2": "RIHS01_9198cabf7da3796ae6fe19c4cb3bdd3525492988c70522628af5daa124bae2b5",
+    "tf2_msgs/msg/TFMessage": "RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087",
+}
+
+
+def test_the_log_is_a_ros2_bag_with_qos_hashes_and_latched_static_frames(logged):
+    """Profile ros2; every channel ROS 2 with rosbag2's offered_qos_profiles and topic_type_hash; a rosbag2
+    metadata record; fixed frames once on /tf_static."""
     from mcap.reader import make_reader
     from rosbags.rosbag2.metadata import parse_qos
 
@@ -391,14 +451,22 @@ def test_the_log_is_a_ros2_bag_with_qos_and_latched_static_frames(logged):
         assert r.get_header().profile == "ros2"
         s = r.get_summary()
         static = [m for _, c, m in r.iter_messages(topics=["/tf_static"])]
-    assert {c.topic for c in s.channels.values()} == set(TOPICS)
+        rosbag2 = [m.metadata for m in r.iter_metadata() if m.name == "rosbag2"]
+    assert rosbag2 == [{"ROS_DISTRO": "jazzy"}]
+    assert {c.topic for c in s.channels.values()} == set(TOPICS) | {"/pen/baseline/pd", "/pen/baseline/oracle"}
     assert all(t.startswith("/") for t in TOPICS)
+    jazzy = _jazzy()
     for c in s.channels.values():
-        assert c.message_encoding == "cdr" and s.schemas[c.schema_id].encoding == "ros2msg", c.topic
+        schema = s.schemas[c.schema_id]
+        assert c.message_encoding == "cdr" and schema.encoding == "ros2msg", c.topic
         (qos,) = parse_qos(c.metadata["offered_qos_profiles"])
-        assert qos.reliability.name == "RELIABLE" and qos.history.name == "KEEP_LAST"
-        latched = c.topic in ("/tf_static", "/robot_description", "/rosout")
+        assert qos.history.name == "KEEP_LAST"
+        assert qos.reliability.name == ("BEST_EFFORT" if c.topic == "/clock" else "RELIABLE"), c.topic
+        latched = c.topic in ("/tf_static", "/robot_description", "/rosout", "/fel/baselines")
         assert qos.durability.name == ("TRANSIENT_LOCAL" if latched else "VOLATILE"), c.topic
+        # the REP-2016 hash where Jazzy and later expect it, equal to rosbags' own Jazzy typestore's
+        assert c.metadata["topic_type_hash"] == jazzy.hash_rihs01(schema.name), c.topic
+        assert c.metadata["topic_type_hash"] == JAZZY_HASHES.get(schema.name, c.metadata["topic_type_hash"])
     assert len(static) == 1 and static[0].log_time == 0
     # the pen's fixed frame is on /tf_static only, the moving ones on /tf only
     assert log.meta["tf_frames"] == [["world", "upper_arm"], ["upper_arm", "forearm"]]
@@ -411,8 +479,41 @@ def test_the_log_is_a_ros2_bag_with_qos_and_latched_static_frames(logged):
     np.testing.assert_array_equal(quat[0], pen_joint.origin_quat)
 
 
-def test_rosbags_anyreader_reads_the_log(logged, segments):
-    """rosbags (no ROS install) opens the file and returns /joint_states equal to what was logged."""
+def test_the_shipped_msg_files_equal_the_schemas_in_the_bag(logged):
+    """ros2/fel_mj_msgs/msg/*.msg, byte for byte, lead the bag's schema of each type (rosbag2's layout:
+    the definition, then each dependency as '====... MSG: pkg/Type'); the package builds both."""
+    from mcap.reader import make_reader
+
+    with open(logged[0], "rb") as f:
+        found = {sc.name: sc.data.decode() for sc in make_reader(f).get_summary().schemas.values()}
+    pkg = REPO / "ros2" / "fel_mj_msgs"
+    msgs = sorted(p.stem for p in (pkg / "msg").glob("*.msg"))
+    assert msgs == ["ControllerState", "Segment"]
+    sep = "=" * 80 + "\n"
+    for name in msgs:
+        text = (pkg / "msg" / f"{name}.msg").read_text()
+        schema = found[f"fel_mj_msgs/msg/{name}"]
+        head, *deps = schema.split(sep)
+        assert head == text
+        assert [d.split("\n", 1)[0] for d in deps] == ["MSG: std_msgs/Header", "MSG: builtin_interfaces/Time"]
+    cmake = (pkg / "CMakeLists.txt").read_text()
+    assert all(f'"msg/{name}.msg"' in cmake for name in msgs) and "rosidl_generate_interfaces" in cmake
+    xml = (pkg / "package.xml").read_text()
+    assert "<name>fel_mj_msgs</name>" in xml and "rosidl_interface_packages" in xml and "<depend>std_msgs</depend>" in xml
+    # every standard type in the bag is field for field the one ROS 2 Jazzy ships (its constants are
+    # written as .msg files spell them, e.g. "byte DEBUG=10", which rosbags' IDL-made store calls uint8)
+    jazzy = _jazzy()
+    from rosbags.typesys import get_types_from_msg
+
+    for typ, text in found.items():
+        mine = get_types_from_msg(text, typ)[typ]
+        assert mine[1] == jazzy.fielddefs[typ][1], typ
+        assert [(n, v) for n, _t, v in mine[0]] == [(n, v) for n, _t, v in jazzy.fielddefs[typ][0]], typ
+
+
+def test_rosbags_anyreader_reads_the_log_and_its_clock(logged, segments):
+    """rosbags (no ROS install) opens the file: /joint_states equal to what was logged, /clock monotonic,
+    every message stamped at its bag time and within the clock's range."""
     from pathlib import Path
 
     rosbags = pytest.importorskip("rosbags.highlevel")
@@ -423,68 +524,141 @@ def test_rosbags_anyreader_reads_the_log(logged, segments):
     idx = [decimation_indices(s.n_steps, stride) for s in segments]
     want_q = np.concatenate([s.q[i] for s, i in zip(segments, idx)])
     want_t = np.concatenate([s.t[i] for s, i in zip(segments, idx)])
-    with rosbags.AnyReader([Path(path)], default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as r:
-        assert {c.topic: c.msgtype for c in r.connections} == TOPICS
-        cons = [c for c in r.connections if c.topic == "/joint_states"]
-        got = [r.deserialize(raw, con.msgtype) for con, _ts, raw in r.messages(connections=cons)]
-        static = [r.deserialize(raw, con.msgtype) for con, _ts, raw in
-                  r.messages(connections=[c for c in r.connections if c.topic == "/tf_static"])]
-        seg_con = [c for c in r.connections if c.topic == "/fel/segment"]
-        seg0 = next(r.deserialize(raw, con.msgtype) for con, _ts, raw in r.messages(connections=seg_con))
+    stamped = {}
+    with rosbags.AnyReader([Path(path)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as r:
+        assert {c.topic: c.msgtype for c in r.connections if "/baseline/" not in c.topic} == TOPICS
+        by_topic = {}
+        for con, ts, raw in r.messages():
+            m = r.deserialize(raw, con.msgtype)
+            by_topic.setdefault(con.topic, []).append((ts, m))
+    got = [m for _, m in by_topic["/joint_states"]]
     assert all(list(m.name) == ["shoulder", "elbow"] for m in got)
     np.testing.assert_array_equal(np.array([m.position for m in got]), want_q)
     np.testing.assert_allclose([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in got], want_t,
                                rtol=0, atol=1e-9)
-    assert [(t.header.frame_id, t.child_frame_id) for t in static[0].transforms] == [("forearm", "pen")]
-    # the project's own message type is self-describing: rosbags decodes it from the schema text
+    clock = np.array([m.clock.sec * 10 ** 9 + m.clock.nanosec for _, m in by_topic["/clock"]], dtype=np.int64)
+    assert np.all(np.diff(clock) > 0)
+    assert [ts for ts, _ in by_topic["/clock"]] == clock.tolist()
+    np.testing.assert_allclose(clock * 1e-9, want_t, rtol=0, atol=1e-9)
+    for topic, items in by_topic.items():
+        for ts, m in items:
+            header = getattr(m, "header", None)
+            st = header.stamp if header is not None else getattr(m, "stamp", None)
+            if st is None and hasattr(m, "transforms"):
+                st = m.transforms[0].header.stamp
+            if st is None:
+                continue  # std_msgs/String
+            stamped.setdefault(topic, []).append(ts)
+            assert st.sec * 10 ** 9 + st.nanosec == ts, topic  # the header stamp is the bag time
+            assert clock[0] <= ts <= clock[-1], topic
+    assert set(stamped) >= {"/joint_states", "/tf", "/fel/internals", "/fel/segment", "/rosout", "/pen/trace"}
+    assert [(t.header.frame_id, t.child_frame_id) for t in by_topic["/tf_static"][0][1].transforms] == \
+        [("forearm", "pen")]
+    # the project's own message types are self-describing: rosbags decodes them from the schema text
+    seg0 = by_topic["/fel/segment"][0][1]
     np.testing.assert_array_equal(np.asarray(seg0.tau_fb).reshape(-1, 2), segments[0].tau_fb)
     assert list(seg0.metric_names) == list(segments[0].metrics.as_dict())
+    assert (seg0.trial, seg0.phase, seg0.controller, list(seg0.joint_names)) == (1, 1, "mimo-fel", ["shoulder", "elbow"])
+    assert [m.controller for _, m in by_topic["/fel/baselines"]] == ["pd", "oracle"]
 
 
-def test_cdr_encoders_match_the_reference_encoders():
-    """The hand-written CDR of Segment, PointCloud2, Log and ControllerState equals mcap_ros2's."""
-    enc = schemas._ros2_encoder
+def test_the_baselines_are_in_the_log(logged):
+    """on_baseline: the PD and oracle trials on /fel/baselines (every signal) and their pen paths."""
+    _, _, log = logged
+    want = fr.make_baselines(N_STEPS)
+    assert sorted(log.baselines) == ["oracle", "pd"]
+    for kind, seg in want.items():
+        got = log.baselines[kind]
+        assert (got.trial, got.phase, got.controller) == (1, "write", kind)
+        assert got.metrics == seg.metrics.as_dict()
+        for name in schemas.SEGMENT_ARRAYS:
+            np.testing.assert_array_equal(got.arrays[name], getattr(seg, name), err_msg=name)
+    assert log.message_counts["/pen/baseline/pd"] == 1 and log.message_counts["/fel/baselines"] == 2
+
+
+def test_wall_clock_stamps(tmp_path, segments):
+    """stamps="wall": every stamp is the wall-clock start plus the simulation time; read_run gives the
+    simulation time back, and the bag's times are dates of today."""
+    import time as _time
+
+    from mcap.reader import make_reader
+
+    before = _time.time_ns()
+    path, _ = write_log(str(tmp_path), segments[:2], stamps="wall")
+    after = _time.time_ns()
+    log = read_run(path)
+    origin = log.meta["stamp_origin_ns"]
+    assert before <= origin <= after and log.meta["stamps"] == "wall"
+    sim, _ = write_log(str(tmp_path / "sim"), segments[:2])
+    ref = read_run(sim)
+    np.testing.assert_allclose(log.clock, ref.clock, rtol=0, atol=1e-6)
+    np.testing.assert_allclose(log.joint_states.t, ref.joint_states.t, rtol=0, atol=1e-6)
+    assert [e.t for e in log.events] == pytest.approx([e.t for e in ref.events], abs=1e-6)
+    with open(path, "rb") as f:
+        r = make_reader(f)
+        js = [m for _, _, m in r.iter_messages(topics=["/joint_states"])]
+    assert js[0].log_time == origin and js[-1].log_time > origin
+    lay = schemas.joint_state_layout(("shoulder", "elbow"))
+    v = lay.decode(np.frombuffer(bytes(js[1].data), np.uint8).reshape(1, -1))
+    assert int(v["sec"][0]) * 10 ** 9 + int(v["nanosec"][0]) == js[1].log_time
+    with pytest.raises(ConfigError, match="stamps must be one of sim, wall"):
+        McapRunWriter(tmp_path / "x.mcap", stamps="gps")
+
+
+def test_once_per_segment_messages_match_rosbags_typestore_byte_for_byte():
+    """Segment, PointCloud2, Log, String and the static TFMessage come from rosbags' serializer; they
+    equal rosbags' own ROS2_JAZZY typestore's bytes, and decode back."""
+    store = _jazzy()
+    T = store.types
     rng = np.random.default_rng(8)
     arrays = {n: rng.standard_normal(7) if n in ("t", "param_norm") else rng.standard_normal((7, 2))
               for n in schemas.SEGMENT_ARRAYS}
     metrics = {"pen_error_rms_mm": 1.25, "feedback_share": 0.5}
-    ref = enc("fel_mj/msg/Segment", schemas.SEGMENT_MSGDEF)(
-        {"trial": 3, "phase": 1, "n_steps": 7, "n_joints": 2, "metric_names": list(metrics),
-         "metric_values": list(metrics.values()), **{n: a.reshape(-1).tolist() for n, a in arrays.items()}})
-    assert schemas.encode_segment_cdr(3, "write", arrays, metrics) == ref
-    trial, phase, back, m = schemas.decode_segment_cdr(ref)
-    assert (trial, phase, m) == (3, 1, metrics)
+
+    def header(t_ns, frame):
+        return T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=t_ns // 10 ** 9,
+                                                                              nanosec=t_ns % 10 ** 9), frame_id=frame)
+
+    ref = store.serialize_cdr(T["fel_mj_msgs/msg/Segment"](
+        header=header(3_000_000_007, "world"), controller="mimo-fel", trial=3, phase=1, n_steps=7,
+        joint_names=["shoulder", "elbow"], metric_names=list(metrics), metric_values=np.array(list(metrics.values())),
+        **{n: a.reshape(-1) for n, a in arrays.items()}), "fel_mj_msgs/msg/Segment")
+    mine = schemas.segment_bytes(t_ns=3_000_000_007, frame_id="world", controller="mimo-fel", trial=3, phase="write",
+                                 joint_names=("shoulder", "elbow"), arrays=arrays, metrics=metrics)
+    assert mine == bytes(ref)
+    back, m = schemas.decode_segment(schemas.deserialize(mine, schemas.SEGMENT))
+    assert m == metrics
     for n, a in arrays.items():
         np.testing.assert_array_equal(back[n], a)
-    assert schemas.decode_segment_cdr(schemas.encode_segment_cdr(0, "return", arrays, None))[3] is None
     xyz = rng.standard_normal((5, 3))
-    ref = enc("sensor_msgs/msg/PointCloud2", schemas.POINT_CLOUD2_MSGDEF)(
-        {"header": {"stamp": {"sec": 2, "nanosec": 5}, "frame_id": "world"}, "height": 1, "width": 5,
-         "fields": [{"name": c, "offset": 4 * k, "datatype": 7, "count": 1} for k, c in enumerate("xyz")],
-         "is_bigendian": False, "point_step": 12, "row_step": 60, "data": xyz.astype("<f4").tobytes(),
-         "is_dense": True})
-    assert schemas.pointcloud2_bytes(2_000_000_005, "world", xyz) == ref
-    np.testing.assert_array_equal(schemas.decode_pointcloud2(ref), xyz.astype("<f4").astype(float))
-    ref = enc("rcl_interfaces/msg/Log", schemas.ROS_LOG_MSGDEF)(
-        {"stamp": {"sec": 1, "nanosec": 7}, "level": 30, "name": "fel_mj", "msg": "trial 2: careful",
-         "file": "", "function": "", "line": 0})
-    assert schemas.ros_log_bytes(1_000_000_007, "warning", "trial 2: careful") == ref
-    lay = schemas.ros_controller_state_layout(2)
-    vals = {"t": 1.25, "trial": 4, "phase": 2, "param_norm": 0.5, "e_0": 1e-3, "e_1": -2e-3,
-            "u_ff_0": 0.1, "u_ff_1": 0.2, "u_fb_0": -0.3, "u_fb_1": 0.4}
-    ref = enc("fel_mj/msg/ControllerState", schemas.CONTROLLER_STATE_MSGDEF)(
-        {"t": 1.25, "trial": 4, "phase": 2, "e": [1e-3, -2e-3], "u_ff": [0.1, 0.2], "u_fb": [-0.3, 0.4],
-         "param_norm": 0.5})
-    assert lay.encode(1, vals)[0].tobytes() == ref
+    ref = store.serialize_cdr(T["sensor_msgs/msg/PointCloud2"](
+        header=header(2_000_000_005, "world"), height=1, width=5,
+        fields=[T["sensor_msgs/msg/PointField"](name=c, offset=4 * k, datatype=7, count=1) for k, c in enumerate("xyz")],
+        is_bigendian=False, point_step=12, row_step=60, data=np.frombuffer(xyz.astype("<f4").tobytes(), np.uint8),
+        is_dense=True), "sensor_msgs/msg/PointCloud2")
+    assert schemas.pointcloud2_bytes(2_000_000_005, "world", xyz) == bytes(ref)
+    np.testing.assert_array_equal(schemas.decode_pointcloud2(bytes(ref)), xyz.astype("<f4").astype(float))
+    ref = store.serialize_cdr(T["rcl_interfaces/msg/Log"](
+        stamp=T["builtin_interfaces/msg/Time"](sec=1, nanosec=7), level=30, name="fel_mj", msg="trial 2: careful",
+        file="", function="", line=0), "rcl_interfaces/msg/Log")
+    assert schemas.ros_log_bytes(1_000_000_007, "warning", "trial 2: careful") == bytes(ref)
+    assert schemas.string_bytes("<robot/>") == bytes(store.serialize_cdr(T["std_msgs/msg/String"](data="<robot/>"),
+                                                                        "std_msgs/msg/String"))
+    ref = store.serialize_cdr(T["tf2_msgs/msg/TFMessage"](transforms=[T["geometry_msgs/msg/TransformStamped"](
+        header=header(0, "forearm"), child_frame_id="pen", transform=T["geometry_msgs/msg/Transform"](
+            translation=T["geometry_msgs/msg/Vector3"](x=0.22, y=0.0, z=-0.032),
+            rotation=T["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0)))]), "tf2_msgs/msg/TFMessage")
+    assert schemas.tf_static_bytes(0, [("forearm", "pen", (0.22, 0.0, -0.032), (1.0, 0.0, 0.0, 0.0))]) == bytes(ref)
 
 
 # --- the writer thread, the mcap internals it reads, a full disk (issue 8 item 4) -----------------
 
 def test_the_fast_path_reads_internals_of_the_verified_mcap_release_only():
-    """add_rows reads private Writer fields of one mcap release; this fails when the installed one differs.
+    """The record blocks and the chunk compression read private Writer fields of one mcap release; this
+    fails when the installed one differs.
 
-    After an mcap upgrade: check that test_batched_messages_equal_per_message_writing passes with the
-    new release, then move FAST_PATH_MCAP_VERSION (until then the writer uses add_message: slower, correct).
+    After an mcap upgrade: check that test_record_blocks_equal_per_message_writing passes with the new
+    release, then move FAST_PATH_MCAP_VERSION (until then the writer uses add_message: slower, correct).
     """
     from importlib.metadata import version
     import io as _io
@@ -494,16 +668,20 @@ def test_the_fast_path_reads_internals_of_the_verified_mcap_release_only():
     from fel_mj.record import mcap_writer
 
     assert version("mcap") == mcap_writer.FAST_PATH_MCAP_VERSION
-    w = mcap_writer._batch_writer_class()(_io.BytesIO(), chunk_size=1024)
+    w = mcap_writer._batch_writer_class()(_io.BytesIO(), 1024)
     w.start(profile="ros2")
     priv = w._private()
-    assert priv is not None, "the private fields add_rows reads are gone"
+    assert priv is not None, "the private fields the record blocks read are gone"
     cb, stats, chunk_size = priv
     for name in ("record_writer", "num_messages", "message_start_time", "message_end_time", "message_indices",
-                 "count"):
+                 "count", "end", "reset"):
         assert hasattr(cb, name), name
-    assert chunk_size == 1024 and hasattr(stats, "channel_message_counts")
-    assert callable(getattr(w, "_Writer__finalize_chunk", None)) and isinstance(w, Writer)
+    assert chunk_size == 1024 and hasattr(stats, "channel_message_counts") and hasattr(stats, "chunk_count")
+    for name in ("_Writer__record_builder", "_Writer__stream", "_Writer__flush", "_Writer__index_types",
+                 "_Writer__chunk_indices", "_Writer__statistics"):
+        assert hasattr(w, name), name
+    # the library's own finalization is the one overridden (it is called by its name from the Writer)
+    assert "_Writer__finalize_chunk" in vars(Writer) and isinstance(w, Writer)
 
 
 def test_threaded_and_in_thread_writing_give_the_same_bytes(tmp_path, segments):
@@ -568,7 +746,7 @@ def test_a_full_disk_stops_the_log_cleanly_with_one_error(tmp_path):
                        cwd=os.path.dirname(here), timeout=120)
     assert r.returncode == 3, (r.stdout, r.stderr)
     assert "DISK FULL after" in r.stdout and "the disk is full while writing" in r.stdout
-    assert "recover_mcap.py" in r.stdout
+    assert "fel-mj recover" in r.stdout
     assert "Traceback" not in r.stderr and r.stderr.strip() == "", r.stderr
     n_ok = int(r.stdout.split("after")[1].split()[0])
     assert 1 <= n_ok < 12
@@ -623,4 +801,21 @@ def test_a_format_1_log_still_reads():
     assert log.trials[0].metrics == segs[0].metrics.as_dict()
     assert log.events[0].message.startswith("run start") and log.events[-1].message.startswith("trial 1 done")
     assert set(log.tf) == {"upper_arm", "forearm", "pen"} and "<robot" in log.robot_description
-    assert [k for k, _ in log.pen_traces] == [0, 1] and log.internals["u_ff"].shape[1] == 2
+    assert [k for k, _ in log.pen_traces] == [1, 2] and log.internals["u_ff"].shape[1] == 2
+    assert log.internals["trial"][0] == 1  # format 1 counted trials from 0 in its messages
+
+
+def test_a_format_2_log_still_reads():
+    """tests/data/format2_run.mcap: written by main's writer at 8c4c8af (fel_mj/msg types, trials from 0 in
+    the messages, no /clock) from fr.make_segments(2, 60, rng=0)."""
+    here = os.path.dirname(os.path.abspath(__file__))
+    log = read_run(os.path.join(here, "data", "format2_run.mcap"))
+    segs = fr.make_segments(2, 60, rng=0)
+    assert log.meta["log_format"] == "fel_mj-mcap/2"
+    assert [(s.trial, s.phase) for s in log.segments] == [(s.index + 1, s.phase) for s in segs]
+    for seg, got in zip(segs, log.segments):
+        np.testing.assert_array_equal(got.arrays["tau_fb"], seg.tau_fb)
+    assert log.trials[0].metrics == segs[0].metrics.as_dict()
+    assert log.internals["trial"][0] == 1 and log.internals["u_fb"].shape == (len(log.internals["t"]), 2)
+    assert [k for k, _ in log.pen_traces] == [1, 2] and log.clock.size == 0 and log.baselines == {}
+    assert set(log.tf) == {"upper_arm", "forearm", "pen"} and "<robot" in log.robot_description

@@ -41,7 +41,7 @@ def test_sigkill_every_flushed_segment_is_recovered(tmp_path):
     proc.kill()  # SIGKILL: no handler runs, the footer is never written
     proc.wait(timeout=10)
     path = tmp_path / "run.mcap"
-    with pytest.raises(LogFormatError, match="recover_mcap.py"):
+    with pytest.raises(LogFormatError, match="fel-mj recover"):
         read_run(path)
     out = subprocess.run([sys.executable, os.path.join(REPO, "scripts", "recover_mcap.py"), str(path)],
                          capture_output=True, text=True, cwd=REPO)
@@ -145,7 +145,7 @@ def test_replay_rejects_bad_logs_in_one_line(tmp_path, capsys):
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and msg in err, (arg, err)
     assert main([str(damaged), "--save", str(tmp_path / "x.rrd")]) == 2
-    assert "recover_mcap.py" in capsys.readouterr().err  # names the way out
+    assert "fel-mj recover" in capsys.readouterr().err  # names the way out
     # bad options on a good log: one line each, checked before any sink opens
     closed = _closed_port()
     options = ((["--save", "/nonexistent/dir/a.rrd"], "the folder /nonexistent/dir does not exist"),
@@ -160,7 +160,7 @@ def test_replay_rejects_bad_logs_in_one_line(tmp_path, capsys):
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and msg in err, (opt, err)
     assert main([str(cut), "--save", str(tmp_path / "x.rrd")]) == 2
-    assert "scripts/recover_mcap.py" in capsys.readouterr().err  # the truncated log names the way out
+    assert "fel-mj recover" in capsys.readouterr().err  # the truncated log names the way out
     assert not (tmp_path / "x.rrd").exists() and not (tmp_path / "x.rrd.part").exists()
     # and as a real process: one line on stderr, exit status 2, no traceback
     out = subprocess.run([sys.executable, os.path.join(REPO, "scripts", "replay.py"), str(foreign)],
@@ -264,7 +264,7 @@ def test_a_damaged_chunk_in_the_middle_is_left_out(tmp_path, where):
         breakup_chunk(chunk, validate_crc=False)
         with pytest.raises(CRCValidationError):
             breakup_chunk(chunk, validate_crc=True)
-    with pytest.raises(LogFormatError, match="damaged chunk.*recover_mcap.py"):
+    with pytest.raises(LogFormatError, match="damaged chunk.*fel-mj recover"):
         read_run(bad)  # the reader checks CRCs too: never a silently wrong number
     rep = recover(bad)
     assert rep.skipped_chunks == 1 and rep.chunks == len(s.chunk_indexes) - 1

@@ -1,22 +1,25 @@
 """Measure what logging costs: the same run with and without the recorders.
 
-    python -m fel_mj.record.bench [--trials 4] [--repeats 3] [--view-rate 200] [--live] [--inline]
+    python -m fel_mj.record.bench [--trials 10] [--repeats 5] [--view-rate 200] [--live] [--inline]
 
 Runs a digit-8 task (MIMO-FEL, no baselines) alternately with logging off and
 with the MCAP writer (and, with ``--live``, the Rerun stream to a file; with
-``--inline``, also the MCAP writer writing in the loop's thread), and
-prints the loop wall times (the fastest of the repeats: the least disturbed
-by other processes on a shared machine), their ratio, and the log size per
-trial. Wall-clock timings are only meaningful as ratios on the same machine.
+``--inline``, also the MCAP writer writing in the loop's thread), interleaved,
+and prints the medians over the repetitions of each one's cost against the run
+without logging beside it: process CPU (the writer thread included), the loop
+thread's CPU, wall time; and the log size. Timings are only meaningful as ratios
+measured side by side on the same machine.
 """
 
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import sys
 import tempfile
 import time
+from typing import Any
 
 from fel_mj.record.checks import DEFAULT_VIEW_RATE_HZ
 
@@ -70,27 +73,37 @@ class _CpuProbe:
             self.clocks["proc"] = time.process_time() - self.clocks["proc0"]
 
 
-def measure(trials: int = 4, repeats: int = 3, view_rate_hz: float = DEFAULT_VIEW_RATE_HZ, live: bool = False,
-            out_dir: str | None = None, inline: bool = False) -> dict[str, float]:
-    """Loop wall times [s] with and without logging, their ratio, and the MCAP size.
+def _median(xs: list[float]) -> float:
+    xs = sorted(xs)
+    if not xs:
+        return float("nan")
+    k = len(xs) // 2
+    return xs[k] if len(xs) % 2 else 0.5 * (xs[k - 1] + xs[k])
 
-    Two measures: the A/B ratio of separate runs (``overhead``), and, within
-    each logged run, the time spent inside the listeners' per-segment calls
-    (``on_segment``, ``on_event``) against the rest of the loop
-    (``overhead_in_run``, the median over repeats): the second is immune to the
-    machine getting busier between runs. The once-per-run costs (opening files,
-    compiling the model for the URDF, finishing) are ``fixed_s``.
+
+def measure(trials: int = 10, repeats: int = 5, view_rate_hz: float = DEFAULT_VIEW_RATE_HZ, live: bool = False,
+            out_dir: str | None = None, inline: bool = False) -> dict[str, float]:
+    """The cost of logging: the same run without recorders and with them, interleaved, ``repeats`` times.
+
+    Each repetition runs every mode once, back to back (the order rotates from one
+    repetition to the next), and a mode's cost is its ratio to the "off" run of the same
+    repetition; the medians over the repetitions are reported, with their range: runs
+    side by side share the machine's load, so their ratio is steadier than either time.
+    Three clocks: the whole process's CPU time (the loop and the writer thread, from the
+    run's start to its end: the writer's start and finish included), the loop thread's CPU
+    time, and the loop's wall time. Within each logged run, the time spent inside the
+    listeners' per-segment calls is also taken against the rest of the loop
+    (``overhead_in_run``).
 
     Returns
     -------
     dict
-        ``wall_off_s``, ``wall_on_s`` (fastest of ``repeats``), ``overhead`` (on/off - 1),
-        ``overhead_in_run``, ``fixed_s``, ``mcap_bytes``, ``bytes_per_trial``, ``bytes_per_sim_s``, ``sim_time_s``,
-        ``thread_cpu_share`` (the writer thread's CPU time / the loop's wall time, median), and with
-        ``inline``: ``wall_inline_s``, ``overhead_inline`` (the writer in the loop's thread);
-        ``cpu_main_overhead`` / ``cpu_proc_overhead`` (and ``..._inline``): the loop thread's CPU time
-        and the whole process's (both threads) from the run's start to its end, least of the repeats,
-        on / off - 1: steadier than wall times on a shared machine, since waiting for a core is not in them.
+        For each logged mode (``"on"``, with ``inline`` also ``"inline"``, the writer in the
+        loop's thread): ``cpu_proc_<mode>``, ``cpu_main_<mode>``, ``wall_<mode>`` (median of
+        on/off - 1) and ``..._range`` ((min, max)); ``overhead_in_run``, ``fixed_s``,
+        ``thread_cpu_share`` (the writer thread's CPU time / the loop's wall time), medians;
+        ``wall_off_s``, ``cpu_off_s`` (medians); ``mcap_bytes``, ``bytes_per_trial``,
+        ``bytes_per_sim_s``, ``sim_time_s``.
     """
     from fel_mj.arm.api import RunConfig, write_character
     from fel_mj.record import cli
@@ -98,20 +111,19 @@ def measure(trials: int = 4, repeats: int = 3, view_rate_hz: float = DEFAULT_VIE
     out = out_dir or tempfile.mkdtemp(prefix="fel_mj_bench_")
     parser = argparse.ArgumentParser()
     cli.add_arguments(parser)
-    argv = ["--view-rate", str(view_rate_hz)]
-    if any("--no-figure" in a.option_strings for a in parser._actions):
-        argv.append("--no-figure")  # the MCAP writer (and the live view) only
+    argv = ["--view-rate", str(view_rate_hz), "--no-figure"]  # the MCAP writer (and the live view) only
     cfg = RunConfig(trials=trials, out_dir=out, baselines=False, controller="mimo-fel")
     modes = ("off", "on", "inline") if inline else ("off", "on")
-    walls: dict[str, list[float]] = {m: [] for m in modes}
-    cpu_main: dict[str, list[float]] = {m: [] for m in modes}
-    cpu_proc: dict[str, list[float]] = {m: [] for m in modes}
+    runs: dict[str, list[dict[str, float]]] = {m: [] for m in modes}
     size, sim = 0, 0.0
     shares: list[float] = []
     fixeds: list[float] = []
     thread_shares: list[float] = []
+    write_character("8", config=RunConfig(trials=1, out_dir=out, baselines=False),
+                    listeners=lambda d: cli.make_listeners(parser.parse_args(argv), d))  # warm-up: imports, caches
     for rep in range(repeats):
-        for mode in modes:
+        order = modes[rep % len(modes):] + modes[:rep % len(modes)]
+        for mode in order:
             made: list = []
             cpu: dict[str, float] = {}
             if mode == "off":
@@ -129,60 +141,57 @@ def measure(trials: int = 4, repeats: int = 3, view_rate_hz: float = DEFAULT_VIE
                             x.threaded = m == "on"
                             made.append(x)
                     return [_CpuProbe(cpu, "start")] + [_Timed(x, c) for x in xs] + [_CpuProbe(cpu, "end")]
+            gc.collect()  # garbage of the run before is not charged to this one
             r = write_character("8", config=cfg, listeners=lis)[0]
-            walls[mode].append(r.summary.wall_time_s)
-            cpu_main[mode].append(cpu["main"])
-            cpu_proc[mode].append(cpu["proc"])
-            if mode == "on" and made:
-                thread_shares.append(sum(x.thread_cpu_s for x in made) / r.summary.wall_time_s)
+            runs[mode].append({"wall": r.summary.wall_time_s, "main": cpu["main"], "proc": cpu["proc"]})
             if mode == "on":
+                if made:
+                    thread_shares.append(sum(x.thread_cpu_s for x in made) / r.summary.wall_time_s)
                 per_seg = clock.get("on_segment", 0.0) + clock.get("on_event", 0.0)
                 fixed = clock.get("on_run_start", 0.0) + clock.get("on_run_end", 0.0)
                 shares.append(per_seg / (r.summary.wall_time_s - per_seg - fixed))
                 fixeds.append(fixed)
                 size = os.path.getsize(os.path.join(r.run_dir, "run.mcap"))
                 sim = r.summary.sim_time_s
-    off, on = min(walls["off"]), min(walls["on"])
-    shares.sort()
-    fixeds.sort()
-    thread_shares.sort()
-    extra_out = {}
+    res: dict[str, Any] = {"wall_off_s": _median([x["wall"] for x in runs["off"]]),
+                           "cpu_off_s": _median([x["proc"] for x in runs["off"]])}
     for mode in modes[1:]:
-        tag = "" if mode == "on" else "_inline"
-        extra_out[f"cpu_main_overhead{tag}"] = min(cpu_main[mode]) / min(cpu_main["off"]) - 1.0
-        extra_out[f"cpu_proc_overhead{tag}"] = min(cpu_proc[mode]) / min(cpu_proc["off"]) - 1.0
-    if inline:
-        extra_out.update({"wall_inline_s": min(walls["inline"]), "overhead_inline": min(walls["inline"]) / off - 1.0})
-    return {**extra_out, "wall_off_s": off, "wall_on_s": on, "overhead": on / off - 1.0,
-            "thread_cpu_share": thread_shares[len(thread_shares) // 2] if thread_shares else float("nan"),
-            "overhead_in_run": shares[len(shares) // 2], "fixed_s": fixeds[len(fixeds) // 2],
-            "mcap_bytes": float(size),
-            "bytes_per_trial": size / trials, "bytes_per_sim_s": size / sim if sim else float("nan"),
-            "sim_time_s": sim}
+        for clk, key in (("proc", "cpu_proc"), ("main", "cpu_main"), ("wall", "wall")):
+            ratios = [on[clk] / off[clk] - 1.0 for on, off in zip(runs[mode], runs["off"])]
+            res[f"{key}_{mode}"] = _median(ratios)
+            res[f"{key}_{mode}_range"] = (min(ratios), max(ratios))
+    res.update({"thread_cpu_share": _median(thread_shares), "overhead_in_run": _median(shares),
+                "fixed_s": _median(fixeds), "mcap_bytes": float(size), "bytes_per_trial": size / trials,
+                "bytes_per_sim_s": size / sim if sim else float("nan"), "sim_time_s": sim, "repeats": repeats})
+    return res
 
 
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description="logging overhead of the MCAP writer (and the live Rerun stream)")
-    p.add_argument("--trials", type=int, default=4)
-    p.add_argument("--repeats", type=int, default=3)
-    p.add_argument("--view-rate", type=float, default=DEFAULT_VIEW_RATE_HZ, metavar="HZ")
+    p.add_argument("--trials", type=int, default=10, help="trials of the digit-8 MIMO-FEL run")
+    p.add_argument("--repeats", type=int, default=5, help="interleaved repetitions (medians over them)")
+    p.add_argument("--view-rate", type=float, default=DEFAULT_VIEW_RATE_HZ, metavar="HZ",
+                   help="rate of the per-step topics [Hz]")
     p.add_argument("--live", action="store_true", help="also stream to Rerun (a file sink)")
     p.add_argument("--inline", action="store_true",
                    help="also time the MCAP writer writing in the loop's thread (no writer thread)")
     a = p.parse_args(argv)
     r = measure(a.trials, a.repeats, a.view_rate, a.live, inline=a.inline)
     what = "MCAP + live Rerun" if a.live else "MCAP"
-    print(f"loop wall time, fastest of {a.repeats}: off {r['wall_off_s']:.3f} s, {what} {r['wall_on_s']:.3f} s "
-          f"-> overhead {100 * r['overhead']:.1f}% (view rate {a.view_rate:g} Hz, {a.trials} trials, "
-          f"{r['sim_time_s']:.1f} s simulated)")
-    print(f"CPU time, least of {a.repeats}, on/off - 1: the loop's thread {100 * r['cpu_main_overhead']:.1f}%, "
-          f"the whole process (loop + writer thread) {100 * r['cpu_proc_overhead']:.1f}%")
+
+    def pct(key: str) -> str:
+        lo, hi = r[f"{key}_range"]
+        return f"{100 * r[key]:+.1f}% ({100 * lo:+.1f} to {100 * hi:+.1f})"
+
+    print(f"{a.trials} trials of the 8 ({r['sim_time_s']:.1f} s simulated), view rate {a.view_rate:g} Hz, "
+          f"{a.repeats} interleaved repetitions; without logging: {r['cpu_off_s']:.3f} s CPU, "
+          f"{r['wall_off_s']:.3f} s wall (medians)")
+    print(f"{what}, writer thread:  process CPU {pct('cpu_proc_on')}, loop thread CPU {pct('cpu_main_on')}, "
+          f"wall {pct('wall_on')}  (median of on/off - 1 per repetition, range)")
     if a.inline:
-        print(f"MCAP written in the loop's thread (no writer thread): {r['wall_inline_s']:.3f} s "
-              f"-> overhead {100 * r['overhead_inline']:.1f}%; CPU: loop thread "
-              f"{100 * r['cpu_main_overhead_inline']:.1f}%, process {100 * r['cpu_proc_overhead_inline']:.1f}% "
-              f"(same runs, side by side)")
-    print(f"same run, median of {a.repeats}: time inside the recorders' per-segment calls / rest of the loop "
+        print(f"{what}, in the loop:    process CPU {pct('cpu_proc_inline')}, loop thread CPU "
+              f"{pct('cpu_main_inline')}, wall {pct('wall_inline')}")
+    print(f"same run, medians: time inside the recorders' per-segment calls / rest of the loop "
           f"{100 * r['overhead_in_run']:.1f}%, plus {1e3 * r['fixed_s']:.0f} ms once per run (start, finish); "
           f"the writer thread's CPU time / loop wall time {100 * r['thread_cpu_share']:.1f}%")
     print(f"run.mcap: {r['mcap_bytes'] / 1e6:.2f} MB, {r['bytes_per_trial'] / 1e3:.0f} kB per trial, "

@@ -73,6 +73,7 @@ from google.protobuf import descriptor_pb2
 from fel_mj.errors import ConfigError
 from fel_mj.lti.anti_fluctuator import AfResult
 from fel_mj.lti.simulate import FelResult
+from fel_mj.record import _format1 as _pb
 from fel_mj.record import schemas
 from fel_mj.record.checks import check_view_rate
 from fel_mj.record.mcap_writer import CHUNK_SIZE, decimation_indices
@@ -150,15 +151,15 @@ def _sample_layout(widths: Mapping[str, int]) -> schemas.FixedLayout:
     for name, width in widths.items():
         number, kind = _FIELDS[name]
         if kind == "d":
-            key = schemas.varint((number << 3) | 1)
+            key = _pb.varint((number << 3) | 1)
             fields[name] = (pos + len(key), "<f8")
             body = key + bytes(8)
         elif kind == "b":
-            key = schemas.varint(number << 3)
+            key = _pb.varint(number << 3)
             fields[name] = (pos + len(key), "u1")
             body = key + b"\x00"
         else:
-            head = schemas.varint((number << 3) | 2) + schemas.varint(8 * width)
+            head = _pb.varint((number << 3) | 2) + _pb.varint(8 * width)
             for i in range(width):
                 fields[f"{name}_{i}"] = (pos + len(head) + 8 * i, "<f8")
             body = head + bytes(8 * width)
@@ -305,7 +306,7 @@ class LtiLogWriter:
                  names: Iterable[str] = (), rate_hz: float = DEFAULT_RATE_HZ,
                  chunk_size: int = CHUNK_SIZE) -> None:
         from foxglove_schemas_protobuf.Log_pb2 import Log
-        from mcap.writer import CompressionType
+        from mcap.writer import CompressionType, Writer
         from mcap_protobuf.schema import build_file_descriptor_set
 
         rate = check_view_rate(rate_hz, "rate_hz")
@@ -326,7 +327,7 @@ class LtiLogWriter:
         except OSError as exc:
             raise ConfigError(f"cannot create {self.path}: {exc.strerror or exc}") from None
         try:
-            w = _writer_class()(self._file, chunk_size=int(chunk_size), compression=CompressionType.ZSTD)
+            w = Writer(self._file, chunk_size=int(chunk_size), compression=CompressionType.ZSTD)
             w.start(profile="", library=f"fel_mj {meta.get('version', '')}".strip())
             self._schema = w.register_schema(SCHEMA_NAME, "protobuf", lti_sample_descriptor_set())
             log_schema = w.register_schema("foxglove.Log", "protobuf",
@@ -475,7 +476,7 @@ class LtiLogWriter:
         return name
 
     def _log(self, t_ns: int, level: str, message: str, name: str) -> None:
-        self._w.add_message(self._claims, int(t_ns), schemas.log_bytes(int(t_ns), level, message, name=name),
+        self._w.add_message(self._claims, int(t_ns), _pb.log_bytes(int(t_ns), level, message, name=name),
                             int(t_ns))
         self.message_count += 1
 
@@ -601,23 +602,8 @@ def write_rerun_blueprint(path: str | os.PathLike[str], channels: Mapping[str, I
     return path
 
 
-def _writer_class():
-    """The arm log's batch writer (many fixed-size messages per numpy pass), else mcap's Writer."""
-    try:
-        from fel_mj.record.mcap_writer import _batch_writer_class
-
-        return _batch_writer_class()
-    except (ImportError, AttributeError):  # pragma: no cover - the other room renamed it
-        from mcap.writer import Writer
-
-        return Writer
-
-
 def _add_rows(w: Any, channel: int, t_ns: np.ndarray, payload: np.ndarray, seq: np.ndarray) -> None:
-    if hasattr(w, "add_rows"):
-        w.add_rows([channel], t_ns, [payload], sequence=seq)
-        return
-    for r in range(payload.shape[0]):  # pragma: no cover - fallback
+    for r in range(payload.shape[0]):
         w.add_message(channel, int(t_ns[r]), payload[r].tobytes(), int(t_ns[r]), int(seq[r]))
 
 

@@ -1,19 +1,27 @@
 """Read a run's MCAP log back into arrays: :func:`read_run`.
 
 >>> log = read_run("logs/20261212-081500-digit-8/run.mcap")    # doctest: +SKIP
->>> log.trials[3].arrays["pen"]          # (N, 2) pen path of trial 3 [m], every control step
+>>> log.trial(3).arrays["pen"]           # (N, 2) pen path of trial 3 [m], every control step
+>>> log.trials[0].trial                  # 1: trials are numbered from 1, Python lists index from 0
 >>> log.signal("tau_fb")                 # (N_total, 2) over the whole run
 >>> log.joint_states.position            # (M, 2) at the view rate
+>>> log.baselines["pd"].metrics          # the PD trial run for scale
 >>> log.meta["seed"], log.config, log.params["theta"], log.events[-1]
+
+Times are the simulation time of the run [s] from 0, also for a log stamped from the
+wall clock (``stamps="wall"``: its origin is ``log.meta["stamp_origin_ns"]``). Reads
+the formats 3 (``fel_mj_msgs`` types), 2 (``fel_mj/msg`` types, trials from 0 in the
+messages) and 1 (protobuf); trial numbers are from 1 in what it returns for all three.
 """
 
 from __future__ import annotations
 
+import functools
 import io
 import json
 import os
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any, Iterable, Mapping
 
 import numpy as np
 
@@ -24,14 +32,13 @@ from fel_mj.record.mcap_writer import LOG_FORMAT, READABLE_LOG_FORMATS
 __all__ = ["read_run", "RunLog", "SegmentLog", "Event", "check_mcap_file", "MCAP_MAGIC"]
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
-_LEVEL_NAMES = {v: k for k, v in schemas.LOG_LEVELS.items()}
 _PHASE_NAMES = {v: k for k, v in schemas.PHASE_CODES.items()}
 _ROS_LEVEL_NAMES = {v: k for k, v in schemas.ROS_LOG_LEVELS.items()}
 
 
 @dataclass(frozen=True)
 class Event:
-    """One ``/events`` entry: ``t`` [s], ``level`` ("info", "warning", "error", ...), ``message``."""
+    """One ``/rosout`` entry: ``t`` [s], ``level`` ("info", "warning", "error", ...), ``message``."""
 
     t: float
     level: str
@@ -40,22 +47,31 @@ class Event:
 
 @dataclass(frozen=True)
 class SegmentLog:
-    """One segment as logged on ``/fel/segment`` (every control step).
+    """One segment as logged on ``/fel/segment`` (or a baseline's trial on ``/fel/baselines``).
 
     Attributes
     ----------
-    index : int
+    trial : int
+        The trial number, from 1 (a return segment carries the trial it follows).
     phase : {"write", "return"}
     arrays : mapping of str to ndarray
         ``t``, ``param_norm`` (N,); ``q qd q_ref qd_ref tau tau_ff tau_fb pen pen_ref e`` (N, 2).
     metrics : mapping of str to float or None
         The :class:`~fel_mj.arm.types.TrialMetrics` fields, for a write segment.
+    controller : str
+        The learner (or the baseline) that ran it ("" in format 1 and 2 logs).
     """
 
-    index: int
+    trial: int
     phase: str
     arrays: Mapping[str, np.ndarray]
     metrics: Mapping[str, float] | None
+    controller: str = ""
+
+    @property
+    def index(self) -> int:
+        """The 0-based index of the trial (``trial - 1``), as :class:`~fel_mj.arm.types.TrialData` counts."""
+        return self.trial - 1
 
 
 @dataclass(frozen=True)
@@ -78,7 +94,8 @@ class RunLog:
     path : str
     meta : dict
         The ``fel_mj`` metadata, decoded: ``version``, ``git_commit``, ``seed`` (int or None),
-        ``task``, ``controller``, ``dt`` [s], ``joint_names``, ``link_lengths`` [m], ...
+        ``task``, ``controller``, ``dt`` [s], ``joint_names``, ``link_lengths`` [m],
+        ``stamps``, ``stamp_origin_ns``, ...
     config : dict
         The resolved configuration of the run.
     run_end : dict or None
@@ -88,15 +105,20 @@ class RunLog:
         In time order.
     joint_states : JointStates
     internals : dict of str to ndarray
-        ``/fel/internals`` at the view rate: ``t trial phase param_norm`` (M,), ``e u_ff u_fb`` (M, n).
+        ``/fel/internals`` at the view rate: ``t trial phase param_norm`` (M,) (``pen_error``
+        [m] too from format 3), ``e u_ff u_fb`` (M, n).
     tf : dict of str to (t (M,), translation (M, 3), quaternion (M, 4) (w, x, y, z))
         Per child frame: the moving frames from ``/tf`` (at the view rate), the
         fixed ones from ``/tf_static`` (one sample at t = 0).
-    pen_traces, pen_references : list of (trial, points (K, 3) [m])
+    pen_traces, pen_references : list of (trial number, points (K, 3) [m])
     events : list of Event
     attachments : dict of str to bytes
     robot_description : str
         The URDF.
+    baselines : dict of str to SegmentLog
+        The baselines' trials (``"pd"``, ``"oracle"``), from format 3.
+    clock : (K,) ndarray [s]
+        The ``/clock`` times (format 3).
     """
 
     path: str
@@ -113,23 +135,26 @@ class RunLog:
     attachments: dict[str, bytes]
     robot_description: str
     message_counts: dict[str, int] = field(default_factory=dict)
+    baselines: dict[str, SegmentLog] = field(default_factory=dict)
+    clock: np.ndarray = field(default_factory=lambda: np.zeros(0))
 
     @property
     def trials(self) -> list[SegmentLog]:
         """The write segments (scored trials), in order."""
         return [s for s in self.segments if s.phase == "write"]
 
-    def trial(self, index: int) -> SegmentLog:
-        """The write segment of trial ``index``."""
+    def trial(self, number: int) -> SegmentLog:
+        """The write segment of trial ``number`` (from 1)."""
         for s in self.segments:
-            if s.phase == "write" and s.index == index:
+            if s.phase == "write" and s.trial == number:
                 return s
-        raise LogFormatError(f"no trial {index} in {self.path}; it holds trials {[s.index for s in self.trials]}")
+        raise LogFormatError(f"no trial {number} in {self.path}; it holds trials {[s.trial for s in self.trials]} "
+                             f"(trials are numbered from 1)")
 
-    def internals_of(self, index: int, phase: str = "write") -> dict[str, np.ndarray]:
-        """``/fel/internals`` rows of one trial (``phase`` "write" or "return")."""
+    def internals_of(self, number: int, phase: str = "write") -> dict[str, np.ndarray]:
+        """``/fel/internals`` rows of trial ``number`` (from 1; ``phase`` "write" or "return")."""
         it = self.internals
-        mask = (it["trial"] == index) & (it["phase"] == schemas.PHASE_CODES[phase])
+        mask = (it["trial"] == number) & (it["phase"] == schemas.PHASE_CODES[phase])
         return {k: v[mask] for k, v in it.items()}
 
     @property
@@ -181,7 +206,7 @@ def check_mcap_file(path: str | os.PathLike[str]) -> str:
             tail = f.read()
     if tail != MCAP_MAGIC:
         raise LogFormatError(f"{p} is truncated (no MCAP footer: the run was killed?); "
-                             f"recover its complete chunks with: python scripts/recover_mcap.py {p}")
+                             f"recover its complete chunks with: fel-mj recover {p}")
     return p
 
 
@@ -197,6 +222,8 @@ def _decode_meta(raw: Mapping[str, str]) -> dict[str, Any]:
     m["git_commit"] = m.get("git_commit") or None
     if "view_stride" in m:
         m["view_stride"] = int(m["view_stride"])
+    m["stamp_origin_ns"] = int(m.get("stamp_origin_ns", 0) or 0)
+    m.setdefault("stamps", "sim")
     return m
 
 
@@ -206,19 +233,37 @@ def _rows(datas: list[bytes], layout: schemas.FixedLayout) -> np.ndarray | None:
     if not datas or any(len(d) != L for d in datas):
         return None
     rows = np.frombuffer(b"".join(datas), dtype=np.uint8).reshape(len(datas), L)
-    mask = np.ones(L, dtype=bool)
-    for off, dt in layout.fields.values():
-        mask[off:off + np.dtype(dt).itemsize] = False
+    mask = layout.fixed_mask()
     if not np.array_equal(rows[:, mask], np.broadcast_to(np.frombuffer(layout.template, np.uint8)[mask],
                                                           (len(datas), int(mask.sum())))):
         return None
     return rows
 
 
-def _ros2_decoder(schema_name: str, msgdef: str):
-    from mcap_ros2._dynamic import generate_dynamic
+@functools.lru_cache(maxsize=8)
+def _file_typestore(definitions: tuple[tuple[str, str], ...]):
+    """A typestore of a file's own ``ros2msg`` schemas (a log of another format than the writer's)."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-    return generate_dynamic(schema_name, msgdef)[schema_name]
+    store = get_typestore(Stores.EMPTY)
+    for name, text in definitions:
+        store.register(get_types_from_msg(text, name))
+    return store
+
+
+class _Decoder:
+    """Deserializes a file's ROS 2 messages: the writer's typestore when the file's schema is
+    the writer's, else one built from the file's own schema texts."""
+
+    def __init__(self, schema_texts: Mapping[str, str]) -> None:
+        self.texts = dict(schema_texts)
+        own = {k: v for k, v in self.texts.items() if schemas.SCHEMAS.get(k) != v}
+        self._own = tuple(sorted(own.items()))
+
+    def __call__(self, data: bytes, typename: str):
+        if self.texts.get(typename, schemas.SCHEMAS.get(typename)) == schemas.SCHEMAS.get(typename):
+            return schemas.deserialize(data, typename)
+        return _file_typestore(self._own).deserialize_cdr(data, typename)
 
 
 def _chunk_errors() -> tuple[type[BaseException], ...]:
@@ -241,13 +286,16 @@ def _chunk_errors() -> tuple[type[BaseException], ...]:
     return tuple(errs)
 
 
-def read_run(path: str | os.PathLike[str]) -> RunLog:
+def read_run(path: str | os.PathLike[str], topics: Iterable[str] | None = None) -> RunLog:
     """Read a fel_mj MCAP log.
 
     Parameters
     ----------
     path : path
-        A ``run.mcap`` (or a file written by ``scripts/recover_mcap.py``).
+        A ``run.mcap`` (or a file written by ``fel-mj recover``).
+    topics : iterable of str, optional
+        Read only these topics (the others come back empty); the metadata and
+        attachments are always read. Chunks without them are not decompressed.
 
     Returns
     -------
@@ -256,7 +304,7 @@ def read_run(path: str | os.PathLike[str]) -> RunLog:
     Raises
     ------
     LogFormatError
-        Missing file, not an MCAP file, truncated file (use ``scripts/recover_mcap.py``),
+        Missing file, not an MCAP file, truncated file (use ``fel-mj recover``),
         or an MCAP file that another program wrote (no ``fel_mj`` metadata).
     """
     from mcap.exceptions import McapError
@@ -279,46 +327,63 @@ def read_run(path: str | os.PathLike[str]) -> RunLog:
                                      f"(no '{LOG_FORMAT}' metadata record)")
             meta = _decode_meta(meta_raw)
             attachments = {a.name: bytes(a.data) for a in reader.iter_attachments()}
+            summary = reader.get_summary()
+            texts = {s.name: bytes(s.data).decode(errors="replace") for s in summary.schemas.values()
+                     if s.encoding == "ros2msg"} if summary is not None else {}
             by_topic: dict[str, list[tuple[int, bytes]]] = {}
             schema_of: dict[str, str] = {}
-            for schema, channel, message in reader.iter_messages(log_time_order=True):
+            wanted = None if topics is None else list(topics)
+            for schema, channel, message in reader.iter_messages(topics=wanted, log_time_order=True):
                 by_topic.setdefault(channel.topic, []).append((message.log_time, bytes(message.data)))
                 schema_of[channel.topic] = schema.name if schema is not None else ""
     except LogFormatError:
         raise
     except _chunk_errors() as exc:  # a chunk that does not decompress or fails its CRC
         raise LogFormatError(f"{p} has a damaged chunk ({type(exc).__name__}: {str(exc).splitlines()[0]}); "
-                             f"run: python scripts/recover_mcap.py {p} (it keeps every intact chunk)") from None
+                             f"run: fel-mj recover {p} (it keeps every intact chunk)") from None
     except (McapError, OSError, ValueError, KeyError, EOFError) as exc:
         raise LogFormatError(f"{p} is a damaged MCAP file ({type(exc).__name__}: {exc}); "
-                             f"try: python scripts/recover_mcap.py {p}") from None
-    return _assemble(p, meta, config, run_end, attachments, by_topic, schema_of)
+                             f"try: fel-mj recover {p}") from None
+    return _assemble(p, meta, config, run_end, attachments, by_topic, schema_of, _Decoder(texts))
 
 
-def _assemble(p, meta, config, run_end, attachments, by_topic, schema_of) -> RunLog:
-    from foxglove_schemas_protobuf.Log_pb2 import Log
-    from foxglove_schemas_protobuf.PointCloud_pb2 import PointCloud
+def _segment_log(dec: _Decoder, typename: str, data: bytes, fmt: int) -> SegmentLog:
+    if fmt == 1:
+        from fel_mj.record._format1 import SEGMENT_FIELDS, fel_message_classes
 
+        m = fel_message_classes()["Segment"]()
+        m.ParseFromString(data)
+        n = int(m.n_steps)
+        arrays = {}
+        for name in SEGMENT_FIELDS:
+            a = np.array(getattr(m, name), dtype=float)
+            arrays[name] = a if name in ("t", "param_norm") else a.reshape(n, -1)
+        metrics = {x.name: float(x.value) for x in m.metrics} or None
+        return SegmentLog(int(m.trial) + 1, _PHASE_NAMES.get(int(m.phase), "unknown"), arrays, metrics)
+    msg = dec(data, typename)
+    arrays, metrics = schemas.decode_segment(msg)
+    trial = int(msg.trial) + (1 if fmt == 2 else 0)  # format 2 counted trials from 0
+    return SegmentLog(trial, _PHASE_NAMES.get(int(msg.phase), "unknown"), arrays, metrics,
+                      str(getattr(msg, "controller", "")))
+
+
+def _assemble(p, meta, config, run_end, attachments, by_topic, schema_of, dec: _Decoder) -> RunLog:
+    fmt = int(meta["log_format"].rsplit("/", 1)[1])
+    origin = meta["stamp_origin_ns"]
     names = tuple(meta["joint_names"])
     nj = len(names)
-    classes = schemas.fel_message_classes()
 
-    protobuf = schema_of.get("/fel/segment", "").startswith("fel_mj.")  # format 1
-    segments = []
-    for _t, data in by_topic.get("/fel/segment", []):
-        if protobuf:
-            m = classes["Segment"]()
-            m.ParseFromString(data)
-            n = int(m.n_steps)
-            arrays = {}
-            for name in schemas.SEGMENT_ARRAYS:
-                a = np.array(getattr(m, name), dtype=float)
-                arrays[name] = a if name in ("t", "param_norm") else a.reshape(n, -1)
-            metrics = {x.name: float(x.value) for x in m.metrics} or None
-            trial, phase = int(m.trial), int(m.phase)
-        else:
-            trial, phase, arrays, metrics = schemas.decode_segment_cdr(data)
-        segments.append(SegmentLog(trial, _PHASE_NAMES.get(phase, "unknown"), arrays, metrics))
+    def secs(t_ns) -> np.ndarray:
+        return (np.asarray(t_ns, dtype=np.int64) - origin) * 1e-9
+
+    def stamp(sec, nsec) -> np.ndarray:
+        return secs(np.asarray(sec, dtype=np.int64) * 1_000_000_000 + np.asarray(nsec, dtype=np.int64))
+
+    segments = [_segment_log(dec, schema_of.get("/fel/segment", ""), d, fmt) for _t, d in by_topic.get("/fel/segment", [])]
+    baselines = {}
+    for _t, d in by_topic.get("/fel/baselines", []):
+        s = _segment_log(dec, schema_of["/fel/baselines"], d, fmt)
+        baselines[s.controller] = s
 
     # /joint_states
     js_msgs = by_topic.get("/joint_states", [])
@@ -326,113 +391,145 @@ def _assemble(p, meta, config, run_end, attachments, by_topic, schema_of) -> Run
     rows = _rows([d for _, d in js_msgs], lay)
     if rows is not None:
         v = lay.decode(rows)
-        t = v["sec"].astype(float) + 1e-9 * v["nanosec"].astype(float)
+        t = stamp(v["sec"], v["nanosec"])
         pos = np.stack([v[f"position_{i}"] for i in range(nj)], axis=1)
         vel = np.stack([v[f"velocity_{i}"] for i in range(nj)], axis=1)
         eff = np.stack([v[f"effort_{i}"] for i in range(nj)], axis=1)
     else:
-        dec = _ros2_decoder("sensor_msgs/msg/JointState", schemas.JOINT_STATE_MSGDEF)
-        msgs = [dec(d) for _, d in js_msgs]
-        t = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for m in msgs])
+        msgs = [dec(d, schemas.JOINT_STATE) for _, d in js_msgs]
+        t = stamp([m.header.stamp.sec for m in msgs], [m.header.stamp.nanosec for m in msgs])
         pos = np.array([m.position for m in msgs], dtype=float).reshape(-1, nj)
         vel = np.array([m.velocity for m in msgs], dtype=float).reshape(-1, nj)
         eff = np.array([m.effort for m in msgs], dtype=float).reshape(-1, nj)
     joint_states = JointStates(names, t, pos, vel, eff)
 
-    # /tf
-    frames = [tuple(x) for x in meta.get("tf_frames", [])]
+    # /tf and /tf_static
+    frames = tuple(tuple(x) for x in meta.get("tf_frames", []))
     tf: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
     tf_msgs = by_topic.get("/tf", [])
     tl = schemas.tf_layout(frames) if frames else None
     rows = _rows([d for _, d in tf_msgs], tl) if tl is not None else None
     if rows is not None:
         v = tl.decode(rows)
-        t = v["sec"].astype(float) + 1e-9 * v["nanosec"].astype(float)
+        t = stamp(v["sec"], v["nanosec"])
         for k, (_parent, child) in enumerate(frames):
             tf[child] = (t, np.stack([v[f"t{c}_{k}"] for c in "xyz"], axis=1),
                          np.stack([v[f"q{c}_{k}"] for c in "wxyz"], axis=1))
     elif tf_msgs:
-        dec = _ros2_decoder("tf2_msgs/msg/TFMessage", schemas.TF_MESSAGE_MSGDEF)
         acc: dict[str, list] = {}
         for _, d in tf_msgs:
-            for ts in dec(d).transforms:
+            for ts in dec(d, schemas.TF_MESSAGE).transforms:
                 tr, ro = ts.transform.translation, ts.transform.rotation
                 acc.setdefault(ts.child_frame_id, []).append(
-                    (ts.header.stamp.sec + 1e-9 * ts.header.stamp.nanosec, tr.x, tr.y, tr.z, ro.w, ro.x, ro.y, ro.z))
+                    (ts.header.stamp.sec * 1_000_000_000 + ts.header.stamp.nanosec, tr.x, tr.y, tr.z,
+                     ro.w, ro.x, ro.y, ro.z))
         for child, lst in acc.items():
-            a = np.array(lst)
-            tf[child] = (a[:, 0], a[:, 1:4], a[:, 4:8])
-    static = by_topic.get("/tf_static", [])
-    if static:  # fixed frames, latched: one message
-        dec = _ros2_decoder("tf2_msgs/msg/TFMessage", schemas.TF_MESSAGE_MSGDEF)
-        for _, d in static:
-            for ts in dec(d).transforms:
-                tr, ro = ts.transform.translation, ts.transform.rotation
-                tf[ts.child_frame_id] = (np.array([ts.header.stamp.sec + 1e-9 * ts.header.stamp.nanosec]),
-                                         np.array([[tr.x, tr.y, tr.z]]), np.array([[ro.w, ro.x, ro.y, ro.z]]))
+            a = np.array(lst, dtype=object)
+            tf[child] = (secs(a[:, 0].astype(np.int64)), a[:, 1:4].astype(float), a[:, 4:8].astype(float))
+    for _, d in by_topic.get("/tf_static", []):  # fixed frames, latched: one message
+        for ts in dec(d, schemas.TF_MESSAGE).transforms:
+            tr, ro = ts.transform.translation, ts.transform.rotation
+            tf[ts.child_frame_id] = (stamp([ts.header.stamp.sec], [ts.header.stamp.nanosec]),
+                                     np.array([[tr.x, tr.y, tr.z]]), np.array([[ro.w, ro.x, ro.y, ro.z]]))
 
-    # /fel/internals
-    cs_msgs = by_topic.get("/fel/internals", [])
-    cs_protobuf = schema_of.get("/fel/internals", "").startswith("fel_mj.")  # format 1
-    cl = schemas.controller_state_layout(nj) if cs_protobuf else schemas.ros_controller_state_layout(nj)
-    rows = _rows([d for _, d in cs_msgs], cl)
-    if rows is not None:
-        v = cl.decode(rows)
-        internals = {"t": v["t"], "trial": v["trial"].astype(int), "phase": v["phase"].astype(int),
-                     "param_norm": v["param_norm"]}
-        for k in ("e", "u_ff", "u_fb"):
-            internals[k] = np.stack([v[f"{k}_{i}"] for i in range(nj)], axis=1)
-    else:
-        lst = []
-        dec = None if cs_protobuf else _ros2_decoder("fel_mj/msg/ControllerState", schemas.CONTROLLER_STATE_MSGDEF)
-        for _, d in cs_msgs:
-            if dec is not None:
-                lst.append(dec(d))
-                continue
-            m = classes["ControllerState"]()
-            m.ParseFromString(d)
-            lst.append(m)
-        internals = {"t": np.array([m.t for m in lst]), "trial": np.array([m.trial for m in lst], dtype=int),
-                     "phase": np.array([m.phase for m in lst], dtype=int),
-                     "param_norm": np.array([m.param_norm for m in lst])}
-        for k in ("e", "u_ff", "u_fb"):
-            internals[k] = np.array([list(getattr(m, k)) for m in lst], dtype=float).reshape(-1, nj)
+    internals = _internals(by_topic.get("/fel/internals", []), fmt, nj, dec, schema_of.get("/fel/internals", ""),
+                           stamp)
 
     def clouds(topic: str) -> list[tuple[int, np.ndarray]]:
         out = []
-        trials = [s.index for s in segments if s.phase == "write"]
-        old = schema_of.get(topic, "") == "foxglove.PointCloud"  # format 1
+        trials = [s.trial for s in segments if s.phase == "write"]
         for _t, d in by_topic.get(topic, []):
-            if old:
+            if fmt == 1:
+                from foxglove_schemas_protobuf.PointCloud_pb2 import PointCloud
+
                 m = PointCloud()
                 m.ParseFromString(d)
                 pts = np.frombuffer(m.data, dtype="<f4").reshape(-1, m.point_stride // 4)[:, :3].astype(float)
             else:
                 pts = schemas.decode_pointcloud2(d)
-            if not pts.size:  # the empty placeholder at t = 0
+            if not pts.size:  # the empty placeholder at the start
                 continue
             k = len(out)
-            out.append((trials[k] if k < len(trials) else k, pts))
+            out.append((trials[k] if k < len(trials) else k + 1, pts))
         return out
 
     events = []
-    for t_ns, d in by_topic.get("/events", []):  # format 1
-        m = Log()
-        m.ParseFromString(d)
-        events.append(Event(t_ns * 1e-9, _LEVEL_NAMES.get(int(m.level), "info"), m.message))
-    if by_topic.get("/rosout"):
-        dec = _ros2_decoder("rcl_interfaces/msg/Log", schemas.ROS_LOG_MSGDEF)
-        for t_ns, d in by_topic["/rosout"]:
-            m = dec(d)
-            events.append(Event(t_ns * 1e-9, _ROS_LEVEL_NAMES.get(int(m.level), "info"), m.msg))
+    if by_topic.get("/events"):  # format 1
+        from foxglove_schemas_protobuf.Log_pb2 import Log
+
+        from fel_mj.record._format1 import LOG_LEVELS
+
+        levels = {v: k for k, v in LOG_LEVELS.items()}
+        for t_ns, d in by_topic["/events"]:
+            m = Log()
+            m.ParseFromString(d)
+            events.append(Event(t_ns * 1e-9, levels.get(int(m.level), "info"), m.message))
+    for t_ns, d in by_topic.get("/rosout", []):
+        m = dec(d, schemas.ROS_LOG)
+        events.append(Event(float(secs(t_ns)), _ROS_LEVEL_NAMES.get(int(m.level), "info"), m.msg))
 
     urdf = ""
-    rd = by_topic.get("/robot_description", []) or by_topic.get("robot_description", [])  # format 2, 1
+    rd = by_topic.get("/robot_description", []) or by_topic.get("robot_description", [])  # formats 2-3, 1
     if rd:
-        urdf = _ros2_decoder("std_msgs/msg/String", schemas.STRING_MSGDEF)(rd[0][1]).data
+        urdf = dec(rd[0][1], schemas.STRING).data
+    clock = by_topic.get("/clock", [])
+    if clock:
+        lay = schemas.clock_layout()
+        rows = _rows([d for _, d in clock], lay)
+        v = lay.decode(rows) if rows is not None else None
+        clock_t = (stamp(v["sec"], v["nanosec"]) if v is not None else
+                   np.array([float(stamp([m.clock.sec], [m.clock.nanosec])[0])
+                             for m in (dec(d, schemas.CLOCK) for _, d in clock)]))
+    else:
+        clock_t = np.zeros(0)
 
     return RunLog(path=p, meta=meta, config=config, run_end=run_end, segments=segments,
                   joint_states=joint_states, internals=internals, tf=tf,
                   pen_traces=clouds("/pen/trace"), pen_references=clouds("/pen/reference"),
                   events=events, attachments=attachments, robot_description=urdf,
-                  message_counts={k: len(v) for k, v in by_topic.items()})
+                  message_counts={k: len(v) for k, v in by_topic.items()}, baselines=baselines, clock=clock_t)
+
+
+def _internals(msgs, fmt: int, nj: int, dec: _Decoder, typename: str, stamp) -> dict[str, np.ndarray]:
+    """``/fel/internals`` as arrays (the fixed layout of the writer, else one message at a time)."""
+    datas = [d for _, d in msgs]
+    if fmt == 1:
+        from fel_mj.record._format1 import controller_state_layout as layout_1
+
+        lay = layout_1(nj)
+    elif fmt == 3:
+        lay = schemas.controller_state_layout(nj)
+    else:
+        lay = None
+    rows = _rows(datas, lay) if lay is not None else None
+    if rows is not None:
+        v = lay.decode(rows)
+        t = v["t"] if fmt == 1 else stamp(v["sec"], v["nanosec"])
+        out = {"t": t, "trial": v["trial"].astype(int) + (1 if fmt == 1 else 0), "phase": v["phase"].astype(int),
+               "param_norm": v["param_norm"]}
+        if "pen_error" in v:
+            out["pen_error"] = v["pen_error"]
+        for k in ("e", "u_ff", "u_fb"):
+            out[k] = np.stack([v[f"{k}_{i}"] for i in range(nj)], axis=1)
+        return out
+    if fmt == 1:
+        from fel_mj.record._format1 import fel_message_classes
+
+        cls = fel_message_classes()["ControllerState"]
+        lst = []
+        for d in datas:
+            m = cls()
+            m.ParseFromString(d)
+            lst.append(m)
+        t = np.array([m.t for m in lst])
+    else:
+        lst = [dec(d, typename) for d in datas]
+        t = (np.array([m.t for m in lst]) if fmt == 2 else
+             stamp([m.header.stamp.sec for m in lst], [m.header.stamp.nanosec for m in lst]))
+    out = {"t": np.asarray(t, dtype=float), "trial": np.array([m.trial for m in lst], dtype=int) + (0 if fmt == 3 else 1),
+           "phase": np.array([m.phase for m in lst], dtype=int), "param_norm": np.array([m.param_norm for m in lst])}
+    if fmt == 3:
+        out["pen_error"] = np.array([m.pen_error for m in lst])
+    for k in ("e", "u_ff", "u_fb"):
+        out[k] = np.array([list(getattr(m, k)) for m in lst], dtype=float).reshape(-1, nj)
+    return out

@@ -1,107 +1,192 @@
-"""Message schemas of the MCAP log, and fast batch encoders for them.
+"""The ROS 2 messages of the run log: their definitions, type hashes and encoders.
 
-Three families of schemas, chosen so that viewers understand the log with no
-project code (NOTES.md, "MCAP and how viewers read it"):
+Every channel of ``run.mcap`` is ROS 2 (``ros2msg`` schema text, CDR messages), so
+rosbags, ROS 2 tools, Rerun and Foxglove read the log with no project code:
 
-* ROS 2 (``ros2msg`` schemas, ``cdr`` messages): ``sensor_msgs/msg/JointState``
-  on ``/joint_states``, ``tf2_msgs/msg/TFMessage`` on ``/tf`` (moving frames)
-  and ``/tf_static`` (fixed frames, once, latched), ``std_msgs/msg/String`` (the
-  URDF) on ``/robot_description`` (latched). Each channel carries the QoS it
-  was offered with (:func:`qos_profiles_yaml`), as rosbag2 writes it.
-* Foxglove (``protobuf``): ``foxglove.Log`` on ``/events``,
-  ``foxglove.PointCloud`` on ``/pen/trace`` and ``/pen/reference``.
-* The project's own protobuf schema ``fel_mj.ControllerState`` (per step, on
-  ``/fel/internals``) and ``fel_mj.Segment`` (one message per segment with
-  every signal at the full control rate, on ``/fel/segment``), built at run
-  time from a :class:`~google.protobuf.descriptor_pb2.FileDescriptorProto`
-  (no ``protoc`` step).
+* standard types: ``std_msgs/msg/String`` (the URDF on ``/robot_description``),
+  ``sensor_msgs/msg/JointState``, ``tf2_msgs/msg/TFMessage``, ``sensor_msgs/msg/PointCloud2``
+  (pen paths), ``rcl_interfaces/msg/Log`` (``/rosout``), ``rosgraph_msgs/msg/Clock``;
+* the project's own, ``fel_mj_msgs/msg/Segment`` and ``fel_mj_msgs/msg/ControllerState``,
+  defined by the ament interface package ``ros2/fel_mj_msgs`` of the repository (build it
+  and ``ros2 bag play`` publishes them). Their ``.msg`` files are read from that package
+  (or, in an installed copy, from the data package ``fel_mj._ros2_msgs``), so the text in
+  the bag is the file, byte for byte.
 
-The per-step messages of a segment have a fixed layout (same joint names, same
-frames), so they are encoded in one numpy pass: a byte template is made once
-with the library's own encoder and sentinel values, the byte offset of every
-numeric field is found in it, and a segment's values are written into an
-``(N, L)`` byte array at those offsets. ``tests/test_record_signals.py`` checks
-these bytes against the reference encoders and decoders.
+One :func:`typestore` (rosbags', holding exactly these definitions) serializes every
+message written once per segment or event and gives every type's REP-2016 hash
+(:func:`type_hash`, ``RIHS01_...``, the channel metadata ``topic_type_hash`` of rosbag2
+since Iron). The per-step messages of a segment have a fixed layout (same joint names,
+same frames), so they are encoded many at a time with numpy (:class:`FixedLayout`): a
+byte template is serialized once by the typestore with sentinel values, the byte offset
+of every numeric field is found in it, and a segment's values are written into an
+``(N, L)`` byte array at those offsets (3000 JointStates: 0.45 ms, against 178 ms through
+the typestore). ``tests/test_record_mcap.py`` checks both against rosbags' own
+``ROS2_JAZZY`` typestore byte for byte.
 """
 
 from __future__ import annotations
 
-import struct
-from dataclasses import dataclass
+import functools
+import os
+import pathlib
+from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
-from google.protobuf import descriptor_pb2
 
 __all__ = [
-    "JOINT_STATE_MSGDEF",
-    "TF_MESSAGE_MSGDEF",
-    "STRING_MSGDEF",
-    "FixedLayout",
-    "joint_state_layout",
-    "tf_layout",
-    "fel_file_descriptor_set",
-    "controller_state_layout",
-    "PHASE_CODES",
-    "log_bytes",
-    "LOG_LEVELS",
-    "time_split",
-    "qos_profiles_yaml",
-    "CONTROLLER_STATE_MSGDEF",
-    "SEGMENT_MSGDEF",
-    "POINT_CLOUD2_MSGDEF",
-    "ROS_LOG_MSGDEF",
-    "ros_controller_state_layout",
-    "encode_segment_cdr",
-    "decode_segment_cdr",
-    "pointcloud2_bytes",
-    "decode_pointcloud2",
-    "ros_log_bytes",
-    "ROS_LOG_LEVELS",
+    "PACKAGE", "SEGMENT", "CONTROLLER_STATE", "STRING", "JOINT_STATE", "TF_MESSAGE", "POINT_CLOUD2", "ROS_LOG",
+    "CLOCK", "SCHEMAS", "MSG_DIR", "msg_file", "typestore", "type_hash", "serialize", "deserialize",
+    "FixedLayout", "joint_state_layout", "tf_layout", "controller_state_layout", "clock_layout",
+    "PHASE_CODES", "SEGMENT_ARRAYS", "ROS_LOG_LEVELS", "time_split", "qos_profiles_yaml",
+    "segment_bytes", "decode_segment", "pointcloud2_bytes", "decode_pointcloud2", "ros_log_bytes",
+    "string_bytes", "tf_static_bytes",
 ]
 
-# --- ROS 2 message definitions (concatenated, as ros2 bag / MCAP writers store them) ---
+#: The ROS 2 interface package of the project's own messages (``ros2/fel_mj_msgs``).
+PACKAGE = "fel_mj_msgs"
+SEGMENT = f"{PACKAGE}/msg/Segment"
+CONTROLLER_STATE = f"{PACKAGE}/msg/ControllerState"
+STRING = "std_msgs/msg/String"
+JOINT_STATE = "sensor_msgs/msg/JointState"
+TF_MESSAGE = "tf2_msgs/msg/TFMessage"
+POINT_CLOUD2 = "sensor_msgs/msg/PointCloud2"
+ROS_LOG = "rcl_interfaces/msg/Log"
+CLOCK = "rosgraph_msgs/msg/Clock"
+
+#: Phase codes of ``Segment.phase`` and ``ControllerState.phase`` (the messages' constants).
+PHASE_CODES = {"write": 1, "return": 2}
+#: The per-step arrays of a segment, in the order of ``fel_mj_msgs/msg/Segment``.
+SEGMENT_ARRAYS = ("t", "q", "qd", "q_ref", "qd_ref", "tau", "tau_ff", "tau_fb", "pen", "pen_ref", "e",
+                  "param_norm")
+_PER_STEP = ("t", "param_norm")  # (N,); the others are (N, n_joints) or (N, 2)
+#: rcl_interfaces/msg/Log levels (the /rosout convention).
+ROS_LOG_LEVELS = {"debug": 10, "info": 20, "warning": 30, "error": 40, "fatal": 50}
+
+
+def _msg_dir() -> pathlib.Path:
+    """``<repo>/ros2/fel_mj_msgs/msg`` in a checkout; the data package ``fel_mj/_ros2_msgs`` when installed."""
+    here = pathlib.Path(__file__).resolve()
+    repo = here.parents[2] / "ros2" / PACKAGE / "msg"
+    if (repo / "Segment.msg").is_file():
+        return repo
+    return here.parents[1] / "_ros2_msgs"
+
+
+#: Where the ``.msg`` files of :data:`PACKAGE` are read from.
+MSG_DIR: pathlib.Path = pathlib.Path(os.environ.get("FEL_MJ_MSGS", _msg_dir()))
+
+
+def msg_file(name: str) -> str:
+    """The text of ``ros2/fel_mj_msgs/msg/<name>.msg`` (``name`` "Segment" or "ControllerState")."""
+    return (MSG_DIR / f"{name}.msg").read_text()
+
+
+# --- the definitions (each dependency once, as rosbag2 concatenates them) -------------------
 
 _SEP = "=" * 80 + "\n"
-_HEADER = ("MSG: std_msgs/Header\n"
-           "builtin_interfaces/Time stamp\n"
-           "string frame_id\n")
-_TIME = ("MSG: builtin_interfaces/Time\n"
-         "int32 sec\n"
-         "uint32 nanosec\n")
+_TIME = "builtin_interfaces/Time", "int32 sec\nuint32 nanosec\n"
+_HEADER = "std_msgs/Header", "builtin_interfaces/Time stamp\nstring frame_id\n"
+_DEFS: dict[str, str] = {
+    STRING: "string data\n",
+    JOINT_STATE: ("std_msgs/Header header\n"
+                  "string[] name\n"
+                  "float64[] position\n"
+                  "float64[] velocity\n"
+                  "float64[] effort\n"),
+    TF_MESSAGE: "geometry_msgs/TransformStamped[] transforms\n",
+    "geometry_msgs/TransformStamped": ("std_msgs/Header header\n"
+                                       "string child_frame_id\n"
+                                       "Transform transform\n"),
+    "geometry_msgs/Transform": "Vector3 translation\nQuaternion rotation\n",
+    "geometry_msgs/Vector3": "float64 x\nfloat64 y\nfloat64 z\n",
+    "geometry_msgs/Quaternion": "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n",
+    POINT_CLOUD2: ("std_msgs/Header header\n"
+                   "uint32 height\nuint32 width\n"
+                   "PointField[] fields\n"
+                   "bool is_bigendian\nuint32 point_step\nuint32 row_step\n"
+                   "uint8[] data\n"
+                   "bool is_dense\n"),
+    "sensor_msgs/PointField": ("uint8 INT8    = 1\nuint8 UINT8   = 2\nuint8 INT16   = 3\nuint8 UINT16  = 4\n"
+                               "uint8 INT32   = 5\nuint8 UINT32  = 6\nuint8 FLOAT32 = 7\nuint8 FLOAT64 = 8\n"
+                               "string name\nuint32 offset\nuint8 datatype\nuint32 count\n"),
+    ROS_LOG: ("byte DEBUG=10\nbyte INFO=20\nbyte WARN=30\nbyte ERROR=40\nbyte FATAL=50\n"
+              "builtin_interfaces/Time stamp\n"
+              "uint8 level\nstring name\nstring msg\nstring file\nstring function\nuint32 line\n"),
+    CLOCK: "builtin_interfaces/Time clock\n",
+    _TIME[0]: _TIME[1],
+    _HEADER[0]: _HEADER[1],
+}
+_DEPS: dict[str, tuple[str, ...]] = {
+    STRING: (),
+    JOINT_STATE: (_HEADER[0], _TIME[0]),
+    TF_MESSAGE: ("geometry_msgs/TransformStamped", _HEADER[0], _TIME[0], "geometry_msgs/Transform",
+                 "geometry_msgs/Vector3", "geometry_msgs/Quaternion"),
+    POINT_CLOUD2: (_HEADER[0], _TIME[0], "sensor_msgs/PointField"),
+    ROS_LOG: (_TIME[0],),
+    CLOCK: (_TIME[0],),
+    SEGMENT: (_HEADER[0], _TIME[0]),
+    CONTROLLER_STATE: (_HEADER[0], _TIME[0]),
+}
 
-JOINT_STATE_MSGDEF = ("std_msgs/Header header\n"
-                      "string[] name\n"
-                      "float64[] position\n"
-                      "float64[] velocity\n"
-                      "float64[] effort\n"
-                      + _SEP + _HEADER + _SEP + _TIME)
 
-TF_MESSAGE_MSGDEF = ("geometry_msgs/TransformStamped[] transforms\n"
-                     + _SEP + "MSG: geometry_msgs/TransformStamped\n"
-                     "std_msgs/Header header\n"
-                     "string child_frame_id\n"
-                     "Transform transform\n"
-                     + _SEP + _HEADER + _SEP + _TIME
-                     + _SEP + "MSG: geometry_msgs/Transform\n"
-                     "Vector3 translation\n"
-                     "Quaternion rotation\n"
-                     + _SEP + "MSG: geometry_msgs/Vector3\n"
-                     "float64 x\nfloat64 y\nfloat64 z\n"
-                     + _SEP + "MSG: geometry_msgs/Quaternion\n"
-                     "float64 x 0\nfloat64 y 0\nfloat64 z 0\nfloat64 w 1\n")
-
-STRING_MSGDEF = "string data\n"
+def _schema_text(typename: str) -> str:
+    main = msg_file(typename.rsplit("/", 1)[1]) if typename.startswith(PACKAGE + "/") else _DEFS[typename]
+    return main + "".join(f"{_SEP}MSG: {dep}\n{_DEFS[dep]}" for dep in _DEPS[typename])
 
 
-def qos_profiles_yaml(*, depth: int, latched: bool) -> str:
+#: Every type the log writes -> its schema text in the bag (the definition, then each dependency).
+SCHEMAS: dict[str, str] = {name: _schema_text(name) for name in _DEPS}
+
+
+@functools.lru_cache(maxsize=None)
+def typestore():
+    """A rosbags typestore holding exactly the definitions of :data:`SCHEMAS` (built once per process)."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    store = get_typestore(Stores.EMPTY)
+    for name, text in SCHEMAS.items():
+        store.register(get_types_from_msg(text, name))
+    return store
+
+
+@functools.lru_cache(maxsize=None)
+def type_hash(typename: str) -> str:
+    """The REP-2016 type description hash (``RIHS01_<sha256>``) of a type of :data:`SCHEMAS`."""
+    return typestore().hash_rihs01(typename)
+
+
+def serialize(msg: Any, typename: str) -> bytes:
+    """CDR bytes of a rosbags message object of ``typename``."""
+    return bytes(typestore().serialize_cdr(msg, typename))
+
+
+def deserialize(data: bytes, typename: str) -> Any:
+    """The rosbags message object of CDR bytes of ``typename``."""
+    return typestore().deserialize_cdr(data, typename)
+
+
+def _types():
+    return typestore().types
+
+
+def _stamp(t_ns: int):
+    sec, nsec = divmod(int(t_ns), 1_000_000_000)
+    return _types()["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec)
+
+
+def _header(t_ns: int, frame_id: str):
+    return _types()["std_msgs/msg/Header"](stamp=_stamp(t_ns), frame_id=frame_id)
+
+
+def qos_profiles_yaml(*, depth: int, latched: bool, best_effort: bool = False) -> str:
     """The ``offered_qos_profiles`` channel metadata of rosbag2 (one publisher's QoS, YAML).
 
     rosbag2 stores, per channel, the QoS profiles its publishers offered, as a
     YAML list with rmw's enum values (the form every rosbag2 since Foxy reads;
     rosbags' ``parse_qos`` reads it too): history 1 = keep last, reliability
-    1 = reliable, durability 1 = transient local (latched: a late subscriber
-    still gets the last ``depth`` messages, as ``/tf_static`` and
+    1 = reliable or 2 = best effort, durability 1 = transient local (latched: a late
+    subscriber still gets the last ``depth`` messages, as ``/tf_static`` and
     ``/robot_description`` need) or 2 = volatile, liveliness 1 = automatic.
     Deadline, lifespan and lease are rmw's "infinite" (2^63 - 1 ns), as rosbag2
     records the default profile.
@@ -112,9 +197,12 @@ def qos_profiles_yaml(*, depth: int, latched: bool) -> str:
         History depth (messages kept for a late subscriber).
     latched : bool
         Transient-local durability (True) or volatile (False).
+    best_effort : bool
+        Best-effort reliability (rclcpp's ``ClockQoS`` for ``/clock``), else reliable.
     """
     inf = "\n    sec: 9223372036\n    nsec: 854775807"
-    return (f"- history: 1\n  depth: {int(depth)}\n  reliability: 1\n  durability: {1 if latched else 2}\n"
+    return (f"- history: 1\n  depth: {int(depth)}\n  reliability: {2 if best_effort else 1}\n"
+            f"  durability: {1 if latched else 2}\n"
             f"  deadline:{inf}\n  lifespan:{inf}\n  liveliness: 1\n"
             f"  liveliness_lease_duration:{inf}\n  avoid_ros_namespace_conventions: false")
 
@@ -125,7 +213,7 @@ def time_split(t_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return (t_ns // 1_000_000_000).astype(np.int32), (t_ns % 1_000_000_000).astype(np.uint32)
 
 
-# --- fixed-layout batch encoder ---
+# --- fixed-layout batch encoder ---------------------------------------------------------------
 
 @dataclass(frozen=True)
 class FixedLayout:
@@ -137,14 +225,31 @@ class FixedLayout:
         One encoded message (with sentinel values).
     fields : mapping of str to (offset, dtype)
         Byte offset and little-endian numpy dtype of each numeric field.
+    tied : mapping of str to tuple of (offset, dtype)
+        Values written at several offsets (the stamp of every transform of a TFMessage,
+        ``sec`` and ``nanosec``); :meth:`decode` reads the first.
     """
 
     template: bytes
     fields: Mapping[str, tuple[int, str]]
+    tied: Mapping[str, tuple[tuple[int, str], ...]] = field(default_factory=dict)
 
     @property
     def size(self) -> int:
         return len(self.template)
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Every value :meth:`encode` needs."""
+        return (*self.fields, *self.tied)
+
+    def slots(self):
+        """``(name, offset, dtype)`` of every field to write (tied values once per offset)."""
+        for name, (off, dt) in self.fields.items():
+            yield name, off, dt
+        for name, places in self.tied.items():
+            for off, dt in places:
+                yield name, off, dt
 
     def encode(self, n: int, values: Mapping[str, Any]) -> np.ndarray:
         """Encode ``n`` messages in one pass.
@@ -154,7 +259,7 @@ class FixedLayout:
         n : int
             Number of messages.
         values : mapping of str to scalar or (n,) array
-            A value for every field of :attr:`fields` (a scalar is broadcast).
+            A value for every name of :attr:`names` (a scalar is broadcast).
 
         Returns
         -------
@@ -163,469 +268,229 @@ class FixedLayout:
         """
         buf = np.empty((n, self.size), dtype=np.uint8)
         buf[:] = np.frombuffer(self.template, dtype=np.uint8)
-        for name, (off, dt) in self.fields.items():
-            w = np.dtype(dt).itemsize
-            col = np.broadcast_to(np.asarray(values[name]).astype(dt, copy=False), (n,))
-            buf[:, off:off + w] = np.ascontiguousarray(col).view(np.uint8).reshape(n, w)
+        for name, off, dt in self.slots():
+            strided_field(buf, off, dt)[...] = values[name]
         return buf
 
     def decode(self, rows: np.ndarray) -> dict[str, np.ndarray]:
-        """Inverse of :meth:`encode` for an ``(n, size)`` uint8 array."""
-        out = {}
-        for name, (off, dt) in self.fields.items():
-            w = np.dtype(dt).itemsize
-            out[name] = np.ascontiguousarray(rows[:, off:off + w]).view(dt).reshape(-1)
+        """Inverse of :meth:`encode` for a C-contiguous ``(n, size)`` uint8 array."""
+        out = {name: strided_field(rows, off, dt).copy() for name, (off, dt) in self.fields.items()}
+        for name, places in self.tied.items():
+            off, dt = places[0]
+            out[name] = strided_field(rows, off, dt).copy()
         return out
 
+    def fixed_mask(self) -> np.ndarray:
+        """(size,) bool: True on the template's fixed bytes (False on the bytes of a value)."""
+        mask = np.ones(self.size, dtype=bool)
+        for _name, off, dt in self.slots():
+            mask[off:off + np.dtype(dt).itemsize] = False
+        return mask
 
-def _find_layout(encode: Callable[[Mapping[str, Any]], bytes],
-                 make_msg: Callable[[Mapping[str, Any]], Any],
-                 fields: Mapping[str, str]) -> FixedLayout:
-    """Locate every numeric field by encoding a message full of distinct sentinels."""
+
+def strided_field(buf: np.ndarray, offset: int, dtype: str) -> np.ndarray:
+    """The column view of a field at byte ``offset`` of every row of a C-contiguous ``(n, L)`` uint8 array."""
+    return np.ndarray(shape=(buf.shape[0],), dtype=np.dtype(dtype), buffer=buf, offset=offset,
+                      strides=(buf.shape[1],))
+
+
+def _find_layout(make_msg: Callable[[Mapping[str, Any]], Any], typename: str, fields: Mapping[str, str],
+                 ties: Mapping[str, tuple[str, ...]] | None = None) -> FixedLayout:
+    """Locate every numeric field by serializing a message full of distinct sentinels.
+
+    ``ties`` maps a value to the fields written from it (each field gets its own sentinel here).
+    """
     sentinels: dict[str, Any] = {}
     for k, (name, dt) in enumerate(fields.items()):
         if np.dtype(dt).kind == "f":
             sentinels[name] = 1.2345678901234567e8 + 7919.0 * k + 0.3125
         else:
             sentinels[name] = 0x3A5C0001 + 977 * k
-    data = encode(make_msg(sentinels))
+    data = serialize(make_msg(sentinels), typename)
     offsets: dict[str, tuple[int, str]] = {}
     for name, dt in fields.items():
         pat = np.array([sentinels[name]], dtype=dt).tobytes()
         at = data.find(pat)
         if at < 0 or data.find(pat, at + 1) >= 0:
-            raise RuntimeError(f"cannot locate field {name!r} in the encoded template")
+            raise RuntimeError(f"cannot locate field {name!r} of {typename} in the encoded template")
         offsets[name] = (at, dt)
-    return FixedLayout(template=bytes(data), fields=offsets)
+    ties = dict(ties or {})
+    members = {m for ms in ties.values() for m in ms}
+    return FixedLayout(template=bytes(data), fields={k: v for k, v in offsets.items() if k not in members},
+                       tied={name: tuple(offsets[m] for m in ms) for name, ms in ties.items()})
 
 
-def _ros2_encoder(schema_name: str, msgdef: str) -> Callable[[Any], bytes]:
-    from mcap_ros2._dynamic import serialize_dynamic
-
-    return serialize_dynamic(schema_name, msgdef)[schema_name]
+def _layout_cache(fn):
+    return functools.lru_cache(maxsize=32)(fn)
 
 
-def joint_state_layout(joint_names: Sequence[str], frame_id: str = "") -> FixedLayout:
+@_layout_cache
+def joint_state_layout(joint_names: tuple[str, ...], frame_id: str = "") -> FixedLayout:
     """Layout of ``sensor_msgs/msg/JointState`` for these joints.
 
     Fields: ``sec``, ``nanosec`` (header stamp) and ``position_i``,
     ``velocity_i``, ``effort_i`` for joint ``i``.
     """
+    T = _types()
     n = len(joint_names)
     fields = {"sec": "<i4", "nanosec": "<u4"}
     for kind in ("position", "velocity", "effort"):
         for i in range(n):
             fields[f"{kind}_{i}"] = "<f8"
 
-    def make(v: Mapping[str, Any]) -> dict[str, Any]:
-        return {"header": {"stamp": {"sec": v["sec"], "nanosec": v["nanosec"]}, "frame_id": frame_id},
-                "name": list(joint_names),
-                "position": [v[f"position_{i}"] for i in range(n)],
-                "velocity": [v[f"velocity_{i}"] for i in range(n)],
-                "effort": [v[f"effort_{i}"] for i in range(n)]}
+    def make(v: Mapping[str, Any]):
+        return T[JOINT_STATE](header=T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](
+            sec=v["sec"], nanosec=v["nanosec"]), frame_id=frame_id), name=list(joint_names),
+            **{kind: np.array([v[f"{kind}_{i}"] for i in range(n)]) for kind in ("position", "velocity", "effort")})
 
-    return _find_layout(_ros2_encoder("sensor_msgs/msg/JointState", JOINT_STATE_MSGDEF), make, fields)
+    return _find_layout(make, JOINT_STATE, fields)
 
 
-def tf_layout(frames: Sequence[tuple[str, str]]) -> FixedLayout:
+@_layout_cache
+def tf_layout(frames: tuple[tuple[str, str], ...]) -> FixedLayout:
     """Layout of ``tf2_msgs/msg/TFMessage`` holding one transform per (parent, child) pair.
 
-    Fields: ``sec``, ``nanosec`` (shared by every transform), and for transform
+    Fields: ``sec``, ``nanosec`` (the stamp of every transform), and for transform
     ``k``: ``tx_k ty_k tz_k`` (translation [m]) and ``qx_k qy_k qz_k qw_k``.
     """
-    # the stamp appears once per transform: each gets its own sentinel, and _TiedLayout
-    # fills them all from ``sec`` / ``nanosec``
+    T = _types()
     fields: dict[str, str] = {}
     for k in range(len(frames)):
         fields[f"sec_{k}"], fields[f"nanosec_{k}"] = "<i4", "<u4"
         for c in ("tx", "ty", "tz", "qx", "qy", "qz", "qw"):
             fields[f"{c}_{k}"] = "<f8"
 
-    def make(v: Mapping[str, Any]) -> dict[str, Any]:
-        return {"transforms": [
-            {"header": {"stamp": {"sec": v[f"sec_{k}"], "nanosec": v[f"nanosec_{k}"]}, "frame_id": p},
-             "child_frame_id": c,
-             "transform": {"translation": {"x": v[f"tx_{k}"], "y": v[f"ty_{k}"], "z": v[f"tz_{k}"]},
-                           "rotation": {"x": v[f"qx_{k}"], "y": v[f"qy_{k}"], "z": v[f"qz_{k}"],
-                                        "w": v[f"qw_{k}"]}}}
-            for k, (p, c) in enumerate(frames)]}
+    def make(v: Mapping[str, Any]):
+        return T[TF_MESSAGE](transforms=[T["geometry_msgs/msg/TransformStamped"](
+            header=T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](
+                sec=v[f"sec_{k}"], nanosec=v[f"nanosec_{k}"]), frame_id=p), child_frame_id=c,
+            transform=T["geometry_msgs/msg/Transform"](
+                translation=T["geometry_msgs/msg/Vector3"](x=v[f"tx_{k}"], y=v[f"ty_{k}"], z=v[f"tz_{k}"]),
+                rotation=T["geometry_msgs/msg/Quaternion"](x=v[f"qx_{k}"], y=v[f"qy_{k}"], z=v[f"qz_{k}"],
+                                                           w=v[f"qw_{k}"])))
+            for k, (p, c) in enumerate(frames)])
 
-    lay = _find_layout(_ros2_encoder("tf2_msgs/msg/TFMessage", TF_MESSAGE_MSGDEF), make, fields)
-    return _TiedLayout(lay, len(frames))
-
-
-class _TiedLayout(FixedLayout):
-    """A FixedLayout whose ``sec``/``nanosec`` fill every per-transform stamp."""
-
-    def __init__(self, base: FixedLayout, n_frames: int) -> None:
-        object.__setattr__(self, "template", base.template)
-        object.__setattr__(self, "fields", dict(base.fields))
-        object.__setattr__(self, "_n_frames", n_frames)
-
-    def encode(self, n: int, values: Mapping[str, Any]) -> np.ndarray:
-        v = dict(values)
-        for k in range(self._n_frames):
-            v[f"sec_{k}"] = values["sec"]
-            v[f"nanosec_{k}"] = values["nanosec"]
-        return FixedLayout.encode(self, n, v)
-
-    def decode(self, rows: np.ndarray) -> dict[str, np.ndarray]:
-        out = FixedLayout.decode(self, rows)
-        out["sec"] = out.pop("sec_0")
-        out["nanosec"] = out.pop("nanosec_0")
-        return {k: v for k, v in out.items() if not (k.startswith("sec_") or k.startswith("nanosec_"))}
+    ties = {"sec": tuple(f"sec_{k}" for k in range(len(frames))),
+            "nanosec": tuple(f"nanosec_{k}" for k in range(len(frames)))}
+    return _find_layout(make, TF_MESSAGE, fields, ties)
 
 
-# --- the run log's ROS 2 messages (format 2: every channel ROS 2, so rosbags and ROS tools read it) ---
+@_layout_cache
+def controller_state_layout(n_joints: int) -> FixedLayout:
+    """Layout of ``fel_mj_msgs/msg/ControllerState`` for ``n_joints`` joints.
 
-#: ``fel_mj/msg/ControllerState`` (per step, at the view rate): what the learner saw and did.
-CONTROLLER_STATE_MSGDEF = ("float64 t\n"               # simulation time [s]
-                           "uint32 trial\n"
-                           "uint32 phase\n"              # 1 = write, 2 = return
-                           "float64[] e\n"               # fed-back error per joint [rad]
-                           "float64[] u_ff\n"            # learned feedforward torque per joint [N m]
-                           "float64[] u_fb\n"            # feedback torque per joint [N m]
-                           "float64 param_norm\n")
-#: Fields of ``fel_mj/msg/Segment`` after the metrics, in order: every signal at the control rate,
-#: flattened row-major ((N,) or (N, n_joints)).
-SEGMENT_MSGDEF = ("uint32 trial\n"
-                  "uint32 phase\n"                       # 1 = write, 2 = return
-                  "uint32 n_steps\n"
-                  "uint32 n_joints\n"
-                  "string[] metric_names\n"              # the TrialMetrics fields of a write segment
-                  "float64[] metric_values\n"
-                  + "".join(f"float64[] {name}\n" for name in ("t", "q", "qd", "q_ref", "qd_ref", "tau", "tau_ff",
-                                                                 "tau_fb", "pen", "pen_ref", "e", "param_norm")))
-
-POINT_CLOUD2_MSGDEF = ("std_msgs/Header header\n"
-                       "uint32 height\nuint32 width\n"
-                       "PointField[] fields\n"
-                       "bool is_bigendian\nuint32 point_step\nuint32 row_step\n"
-                       "uint8[] data\n"
-                       "bool is_dense\n"
-                       + _SEP + _HEADER + _SEP + _TIME
-                       + _SEP + "MSG: sensor_msgs/PointField\n"
-                       "uint8 INT8    = 1\nuint8 UINT8   = 2\nuint8 INT16   = 3\nuint8 UINT16  = 4\n"
-                       "uint8 INT32   = 5\nuint8 UINT32  = 6\nuint8 FLOAT32 = 7\nuint8 FLOAT64 = 8\n"
-                       "string name\nuint32 offset\nuint8 datatype\nuint32 count\n")
-
-ROS_LOG_MSGDEF = ("byte DEBUG=10\nbyte INFO=20\nbyte WARN=30\nbyte ERROR=40\nbyte FATAL=50\n"
-                  "builtin_interfaces/Time stamp\n"
-                  "uint8 level\nstring name\nstring msg\nstring file\nstring function\nuint32 line\n"
-                  + _SEP + _TIME)
-#: rcl_interfaces/msg/Log levels (the /rosout convention).
-ROS_LOG_LEVELS = {"debug": 10, "info": 20, "warning": 30, "error": 40, "fatal": 50}
-
-
-def ros_controller_state_layout(n_joints: int) -> FixedLayout:
-    """Layout of ``fel_mj/msg/ControllerState`` (CDR) for ``n_joints`` joints.
-
-    Fields ``t``, ``trial``, ``phase``, ``param_norm``, ``e_i``, ``u_ff_i``, ``u_fb_i``.
+    Fields ``sec``, ``nanosec`` (header stamp), ``trial``, ``phase``, ``pen_error``,
+    ``param_norm``, and ``e_i``, ``u_ff_i``, ``u_fb_i`` per joint ``i``.
     """
-    fields = {"t": "<f8", "trial": "<u4", "phase": "<u4", "param_norm": "<f8"}
+    T = _types()
+    fields = {"sec": "<i4", "nanosec": "<u4", "trial": "<u4", "phase": "u1", "pen_error": "<f8",
+              "param_norm": "<f8"}
     for name in ("e", "u_ff", "u_fb"):
         for i in range(n_joints):
             fields[f"{name}_{i}"] = "<f8"
 
-    def make(v: Mapping[str, Any]) -> dict[str, Any]:
-        return {"t": v["t"], "trial": v["trial"], "phase": v["phase"], "param_norm": v["param_norm"],
-                **{name: [v[f"{name}_{i}"] for i in range(n_joints)] for name in ("e", "u_ff", "u_fb")}}
+    def make(v: Mapping[str, Any]):
+        return T[CONTROLLER_STATE](
+            header=T["std_msgs/msg/Header"](stamp=T["builtin_interfaces/msg/Time"](sec=v["sec"], nanosec=v["nanosec"]),
+                                            frame_id=""),
+            trial=v["trial"], phase=0x5B, pen_error=v["pen_error"], param_norm=v["param_norm"],
+            **{name: np.array([v[f"{name}_{i}"] for i in range(n_joints)]) for name in ("e", "u_ff", "u_fb")})
 
-    return _find_layout(_ros2_encoder("fel_mj/msg/ControllerState", CONTROLLER_STATE_MSGDEF), make, fields)
-
-
-class _CdrWriter:
-    """Little-endian CDR (the ROS 2 encoding) into a list of byte strings; alignment from the body start."""
-
-    def __init__(self) -> None:
-        self.parts: list[bytes] = [b"\x00\x01\x00\x00"]  # encapsulation: CDR_LE
-        self.pos = 0
-
-    def _align(self, n: int) -> None:
-        pad = (-self.pos) % n
-        if pad:
-            self.parts.append(bytes(pad))
-            self.pos += pad
-
-    def u32(self, x: int) -> None:
-        self._align(4)
-        self.parts.append(struct.pack("<I", int(x)))
-        self.pos += 4
-
-    def string(self, s: str) -> None:
-        b = s.encode() + b"\x00"
-        self.u32(len(b))
-        self.parts.append(b)
-        self.pos += len(b)
-
-    def doubles(self, a: np.ndarray) -> None:
-        raw = np.ascontiguousarray(a, dtype="<f8").reshape(-1)
-        self.u32(raw.size)
-        if raw.size:
-            self._align(8)
-            self.parts.append(raw.tobytes())
-            self.pos += 8 * raw.size
-
-    def bytes(self) -> bytes:
-        return b"".join(self.parts)
+    # the phase is one byte (no unique 4- or 8-byte sentinel): it follows the trial's uint32
+    lay = _find_layout(make, CONTROLLER_STATE, {k: v for k, v in fields.items() if k != "phase"})
+    at = lay.fields["trial"][0] + 4
+    if lay.template[at] != 0x5B:
+        raise RuntimeError(f"cannot locate field 'phase' of {CONTROLLER_STATE} in the encoded template")
+    return FixedLayout(template=lay.template, fields={**lay.fields, "phase": (at, "u1")})
 
 
-class _CdrReader:
-    def __init__(self, data: bytes) -> None:
-        if data[:2] != b"\x00\x01":
-            raise ValueError("not little-endian CDR")
-        self.buf = memoryview(data)[4:]
-        self.pos = 0
-
-    def _align(self, n: int) -> None:
-        self.pos += (-self.pos) % n
-
-    def u32(self) -> int:
-        self._align(4)
-        (x,) = struct.unpack_from("<I", self.buf, self.pos)
-        self.pos += 4
-        return x
-
-    def string(self) -> str:
-        n = self.u32()
-        s = bytes(self.buf[self.pos:self.pos + n - 1]).decode()
-        self.pos += n
-        return s
-
-    def doubles(self) -> np.ndarray:
-        n = self.u32()
-        if not n:
-            return np.zeros(0)
-        self._align(8)
-        a = np.frombuffer(self.buf, dtype="<f8", count=n, offset=self.pos).copy()
-        self.pos += 8 * n
-        return a
+@_layout_cache
+def clock_layout() -> FixedLayout:
+    """Layout of ``rosgraph_msgs/msg/Clock``: fields ``sec``, ``nanosec``."""
+    T = _types()
+    return _find_layout(lambda v: T[CLOCK](clock=T["builtin_interfaces/msg/Time"](sec=v["sec"], nanosec=v["nanosec"])),
+                        CLOCK, {"sec": "<i4", "nanosec": "<u4"})
 
 
-def encode_segment_cdr(trial: int, phase: str, arrays: Mapping[str, np.ndarray],
-                       metrics: Mapping[str, float] | None) -> bytes:
-    """Encode one ``fel_mj/msg/Segment`` (CDR): every signal of a segment at the control rate.
+# --- the messages written once per segment or event (rosbags' serializer) -------------------
+
+def segment_bytes(*, t_ns: int, frame_id: str, controller: str, trial: int, phase: str,
+                  joint_names: Sequence[str], arrays: Mapping[str, np.ndarray],
+                  metrics: Mapping[str, float] | None) -> bytes:
+    """One ``fel_mj_msgs/msg/Segment`` (CDR): every signal of a segment at the control rate.
 
     Parameters
     ----------
+    t_ns : int
+        The header stamp [ns] (the segment's last step).
+    frame_id : str
+        The frame of the pen positions.
+    controller : str
+        The learner or baseline.
     trial : int
+        The trial number, from 1.
     phase : {"write", "return"}
+    joint_names : sequence of str
     arrays : mapping
-        ``t`` and ``param_norm`` as (N,), the others of :data:`SEGMENT_ARRAYS` as (N, n_joints).
+        ``t`` and ``param_norm`` as (N,), the others of :data:`SEGMENT_ARRAYS` as (N, k).
     metrics : mapping of str to float or None
     """
-    t = np.asarray(arrays["t"], dtype=float)
-    w = _CdrWriter()
-    w.u32(trial)
-    w.u32(PHASE_CODES[phase])
-    w.u32(t.size)
-    w.u32(np.asarray(arrays["q"]).shape[1])
     names = list((metrics or {}).keys())
-    w.u32(len(names))
-    for name in names:
-        w.string(name)
-    w.doubles(np.array([float(metrics[n]) for n in names]))
-    for name in SEGMENT_ARRAYS:
-        w.doubles(np.asarray(arrays[name], dtype=float))
-    return w.bytes()
+    msg = _types()[SEGMENT](
+        header=_header(t_ns, frame_id), controller=str(controller), trial=int(trial), phase=PHASE_CODES[phase],
+        n_steps=int(np.asarray(arrays["t"]).size), joint_names=list(joint_names), metric_names=names,
+        metric_values=np.array([float(metrics[n]) for n in names], dtype=np.float64),
+        **{name: np.ascontiguousarray(arrays[name], dtype=np.float64).reshape(-1) for name in SEGMENT_ARRAYS})
+    return serialize(msg, SEGMENT)
 
 
-def decode_segment_cdr(data: bytes) -> tuple[int, int, dict[str, np.ndarray], dict[str, float] | None]:
-    """Inverse of :func:`encode_segment_cdr`: ``(trial, phase code, arrays, metrics or None)``."""
-    r = _CdrReader(data)
-    trial, phase, n, _nj = r.u32(), r.u32(), r.u32(), r.u32()
-    names = [r.string() for _ in range(r.u32())]
-    values = r.doubles()
+def decode_segment(msg: Any) -> tuple[dict[str, np.ndarray], dict[str, float] | None]:
+    """The arrays (reshaped) and metrics of a deserialized ``fel_mj_msgs/msg/Segment``."""
+    n = int(msg.n_steps)
     arrays = {}
     for name in SEGMENT_ARRAYS:
-        a = r.doubles()
-        arrays[name] = a if name in ("t", "param_norm") else a.reshape(n, -1)
-    metrics = {k: float(v) for k, v in zip(names, values)} or None
-    return trial, phase, arrays, metrics
+        a = np.asarray(getattr(msg, name), dtype=float)
+        arrays[name] = a if name in _PER_STEP else a.reshape(n, -1)
+    metrics = {k: float(v) for k, v in zip(msg.metric_names, msg.metric_values)} or None
+    return arrays, metrics
 
 
 def pointcloud2_bytes(t_ns: int, frame_id: str, xyz: np.ndarray) -> bytes:
     """A ``sensor_msgs/msg/PointCloud2`` of points (M, 3) [m]: float32 x, y, z, 12-byte points, one row."""
+    T = _types()
     pts = np.ascontiguousarray(xyz, dtype="<f4").reshape(-1, 3)
-    sec, nsec = divmod(int(t_ns), 1_000_000_000)
-    w = _CdrWriter()
-    w.u32(sec)  # int32 sec (>= 0 here), uint32 nanosec
-    w.u32(nsec)
-    w.string(frame_id)
-    w.u32(1)  # height
-    w.u32(pts.shape[0])  # width
-    w.u32(3)
-    for k, name in enumerate("xyz"):
-        w.string(name)
-        w.u32(4 * k)  # offset
-        w.parts.append(b"\x07")  # datatype FLOAT32 (uint8)
-        w.pos += 1
-        w.u32(1)  # count
-    w.parts.append(b"\x00")  # is_bigendian
-    w.pos += 1
-    w.u32(12)  # point_step
-    w.u32(12 * pts.shape[0])  # row_step
-    raw = pts.tobytes()
-    w.u32(len(raw))
-    w.parts.append(raw)
-    w.pos += len(raw)
-    w.parts.append(b"\x01")  # is_dense
-    return w.bytes()
+    fields = [T["sensor_msgs/msg/PointField"](name=c, offset=4 * k, datatype=7, count=1) for k, c in enumerate("xyz")]
+    msg = T[POINT_CLOUD2](header=_header(t_ns, frame_id), height=1, width=pts.shape[0], fields=fields,
+                          is_bigendian=False, point_step=12, row_step=12 * pts.shape[0],
+                          data=pts.reshape(-1).view(np.uint8), is_dense=True)
+    return serialize(msg, POINT_CLOUD2)
 
 
 def decode_pointcloud2(data: bytes) -> np.ndarray:
     """The (M, 3) float points [m] of a :func:`pointcloud2_bytes` message (x, y, z float32 at 0, 4, 8)."""
-    from mcap_ros2._dynamic import generate_dynamic
-
-    msg = generate_dynamic("sensor_msgs/msg/PointCloud2", POINT_CLOUD2_MSGDEF)["sensor_msgs/msg/PointCloud2"](data)
-    raw = bytes(msg.data)
+    msg = deserialize(data, POINT_CLOUD2)
     step = int(msg.point_step) or 12
-    return np.frombuffer(raw, dtype="<f4").reshape(-1, step // 4)[:, :3].astype(float)
+    return np.frombuffer(bytes(msg.data), dtype="<f4").reshape(-1, step // 4)[:, :3].astype(float)
 
 
 def ros_log_bytes(t_ns: int, level: str, message: str, name: str = "fel_mj") -> bytes:
     """An ``rcl_interfaces/msg/Log`` message (the ``/rosout`` convention)."""
-    sec, nsec = divmod(int(t_ns), 1_000_000_000)
-    w = _CdrWriter()
-    w.u32(sec)
-    w.u32(nsec)
-    w.parts.append(bytes([ROS_LOG_LEVELS[level]]))  # uint8 level
-    w.pos += 1
-    for text in (name, message, "", ""):  # name, msg, file, function
-        w.string(text)
-    w.u32(0)  # line
-    return w.bytes()
+    msg = _types()[ROS_LOG](stamp=_stamp(t_ns), level=ROS_LOG_LEVELS[level], name=name, msg=message, file="",
+                            function="", line=0)
+    return serialize(msg, ROS_LOG)
 
 
-# --- the project's own protobuf schema ---
-
-PROTO_PACKAGE = "fel_mj"
-PHASE_CODES = {"write": 1, "return": 2}  # 0 is PHASE_UNSPECIFIED (proto3 rule)
-
-#: fel_mj.Segment fields: name -> (number, per-step width). Width 2 = one column per joint
-#: (stored row-major, N x n_joints), 1 = one value per step.
-SEGMENT_ARRAYS: dict[str, int] = {
-    "t": 10, "q": 11, "qd": 12, "q_ref": 13, "qd_ref": 14, "tau": 15, "tau_ff": 16,
-    "tau_fb": 17, "pen": 18, "pen_ref": 19, "e": 20, "param_norm": 21,
-}
-_SEGMENT_VECTOR = {"t": False, "param_norm": False}
+def string_bytes(text: str) -> bytes:
+    """A ``std_msgs/msg/String``."""
+    return serialize(_types()[STRING](data=text), STRING)
 
 
-def _file_descriptor_proto() -> descriptor_pb2.FileDescriptorProto:
-    F = descriptor_pb2.FieldDescriptorProto
-    fdp = descriptor_pb2.FileDescriptorProto(name="fel_mj/record.proto", package=PROTO_PACKAGE,
-                                             syntax="proto3")
-    phase = fdp.enum_type.add(name="Phase")
-    for name, num in (("PHASE_UNSPECIFIED", 0), ("WRITE", 1), ("RETURN", 2)):
-        phase.value.add(name=name, number=num)
-
-    def add(msg, name, number, ftype, label=F.LABEL_OPTIONAL, type_name=None):
-        f = msg.field.add(name=name, number=number, type=ftype, label=label)
-        if type_name:
-            f.type_name = type_name
-        return f
-
-    cs = fdp.message_type.add(name="ControllerState")
-    add(cs, "t", 1, F.TYPE_DOUBLE)
-    add(cs, "trial", 2, F.TYPE_FIXED32)
-    add(cs, "phase", 3, F.TYPE_ENUM, type_name=".fel_mj.Phase")
-    add(cs, "e", 4, F.TYPE_DOUBLE, F.LABEL_REPEATED)
-    add(cs, "u_ff", 5, F.TYPE_DOUBLE, F.LABEL_REPEATED)
-    add(cs, "u_fb", 6, F.TYPE_DOUBLE, F.LABEL_REPEATED)
-    add(cs, "param_norm", 7, F.TYPE_DOUBLE)
-
-    metric = fdp.message_type.add(name="Metric")
-    add(metric, "name", 1, F.TYPE_STRING)
-    add(metric, "value", 2, F.TYPE_DOUBLE)
-
-    seg = fdp.message_type.add(name="Segment")
-    add(seg, "trial", 1, F.TYPE_UINT32)
-    add(seg, "phase", 2, F.TYPE_ENUM, type_name=".fel_mj.Phase")
-    add(seg, "n_steps", 3, F.TYPE_UINT32)
-    add(seg, "n_joints", 4, F.TYPE_UINT32)
-    add(seg, "metrics", 5, F.TYPE_MESSAGE, F.LABEL_REPEATED, type_name=".fel_mj.Metric")
-    for name, num in SEGMENT_ARRAYS.items():
-        add(seg, name, num, F.TYPE_DOUBLE, F.LABEL_REPEATED)
-    return fdp
-
-
-def fel_file_descriptor_set() -> bytes:
-    """The serialized ``FileDescriptorSet`` of the project's schema (MCAP schema data)."""
-    fds = descriptor_pb2.FileDescriptorSet()
-    fds.file.append(_file_descriptor_proto())
-    return fds.SerializeToString()
-
-
-def fel_message_classes() -> dict[str, type]:
-    """Runtime protobuf classes ``{"ControllerState": cls, "Segment": cls, ...}`` (for decoding)."""
-    from google.protobuf import descriptor_pool, message_factory
-
-    pool = descriptor_pool.DescriptorPool()
-    fd = pool.Add(_file_descriptor_proto())
-    return {name: message_factory.GetMessageClass(fd.message_types_by_name[name])
-            for name in ("ControllerState", "Metric", "Segment")}
-
-
-def varint(n: int) -> bytes:
-    """Protobuf base-128 varint of a non-negative int (shared by every hand-encoded message)."""
-    out = bytearray()
-    while True:
-        b = n & 0x7F
-        n >>= 7
-        if n:
-            out.append(b | 0x80)
-        else:
-            out.append(b)
-            return bytes(out)
-
-
-def _key(number: int, wire: int) -> bytes:
-    return varint((number << 3) | wire)
-
-
-def controller_state_layout(n_joints: int) -> FixedLayout:
-    """Layout of ``fel_mj.ControllerState`` for ``n_joints`` joints.
-
-    Fields ``t``, ``trial``, ``phase``, ``param_norm``, ``e_i``, ``u_ff_i``, ``u_fb_i``.
-    Encoded here directly (every field present, packed repeated doubles, the
-    phase as a one-byte varint), which is valid proto3 wire format.
-    """
-    if not 1 <= n_joints <= 15:
-        raise ValueError(f"n_joints must be in 1..15, got {n_joints}")
-    parts: list[bytes] = []
-    fields: dict[str, tuple[int, str]] = {}
-    pos = 0
-
-    def put(b: bytes) -> None:
-        nonlocal pos
-        parts.append(b)
-        pos += len(b)
-
-    put(_key(1, 1)); fields["t"] = (pos, "<f8"); put(bytes(8))
-    put(_key(2, 5)); fields["trial"] = (pos, "<u4"); put(bytes(4))
-    put(_key(3, 0)); fields["phase"] = (pos, "u1"); put(b"\x01")
-    for name, number in (("e", 4), ("u_ff", 5), ("u_fb", 6)):
-        put(_key(number, 2) + varint(8 * n_joints))
-        for i in range(n_joints):
-            fields[f"{name}_{i}"] = (pos, "<f8"); put(bytes(8))
-    put(_key(7, 1)); fields["param_norm"] = (pos, "<f8"); put(bytes(8))
-    return FixedLayout(template=b"".join(parts), fields=fields)
-
-
-# --- Foxglove messages ---
-
-LOG_LEVELS = {"debug": 1, "info": 2, "warning": 3, "error": 4, "fatal": 5}
-
-
-def _timestamp(msg_ts: Any, t_ns: int) -> None:
-    msg_ts.seconds = int(t_ns // 1_000_000_000)
-    msg_ts.nanos = int(t_ns % 1_000_000_000)
-
-
-def log_bytes(t_ns: int, level: str, message: str, name: str = "fel_mj") -> bytes:
-    """A ``foxglove.Log`` message."""
-    from foxglove_schemas_protobuf.Log_pb2 import Log
-
-    msg = Log(level=LOG_LEVELS[level], message=message, name=name)
-    _timestamp(msg.timestamp, t_ns)
-    return msg.SerializeToString()
+def tf_static_bytes(t_ns: int, transforms: Sequence[tuple[str, str, Sequence[float], Sequence[float]]]) -> bytes:
+    """A ``tf2_msgs/msg/TFMessage`` of fixed frames: (parent, child, translation xyz [m], quaternion wxyz)."""
+    T = _types()
+    return serialize(T[TF_MESSAGE](transforms=[T["geometry_msgs/msg/TransformStamped"](
+        header=_header(t_ns, parent), child_frame_id=child,
+        transform=T["geometry_msgs/msg/Transform"](
+            translation=T["geometry_msgs/msg/Vector3"](x=float(xyz[0]), y=float(xyz[1]), z=float(xyz[2])),
+            rotation=T["geometry_msgs/msg/Quaternion"](x=float(q[1]), y=float(q[2]), z=float(q[3]), w=float(q[0]))))
+        for parent, child, xyz, q in transforms]), TF_MESSAGE)

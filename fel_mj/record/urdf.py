@@ -147,7 +147,8 @@ class KinematicChain:
                 out[j.name] = q[:, cols[j.name]] if j.name in cols else np.zeros(q.shape[0])
         return out
 
-    def transforms(self, q: np.ndarray, joint_names: Sequence[str]) -> list[tuple[ChainJoint, np.ndarray, np.ndarray]]:
+    def transforms(self, q: np.ndarray, joint_names: Sequence[str],
+                   only_moving: bool = False) -> list[tuple[ChainJoint, np.ndarray, np.ndarray]]:
         """Parent-to-child transforms at joint positions ``q``.
 
         Parameters
@@ -156,6 +157,8 @@ class KinematicChain:
             Joint positions; column ``k`` belongs to ``joint_names[k]`` (moving
             joints not named are held at 0).
         joint_names : sequence of str
+        only_moving : bool
+            Only the moving joints' transforms (the ``/tf`` ones).
 
         Returns
         -------
@@ -165,6 +168,8 @@ class KinematicChain:
         n = np.atleast_2d(q).shape[0]
         out = []
         for j in self.joints:
+            if only_moving and not j.moving:
+                continue
             xyz = np.broadcast_to(j.origin_xyz, (n, 3)).copy()
             quat = np.broadcast_to(j.origin_quat, (n, 4)).copy()
             if j.kind in ("revolute", "continuous"):
