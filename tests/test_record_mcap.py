@@ -819,3 +819,19 @@ def test_a_format_2_log_still_reads():
     assert log.internals["trial"][0] == 1 and log.internals["u_fb"].shape == (len(log.internals["t"]), 2)
     assert [k for k, _ in log.pen_traces] == [1, 2] and log.clock.size == 0 and log.baselines == {}
     assert set(log.tf) == {"upper_arm", "forearm", "pen"} and "<robot" in log.robot_description
+
+
+def test_foxglove_s_ros2_decoder_reads_every_message(logged):
+    """mcap_ros2 (the decoder of Foxglove's Python stack) decodes every message of the log from its schemas."""
+    decoder = pytest.importorskip("mcap_ros2.decoder")
+    from mcap.reader import make_reader
+
+    with open(logged[0], "rb") as f:
+        seen = {}
+        for _schema, channel, _message, msg in make_reader(f, decoder_factories=[decoder.DecoderFactory()]) \
+                .iter_decoded_messages():
+            seen[channel.topic] = seen.get(channel.topic, 0) + 1
+            if channel.topic == "/fel/segment" and seen[channel.topic] == 1:
+                assert msg.trial == 1 and len(msg.q) == 2 * msg.n_steps and msg.phase == 1
+    assert set(seen) == set(logged[2].message_counts)
+    assert seen == logged[2].message_counts
