@@ -68,7 +68,7 @@ class DivergedError(PhysicsError):
     reason : str
         What tripped, on one line (``"pen error above 50 mm for 100 ms"``).
     trial : int
-        Index of the trial during (or after) which it tripped.
+        Index (0-based) of the trial during (or after) which it tripped; the message numbers it from 1.
     phase : str
         ``"write"`` or ``"return"``: the segment it tripped in.
     t : float [s]
@@ -82,7 +82,7 @@ class DivergedError(PhysicsError):
 
     def __init__(self, reason: str, trial: int, *, phase: str = "write", t: float = float("nan"),
                  summary=None) -> None:
-        super().__init__(f"diverged in {phase} segment of trial {trial} at t = {t:.3f} s: {reason}")
+        super().__init__(f"diverged in {phase} segment of trial {trial + 1} at t = {t:.3f} s: {reason}")
         self.reason = reason
         self.trial = int(trial)
         self.phase = phase

@@ -283,7 +283,7 @@ def _script(*args):
 
 
 def test_reproduce_writes_one_log_per_run_and_prints_its_path(tmp_path):
-    out = _script("wongsura_fig5", "--out", str(tmp_path / "a"))
+    out = _script("wongsura_fig5", "--out-dir", str(tmp_path / "a"))
     assert out.returncode == 0, out.stderr
     (folder,) = list((tmp_path / "a").iterdir())
     assert sorted(p.name for p in folder.iterdir()) == ["reproduce.mcap", "reproduce.rbl", "summary.json",
@@ -295,14 +295,14 @@ def test_reproduce_writes_one_log_per_run_and_prints_its_path(tmp_path):
     assert meta["run_end"]["status"] == "ok"
     assert meta["fel_mj"]["git_commit"] == json.loads((folder / "summary.json").read_text())["commit"]
 
-    skip = _script("wongsura_fig5", "--no-mcap", "--out", str(tmp_path / "b"))
+    skip = _script("wongsura_fig5", "--no-mcap", "--out-dir", str(tmp_path / "b"))
     assert skip.returncode == 0 and "MCAP log" not in skip.stdout
     (folder,) = list((tmp_path / "b").iterdir())
     assert sorted(p.name for p in folder.iterdir()) == ["summary.json", "wongsura_fig5.png"]
 
-    bad = _script("wongsura_fig5", "--mcap-rate", "-3", "--out", str(tmp_path / "c"))
+    bad = _script("wongsura_fig5", "--view-rate", "-3", "--out-dir", str(tmp_path / "c"))
     assert bad.returncode == 2 and bad.stdout == "" and not (tmp_path / "c").exists()
-    assert len(bad.stderr.strip().splitlines()) == 1 and "--mcap-rate" in bad.stderr
+    assert len(bad.stderr.strip().splitlines()) == 1 and "--view-rate" in bad.stderr
 
 
 def test_a_logging_failure_never_fails_the_run(tmp_path, monkeypatch, capsys):
@@ -317,7 +317,7 @@ def test_a_logging_failure_never_fails_the_run(tmp_path, monkeypatch, capsys):
 
     real = LtiLogWriter.add
     monkeypatch.setattr(LtiLogWriter, "add", boom)
-    assert mod.main(["wongsura_fig5", "wongsura_fig8", "--out", str(tmp_path)]) == 0
+    assert mod.main(["wongsura_fig5", "wongsura_fig8", "--out-dir", str(tmp_path)]) == 0
     cap = capsys.readouterr()
     assert "warning: MCAP log" in cap.err and "disk full" in cap.err and "MCAP log:" not in cap.out
     assert "2 reproduction(s), 6/6 claims agree" in cap.out
@@ -342,7 +342,7 @@ def test_an_interrupted_run_leaves_a_finished_log(tmp_path, monkeypatch):
 
     monkeypatch.setattr(experiments, "run", run)
     with pytest.raises(KeyboardInterrupt):
-        mod.main(["wongsura_fig5", "wongsura_fig8", "--out", str(tmp_path)])
+        mod.main(["wongsura_fig5", "wongsura_fig8", "--out-dir", str(tmp_path)])
     (folder,) = list(tmp_path.iterdir())
     by_topic, meta, _, _, summary = _read(folder / "reproduce.mcap")
     assert summary is not None and set(by_topic) == {"/wongsura_fig5/runs/fel", "/claims"}

@@ -141,25 +141,25 @@ def test_replay_rejects_bad_logs_in_one_line(tmp_path, capsys):
              (damaged, "damaged chunk"))
     main = _script_main("replay")
     for arg, msg in cases:
-        assert main([str(arg), "--save", str(tmp_path / "x.rrd")]) == 2
+        assert main([str(arg), "--save-rrd", str(tmp_path / "x.rrd")]) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and msg in err, (arg, err)
-    assert main([str(damaged), "--save", str(tmp_path / "x.rrd")]) == 2
+    assert main([str(damaged), "--save-rrd", str(tmp_path / "x.rrd")]) == 2
     assert "fel-mj recover" in capsys.readouterr().err  # names the way out
     # bad options on a good log: one line each, checked before any sink opens
     closed = _closed_port()
-    options = ((["--save", "/nonexistent/dir/a.rrd"], "the folder /nonexistent/dir does not exist"),
-               (["--save", str(tmp_path)], "is a folder"),
+    options = ((["--save-rrd", "/nonexistent/dir/a.rrd"], "the folder /nonexistent/dir does not exist"),
+               (["--save-rrd", str(tmp_path)], "is a folder"),
                (["--connect", "http://127.0.0.1:1"], "is not a Rerun viewer URL"),
                (["--connect", f"rerun+http://127.0.0.1:{closed}/proxy"], "no Rerun viewer is listening"),
-               (["--view-rate", "nan", "--save", str(tmp_path / "x.rrd")], "--view-rate must be a rate >= 0"),
-               (["--view-rate", "-3", "--save", str(tmp_path / "x.rrd")], "--view-rate must be a rate >= 0"),
-               (["--view-rate", "inf", "--save", str(tmp_path / "x.rrd")], "--view-rate must be a rate >= 0"))
+               (["--view-rate", "nan", "--save-rrd", str(tmp_path / "x.rrd")], "--view-rate must be a rate >= 0"),
+               (["--view-rate", "-3", "--save-rrd", str(tmp_path / "x.rrd")], "--view-rate must be a rate >= 0"),
+               (["--view-rate", "inf", "--save-rrd", str(tmp_path / "x.rrd")], "--view-rate must be a rate >= 0"))
     for opt, msg in options:
         assert main([str(good), *opt]) == 2, opt
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and msg in err, (opt, err)
-    assert main([str(cut), "--save", str(tmp_path / "x.rrd")]) == 2
+    assert main([str(cut), "--save-rrd", str(tmp_path / "x.rrd")]) == 2
     assert "fel-mj recover" in capsys.readouterr().err  # the truncated log names the way out
     assert not (tmp_path / "x.rrd").exists() and not (tmp_path / "x.rrd.part").exists()
     # and as a real process: one line on stderr, exit status 2, no traceback

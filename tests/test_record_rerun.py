@@ -91,31 +91,75 @@ def test_rerun_imports_the_mcap_natively(which, run_log, real_log, tmp_path):
     assert rows_of(out, "/tf", "Transform3D:translation") >= n_tf
 
 
-def test_replay_save_is_a_valid_recording_with_the_views(run_log, tmp_path):
-    out = tmp_path / "replay.rrd"
-    r = subprocess.run([sys.executable, os.path.join(REPO, "scripts", "replay.py"), str(run_log), "--save", str(out)],
-                       capture_output=True, text=True, env={**os.environ, "DISPLAY": ""})
+#: What the replay holds: Rerun's importer (the robot, frames, joint plots, text log) and the views added to it.
+REPLAY_ENTITIES = {
+    "/tf": "Transform3D", "/joint_states/position": "Scalars", "/rosout": "TextLog", "/pen/trace": "Points3D",
+    "/arm/reference": "LineStrips3D", "/arm/trials/trial_001/trace": "LineStrips3D",
+    "/arm/trials/trial_002/trace": "LineStrips3D", "/plots/pen_error_mm": "Scalars",
+    "/plots/u_ff/shoulder": "Scalars", "/plots/u_ff/elbow": "Scalars", "/plots/u_fb/shoulder": "Scalars",
+    "/plots/u_fb/elbow": "Scalars", "/plots/param_norm": "Scalars", "/trials/feedback_share": "Scalars",
+    "/trials/pen_error_rms_mm/trial_001": "Scalars", "/params/theta": "BarChart",
+}
+
+
+def _replay(log, out, *extra):
+    r = subprocess.run([sys.executable, os.path.join(REPO, "scripts", "replay.py"), str(log), "--save-rrd", str(out),
+                        *extra], capture_output=True, text=True, env={**os.environ, "DISPLAY": ""})
     assert r.returncode == 0, r.stderr
     assert f"saved {out}" in r.stdout and not os.path.exists(f"{out}.part")
     v = subprocess.run([RERUN, "rrd", "verify", str(out)], capture_output=True, text=True)
     assert v.returncode == 0, v.stderr
+    return r.stdout
+
+
+def test_replay_save_is_rerun_s_import_plus_the_views_derived_from_the_log(run_log, tmp_path):
+    """A log without the run's prepared views: the replay derives them from the log (its pen paths,
+    /fel/internals, trials.json) and adds them to Rerun's own import; one recording."""
+    out = tmp_path / "replay.rrd"
+    said = _replay(run_log, out)
+    assert "Rerun's MCAP importer and views derived from the log" in said and "2 trials" in said
     arch = archetypes_by_entity(out)
-    expected = {
-        "/arm/links": "LineStrips3D", "/arm/joints": "Points3D", "/arm/pen": "Points3D",
-        "/arm/reference": "LineStrips3D", "/arm/trials/000/trace": "LineStrips3D",
-        "/arm/trials/001/trace": "LineStrips3D", "/plots/pen_error_mm": "Scalars",
-        "/plots/u_ff/shoulder": "Scalars", "/plots/u_ff/elbow": "Scalars", "/plots/u_fb/shoulder": "Scalars",
-        "/plots/u_fb/elbow": "Scalars", "/plots/param_norm": "Scalars", "/trials/feedback_share": "Scalars",
-        "/params/theta": "BarChart", "/events": "TextLog",
-    }
-    for entity, archetype in expected.items():
+    for entity, archetype in REPLAY_ENTITIES.items():
         assert archetype in arch.get(entity, set()), entity
-    # one feedback-share point per trial; the plots are at the log's view rate
+    # no arm drawn by the replay: the robot is the importer's (the URDF's visuals on /tf)
+    assert "/arm/links" not in arch and any("/visual_geometries/" in e for e in arch)
+    # one feedback-share point per trial; the plots are /fel/internals' rows (the log's view rate)
     assert rows_of(out, "/trials/feedback_share", "Scalars:scalars") == 2
+    from fel_mj.record import read_run
+
+    assert rows_of(out, "/plots/pen_error_mm", "Scalars:scalars") == read_run(run_log).internals["t"].size
+    from rerun.chunk import RrdReader
+
+    stores = {str(ch.entity_path) for ch in RrdReader(str(out)).store().stream()}
+    assert "/arm/reference" in stores and "/tf" in stores  # the two parts in one store: one recording
     # the replay refuses to overwrite
-    again = subprocess.run([sys.executable, os.path.join(REPO, "scripts", "replay.py"), str(run_log), "--save",
+    again = subprocess.run([sys.executable, os.path.join(REPO, "scripts", "replay.py"), str(run_log), "--save-rrd",
                             str(out)], capture_output=True, text=True)
     assert again.returncode == 2 and "already exists" in again.stderr
+
+
+def test_a_run_leaves_its_views_and_the_replay_merges_them_with_rerun_tools_only(tmp_path):
+    """The CLI's listeners write run.views.rrd; `replay --save-rrd` then merges it with Rerun's import
+    (`rerun rrd merge`): the same entities and rows as the views the replay derives from the log."""
+    from fel_mj.arm.api import RunConfig, write_character
+
+    args = parse("--no-figure")
+    res = write_character("8", duration=1.0, config=RunConfig(trials=2, out_dir=str(tmp_path), baselines=True),
+                          listeners=lambda d: cli.make_listeners(args, d))[0]
+    log = res.run_dir / "run.mcap"
+    assert (res.run_dir / "run.views.rrd").is_file()
+    merged, derived = tmp_path / "merged.rrd", tmp_path / "derived.rrd"
+    assert "the run's prepared views" in _replay(log, merged)
+    assert "views derived from the log" in _replay(log, derived, "--view-rate", "100")
+    a, b = archetypes_by_entity(merged), archetypes_by_entity(derived)
+    assert {k: v for k, v in a.items() if k.startswith(("/arm", "/plots", "/trials", "/params"))} == \
+        {k: v for k, v in b.items() if k.startswith(("/arm", "/plots", "/trials", "/params"))}
+    for entity, archetype in REPLAY_ENTITIES.items():
+        if entity != "/params/theta":
+            assert archetype in a.get(entity, set()), entity
+    for entity, comp in (("/plots/pen_error_mm", "Scalars:scalars"), ("/plots/u_fb/elbow", "Scalars:scalars"),
+                         ("/trials/pen_error_rms_mm/pd", "Scalars:scalars"), ("/arm/trials/trial_002/trace", "LineStrips3D")):
+        assert rows_of(merged, entity, comp) == rows_of(derived, entity, comp) > 0, entity
 
 
 def test_replay_without_display_never_spawns(run_log):
@@ -131,7 +175,8 @@ def test_live_stream_to_a_file(tmp_path):
     live = RerunLive(save=str(out), view_rate_hz=100)
     fr.play([live], fr.make_info(str(tmp_path)), segs)
     arch = archetypes_by_entity(out)
-    for entity in ("/arm/links", "/arm/trials/001/trace", "/plots/u_fb/elbow", "/trials/feedback_share", "/events"):
+    for entity in ("/arm/links", "/arm/trials/trial_002/trace", "/plots/u_fb/elbow", "/trials/feedback_share",
+                   "/events"):
         assert entity in arch, entity
     # the plots went out at 100 Hz (every 10th step, plus the last one): 2 write segments of 600 steps
     # give 60 + 1 rows each, 2 return segments of 200 steps 20 + 1 rows each
@@ -148,16 +193,22 @@ def test_cli_listeners(tmp_path, monkeypatch):
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
     ls = cli.make_listeners(parse(), tmp_path)
-    assert [type(x).__name__ for x in ls] == ["McapRunWriter", "RunFigure"] and ls[0].path == str(tmp_path / "run.mcap")
-    assert ls[1].path == str(tmp_path / "run.png")
+    assert [type(x).__name__ for x in ls] == ["McapRunWriter", "ReplayViews", "RunFigure"]
+    assert ls[0].path == str(tmp_path / "run.mcap") and ls[1].path == str(tmp_path / "run.views.rrd")
+    assert ls[1].mcap is ls[0] and ls[2].path == str(tmp_path / "run.png") and ls[0].stamps == "sim"
     assert cli.make_listeners(parse("--no-mcap", "--no-figure"), tmp_path) == []
-    assert [type(x).__name__ for x in cli.make_listeners(parse("--no-figure"), tmp_path)] == ["McapRunWriter"]
-    assert cli.make_listeners(parse("--headless"), tmp_path)[-1].__class__.__name__ == "RunFigure"
-    ls = cli.make_listeners(parse("--save", str(tmp_path / "live.rrd"), "--view-rate", "50"), tmp_path)
-    assert [type(x).__name__ for x in ls] == ["McapRunWriter", "RunFigure", "RerunLive"] and ls[2].view_rate_hz == 50
-    # a second run with the same --save path gets its own file, never the first one's
+    assert [type(x).__name__ for x in cli.make_listeners(parse("--no-figure", "--no-views"), tmp_path)] == ["McapRunWriter"]
+    assert cli.make_listeners(parse("--stamps", "wall"), tmp_path)[0].stamps == "wall"
+    ls = cli.make_listeners(parse("--save-rrd", str(tmp_path / "live.rrd"), "--view-rate", "50"), tmp_path)
+    assert [type(x).__name__ for x in ls] == ["McapRunWriter", "ReplayViews", "RunFigure", "RerunLive"]
+    assert ls[3].view_rate_hz == 50 and ls[0].view_rate_hz == 50
+    live = cli.make_listeners(parse("--no-mcap", "--no-figure", "--connect"), tmp_path)[0]
+    assert live.connect == "rerun+http://127.0.0.1:9876/proxy"
+    live = cli.make_listeners(parse("--no-mcap", "--no-figure", "--connect", "rerun+http://127.0.0.1:9/proxy"), tmp_path)[0]
+    assert live.connect == "rerun+http://127.0.0.1:9/proxy"
+    # a second run with the same --save-rrd path gets its own file, never the first one's
     (tmp_path / "taken.rrd").write_bytes(b"first run")
-    ls = cli.make_listeners(parse("--no-mcap", "--no-figure", "--save", str(tmp_path / "taken.rrd")),
+    ls = cli.make_listeners(parse("--no-mcap", "--no-figure", "--save-rrd", str(tmp_path / "taken.rrd")),
                             tmp_path / "20261212-0800-digit-8")
     assert ls[0].save == str(tmp_path / "taken-20261212-0800-digit-8.rrd")
     assert (tmp_path / "taken.rrd").read_bytes() == b"first run"
@@ -180,7 +231,7 @@ def test_live_stream_to_a_running_viewer(tmp_path):
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     out = tmp_path / "received.rrd"
-    wanted = {"/arm/links", "/arm/trials/001/trace", "/plots/u_ff/shoulder", "/events", "/params/theta"}
+    wanted = {"/arm/links", "/arm/trials/trial_002/trace", "/plots/u_ff/shoulder", "/events", "/params/theta"}
     recv = subprocess.Popen([RERUN, "--bind", "127.0.0.1", "--port", str(port), "--save", str(out)],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
@@ -272,7 +323,7 @@ def test_live_connect_to_no_viewer_warns_and_the_run_finishes(tmp_path):
     """--connect to a closed port: one warning line, the run completes with summary.json, exit 0."""
     url = f"rerun+http://127.0.0.1:{_closed_port()}/proxy"
     r = subprocess.run([sys.executable, os.path.join(REPO, "scripts", "write_char.py"), "8", "--trials", "1",
-                        "--no-baselines", "--quiet", "--out-dir", str(tmp_path), "--connect", "--url", url],
+                        "--no-baselines", "--quiet", "--out-dir", str(tmp_path), "--connect", url],
                        capture_output=True, text=True, timeout=120, cwd=REPO)
     assert r.returncode == 0, r.stderr
     warn = [ln for ln in r.stderr.splitlines() if "warning" in ln]
@@ -298,11 +349,11 @@ def test_live_stream_whose_viewer_went_away_ends_with_a_warning(tmp_path, monkey
 
 
 @pytest.mark.parametrize("option, message", [
-    (["--save", "/nonexistent/dir/x.rrd"], "the folder /nonexistent/dir does not exist"),
-    (["--connect", "--url", "http://127.0.0.1:1"], "is not a Rerun viewer URL"),
+    (["--save-rrd", "/nonexistent/dir/x.rrd"], "the folder /nonexistent/dir does not exist"),
+    (["--connect", "http://127.0.0.1:1"], "is not a Rerun viewer URL"),
     (["--view-rate", "nan"], "--view-rate must be a rate >= 0"),
     (["--view-rate", "-3"], "--view-rate must be a rate >= 0"),
-    (["--save", "/tmp"], "is a folder"),
+    (["--save-rrd", "/tmp"], "is a folder"),
 ])
 def test_write_char_bad_recording_option_leaves_no_run_folder(option, message, tmp_path, capsys):
     import importlib.util
@@ -346,9 +397,7 @@ def test_replay_has_a_colour_key_per_trial_and_a_colour_per_joint(run_log, tmp_p
     from rerun.chunk import RrdReader
 
     out = tmp_path / "replay.rrd"
-    r = subprocess.run([sys.executable, os.path.join(REPO, "scripts", "replay.py"), str(run_log), "--save", str(out)],
-                       capture_output=True, text=True, env={**os.environ, "DISPLAY": ""})
-    assert r.returncode == 0, r.stderr
+    _replay(run_log, out)
     names, colours = {}, {}
     for ch in RrdReader(str(out)).store().stream():
         batch = ch.to_record_batch()

@@ -25,7 +25,7 @@ def test_list_names_every_reproduction():
 
 @pytest.mark.parametrize("args", [("nosuchfig",), ()])
 def test_unknown_or_missing_name_is_one_line_exit_2(args, tmp_path):
-    out = _run(*args, "--out", str(tmp_path))
+    out = _run(*args, "--out-dir", str(tmp_path))
     assert out.returncode == 2
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1 and "accepted" in lines[0] and "wongsura_fig8" in lines[0]
@@ -34,8 +34,8 @@ def test_unknown_or_missing_name_is_one_line_exit_2(args, tmp_path):
 
 
 def test_one_reproduction_writes_a_fresh_folder_each_time(tmp_path):
-    a = _run("wongsura_fig8", "--out", str(tmp_path))
-    b = _run("wongsura_fig8", "--out", str(tmp_path))
+    a = _run("wongsura_fig8", "--out-dir", str(tmp_path))
+    b = _run("wongsura_fig8", "--out-dir", str(tmp_path))
     assert a.returncode == 0 and b.returncode == 0, a.stderr + b.stderr
     folders = sorted(p for p in tmp_path.iterdir() if p.is_dir())
     assert len(folders) == 2 and all(p.name.split("-", 2)[-1].startswith("reproduce") for p in folders)
@@ -47,7 +47,7 @@ def test_one_reproduction_writes_a_fresh_folder_each_time(tmp_path):
 
 
 def test_all_runs_every_reproduction_and_reports_the_disagreements(tmp_path):
-    out = _run("all", "--out", str(tmp_path))
+    out = _run("all", "--out-dir", str(tmp_path))
     # two documented findings against the papers (001 V-C, 002 Theorem 4's premise): they are
     # reported as such and do not fail the run; any other disagreement would (exit 1)
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr
@@ -81,10 +81,10 @@ def test_an_unusable_out_folder_is_one_line_exit_2(where, tmp_path):
     if where == "file":
         where = tmp_path / "a_file"
         where.write_text("keep me")
-    out = _run("wongsura_fig5", "--out", str(where))
+    out = _run("wongsura_fig5", "--out-dir", str(where))
     assert out.returncode == 2
     lines = out.stderr.strip().splitlines()
-    assert len(lines) == 1 and "--out" in lines[0] and "Traceback" not in out.stderr
+    assert len(lines) == 1 and "--out-dir" in lines[0] and "Traceback" not in out.stderr
     assert out.stdout == ""
     if isinstance(where, Path):
         assert where.read_text() == "keep me"

@@ -27,7 +27,7 @@ def _runs(tmp_path):
     return sorted(p for p in d.iterdir() if p.is_dir()) if d.is_dir() else []
 
 
-@pytest.mark.parametrize("flag, name", [("--save-params", "p.npz"), ("--summary", "s.json")])
+@pytest.mark.parametrize("flag, name", [("--save-params", "p.npz"), ("--save-summary", "s.json")])
 def test_an_existing_file_is_refused_unless_overwrite(tmp_path, flag, name):
     target = tmp_path / name
     target.write_text("mine")

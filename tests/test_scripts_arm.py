@@ -40,18 +40,18 @@ def _runs(out):
 def test_write_char_end_to_end(write_char, tmp_path, capsys):
     out = tmp_path / "logs"
     rc = write_char.main(["8", "--trials", "2", "--duration", "1.5", "--out-dir", str(out), "--quiet",
-                          "--summary", str(tmp_path / "s.json")])
+                          "--save-summary", str(tmp_path / "s.json")])
     assert rc == 0
     (run,) = _runs(out)
     assert run.name.endswith("-digit-8")
-    assert {p.name for p in run.iterdir()} == {"summary.json", "params.npz", "run.mcap", "run.png"}  # run.png: fel_mj.record.figure
+    assert {p.name for p in run.iterdir()} == {"summary.json", "params.npz", "run.mcap", "run.views.rrd", "run.png"}
     doc = json.loads((run / "summary.json").read_text())
     assert doc["status"] == "complete" and doc["controller"] == "mimo-fel"
     assert len(doc["trials"]) == 2 and set(doc["baselines"]) == {"pd", "oracle"}
     assert doc["trials"][1]["pen_error_rms_mm"] < doc["baselines"]["pd"]["pen_error_rms_mm"]
     assert json.loads((tmp_path / "s.json").read_text()) == doc
     text = capsys.readouterr().out
-    assert "pd (1)" in text and "oracle (1)" in text and "mimo-fel 1" in text
+    assert "pd (1)" in text and "oracle (1)" in text and "mimo-fel 1" in text and "mimo-fel 2" in text  # trials from 1
 
 
 def test_two_characters_two_runs_and_params_round_trip(write_char, tmp_path):

@@ -71,7 +71,7 @@ def test_a_50_ms_delay_trips_and_the_last_good_parameters_are_restored(arm, ref)
     good = writes[0].params["Theta"]                                      # after trial 0 (and its return)
     assert not np.array_equal(writes[1].params["Theta"], good)            # trial 1 moved away ...
     np.testing.assert_array_equal(L.arm_params()["Theta"], good)         # ... and is undone
-    assert "the parameters of the end of trial 0 restored" in _errors(keep)[-1]
+    assert "the parameters of the end of trial 1 restored" in _errors(keep)[-1]  # trials from 1 in messages
 
 
 def test_freeze_goes_on_frozen_and_ends_diverged_with_every_trial(arm, ref):

@@ -262,7 +262,7 @@ def test_a_diverging_arm_is_a_row_and_does_not_stop_the_chunk():
     assert not ok["diverged"] and ok["trials_done"] == 2 and math.isfinite(ok["rms_last_mm"])
     phys = by[(1e-6, 10.0)]
     assert phys["diverged"] and "non-finite physics" in phys["diverged_reason"]
-    assert phys["diverged_reason"].startswith("DivergedError: diverged in write segment of trial 0")
+    assert phys["diverged_reason"].startswith("DivergedError: diverged in write segment of trial 1")
     over = by[(1.0, 1e300)]
     assert over["diverged"] and "torque limit" in over["diverged_reason"]
     assert [r["grid_index"] for r in rows] == list(range(4))

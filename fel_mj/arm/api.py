@@ -237,7 +237,7 @@ def format_table(trials: Sequence[TrialMetrics], baselines: Mapping[str, TrialMe
         if name in baselines:
             lines.append(row(f"{name} (1)", baselines[name]))
     for i, m in enumerate(trials):
-        lines.append(row(f"{controller} {i}" if controller else str(i), m))
+        lines.append(row(f"{controller} {i + 1}" if controller else str(i + 1), m))  # trials from 1
     return "\n".join(lines)
 
 

@@ -419,7 +419,7 @@ def _supervise(sup, ref, phase, trial, QT, TAU, lim, arms, alive, results, dt, l
             rms = float(np.sqrt(np.mean(np.sum((pen - ref.pen) ** 2, axis=1)))) * 1e3
             prev, first = done[-1].pen_error_rms_mm, done[0].pen_error_rms_mm
             if rms > sup.rms_growth * prev and rms > first:
-                _stop(one(j), alive, results, trial, f"pen error grew {rms / prev:.1f}x in trial {trial} "
+                _stop(one(j), alive, results, trial, f"pen error grew {rms / prev:.1f}x in trial {trial + 1} "
                                                      f"(over {sup.rms_growth:g}x)")
 
 

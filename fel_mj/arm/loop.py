@@ -274,7 +274,7 @@ def _act(watch: SupervisorWatch, learner: Learner) -> bool:
         learner.learning = False
         watch.frozen = True
         watch.sat, watch.carry, watch.peak = 0, 0, 0.0  # the frozen arm gets a fresh count
-        watch.events.append((t.t, "error", f"supervisor: {t.reason} ({t.phase} segment of trial {t.trial}, "
+        watch.events.append((t.t, "error", f"supervisor: {t.reason} ({t.phase} segment of trial {t.trial + 1}, "
                                            f"t = {t.t:.3f} s): learning frozen, the parameters of {src} "
                                            f"restored; the run goes on frozen"))
         watch.trip = None
@@ -685,7 +685,7 @@ def run_trials(arm, learner: Learner, reference: Reference, *, trials: int, feed
     def stop_run(trip) -> None:
         src = watch.restore(learner)
         _emit(started, "on_event", trip.t, "error",
-              f"supervisor: diverged: {trip.reason} ({trip.phase} segment of trial {trip.trial}, "
+              f"supervisor: diverged: {trip.reason} ({trip.phase} segment of trial {trip.trial + 1}, "
               f"t = {trip.t:.3f} s): the run stops; the parameters of {src} restored")
         raise DivergedError(trip.reason, trip.trial, phase=trip.phase, t=trip.t)
 

@@ -108,7 +108,7 @@ class SummaryWriter:
     params : ParamsWriter, optional
         Whose file the summary names.
     copy_to : path, optional
-        Also write here (``--summary``).
+        Also write here (``--save-summary``).
     """
 
     def __init__(self, path, *, baselines: Mapping[str, TrialMetrics], seed, params: ParamsWriter | None = None,
@@ -145,7 +145,7 @@ class SummaryWriter:
             "task": info.task if info else None, "controller": info.controller if info else None,
             "run_dir": info.run_dir if info else None,
             "fel_mj_version": __version__, "git_commit": info.git_commit if info else None, "seed": self.seed,
-            "trials": [m.as_dict() for m in self.trials],
+            "trials": [{"trial": k + 1, **m.as_dict()} for k, m in enumerate(self.trials)],  # trials from 1
             "baselines": {k: v.as_dict() for k, v in self.baselines.items()},
             "pen_error_rms_pct_of_pd": ([100 * m.pen_error_rms_mm / pd.pen_error_rms_mm for m in self.trials]
                                         if pd is not None else None),

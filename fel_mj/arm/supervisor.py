@@ -261,12 +261,12 @@ class SupervisorWatch:
                             trial=trial, phase="write", step=int(np.shape(seg_tau)[0]), t=t)
                 self.trip = trip
             elif sup.warn_rms_growth is not None and now > sup.warn_rms_growth * prev and now > first:
-                events.append(("warning", f"trial {trial}: the pen error grew {now / prev:.1f}x "
+                events.append(("warning", f"trial {trial + 1}: the pen error grew {now / prev:.1f}x "
                                           f"({prev:.3f} -> {now:.3f} mm): the learning diverges; lower alpha"))
         if sup.warn_saturation_fraction is not None:
             sat = float(np.mean(np.any(np.abs(seg_tau) >= self.limits, axis=1)))
             if sat > sup.warn_saturation_fraction:
-                events.append(("warning", f"trial {trial}: torque at the motor limit during {100 * sat:.1f}% "
+                events.append(("warning", f"trial {trial + 1}: torque at the motor limit during {100 * sat:.1f}% "
                                           f"of the steps"))
         return events, trip
 
@@ -279,7 +279,7 @@ class SupervisorWatch:
         """Give the learner its last good parameters; returns where they come from (for the event)."""
         if self.good is not None and learner.p:
             learner.load_params(self.good)
-        return "the start of the run" if self.good_trial < 0 else f"the end of trial {self.good_trial}"
+        return "the start of the run" if self.good_trial < 0 else f"the end of trial {self.good_trial + 1}"
 
 
 def _longest_run(over: np.ndarray, carry: int) -> tuple[int, int]:

@@ -127,8 +127,12 @@ class TrialMetrics:
         return {k: float(getattr(self, k)) for k in self.__dataclass_fields__}
 
     def describe(self, index: int) -> str:
-        """The one-line trial-end event every listener receives (``"trial 3 done: ..."``)."""
-        return (f"trial {index} done: pen error rms {self.pen_error_rms_mm:.3f} mm, "
+        """The one-line trial-end event every listener receives (``"trial 3 done: ..."``).
+
+        ``index`` is the trial's 0-based index; the text numbers trials from 1, as every table,
+        log and figure does.
+        """
+        return (f"trial {index + 1} done: pen error rms {self.pen_error_rms_mm:.3f} mm, "
                 f"max {self.pen_error_max_mm:.3f} mm, joint error rms {self.joint_error_rms_rad:.2e} rad, "
                 f"feedback share {self.feedback_share:.3f}, param norm {self.param_norm:.4g}, "
                 f"torque peak {self.torque_peak:.3f} N m")

@@ -2,7 +2,7 @@
 
     fel-mj write 8                  # the arm writes an 8, learning over 10 trials
     fel-mj ellipse --compare        # every learner on an ellipse
-    fel-mj replay logs/<run>/run.mcap --save run.rrd
+    fel-mj replay logs/<run>/run.mcap --save-rrd run.rrd
     fel-mj recover logs/<run>/run.mcap
     fel-mj reproduce all            # the three papers' simulations and claims
     fel-mj --version

@@ -360,8 +360,8 @@ def main(argv=None, prog: str = "fel-mj bench") -> int:
     p.add_argument("--no-mcap", action="store_true", help="skip the 10-trial MCAP off/on rows")
     p.add_argument("--no-batch", action="store_true", help="skip the batched rows")
     p.add_argument("--batch-n", type=_sizes, default=BATCH_N, metavar="N,N,...",
-                   help=f"arm counts of the batched rows (default {','.join(map(str, BATCH_N))})")
-    p.add_argument("--nthread", type=int, default=None, help="threads of the batched rows (default: os.cpu_count())")
+                   help=f"arm counts of the batched rows (default: {','.join(map(str, BATCH_N))})")
+    p.add_argument("--nthread", type=int, default=None, help="threads of the batched rows (default: every core)")
     p.add_argument("--figure", default=None, metavar="PNG", help="save arm-steps/s against N as a PNG")
     args = p.parse_args(argv)
     for name in ("reps", "batch_reps"):

@@ -15,13 +15,11 @@ import sys
 import warnings
 from typing import Any, Callable
 
-from fel_mj.arm.feedback import DEFAULT_KD, DEFAULT_KP
-from fel_mj.arm.learners import MIMO_VARIANTS, learner_names
-from fel_mj.arm.learners.base import parse_option, parse_option_value
+from fel_mj._argparse import deprecated_alias
 from fel_mj.errors import ConfigError, DiskFullError, DivergedError, FelError
 
 __all__ = ["EXIT_OK", "EXIT_BAD_INPUT", "EXIT_DIVERGED", "EXIT_DISK_FULL", "EXIT_INTERRUPTED", "EXIT_TERMINATED",
-           "Parser", "HelpFormatter", "pair", "controller_option", "parse_option_value", "run_parser",
+           "Parser", "HelpFormatter", "pair", "controller_option", "run_parser",
            "config_from_args", "run_main", "guarded"]
 
 EXIT_OK = 0
@@ -37,6 +35,8 @@ EXIT_TERMINATED = 143
 
 def controller_option(text: str) -> tuple[str, Any]:
     """argparse type: ``KEY=VALUE`` -> (key, parsed value)."""
+    from fel_mj.arm.learners.base import parse_option
+
     try:
         return parse_option(text)
     except ConfigError as exc:
@@ -57,13 +57,18 @@ def pair(text: str) -> tuple[float, float]:
     return vals[0], vals[1]
 
 
-class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
-    """Shows a default only when there is one (None and False say nothing)."""
+class HelpFormatter(argparse.HelpFormatter):
+    """Shows each default once, as a value (``(default: 10,2)``): only when there is one (None and
+    False say nothing) and the help does not already name it."""
 
     def _get_help_string(self, action):
-        if action.default in (None, False) or action.default is argparse.SUPPRESS:
-            return action.help
-        return super()._get_help_string(action)
+        from fel_mj._argparse import format_default
+
+        text = action.help or ""
+        if (action.default in (None, False) or action.default is argparse.SUPPRESS or "default" in text
+                or not action.option_strings or text is argparse.SUPPRESS):
+            return text
+        return f"{text} (default: {format_default(action.default).replace('%', '%%')})"
 
 
 class Parser(argparse.ArgumentParser):
@@ -110,6 +115,9 @@ def guarded(prog: str, body: Callable[[], int], *, kept: str = "the logs written
 
 def run_parser(description: str, prog: str | None = None) -> argparse.ArgumentParser:
     """The options every arm task command shares."""
+    from fel_mj.arm.feedback import DEFAULT_KD, DEFAULT_KP
+    from fel_mj.arm.learners import MIMO_VARIANTS, learner_names
+
     p = Parser(prog=prog, description=description, formatter_class=HelpFormatter)
     g = p.add_argument_group("controller and run")
     g.add_argument("--controller", default="mimo-fel", metavar="NAME",
@@ -139,13 +147,14 @@ def run_parser(description: str, prog: str | None = None) -> argparse.ArgumentPa
     g.add_argument("--freeze", action="store_true", help="replay --load-params without learning")
     g.add_argument("--return-duration", type=float, default=1.0, help="unscored return path [s]")
     g.add_argument("--no-baselines", action="store_true", help="skip the PD and oracle rows")
-    g.add_argument("--out-dir", default="logs", help="parent folder of the run folders")
-    g.add_argument("--summary", default=None, metavar="JSON", help="also write summary.json here")
-    g.add_argument("--overwrite", action="store_true", help="let --save-params and --summary replace existing files")
+    g.add_argument("--out-dir", default="logs", metavar="DIR", help="parent folder of the run folders")
+    g.add_argument("--save-summary", default=None, metavar="JSON", help="also write summary.json here")
+    g.add_argument("--overwrite", action="store_true",
+                   help="let --save-params and --save-summary replace existing files")
     g.add_argument("--memory-budget", type=float, default=None, metavar="MB",
-                   help="refuse a task whose segment would need more memory (default 4096 MB)")
+                   help="refuse a task whose segment would need more memory (default: 4096 MB)")
     g.add_argument("--log-budget", type=float, default=None, metavar="MB",
-                   help="refuse a run whose MCAP log would be larger (default 4096 MB)")
+                   help="refuse a run whose MCAP log would be larger (default: 4096 MB)")
     g.add_argument("--hardware", default=None, metavar="PROFILE",
                    help="a hardware stand-in between physics and learner: ideal, desktop, harsh, or a TOML file "
                         "(encoders, estimated velocity, friction, torque ripple, current lag, jitter, delay)")
@@ -156,6 +165,7 @@ def run_parser(description: str, prog: str | None = None) -> argparse.ArgumentPa
                    help="run every controller on the task in memory, print the table and save it as a figure "
                         "(OUT-DIR/<stamp>-compare-<task>/compare.png; --no-figure: no files)")
     g.add_argument("--quiet", action="store_true", help="no progress bar")
+    deprecated_alias(g, "--summary", "--save-summary", dest="save_summary", metavar="JSON")
     return p
 
 
@@ -174,7 +184,7 @@ def config_from_args(args: argparse.Namespace):
         opts["variant"] = variant
     if args.compare:
         given = [flag for flag, v in (("--load-params", args.load_params), ("--save-params", args.save_params),
-                                      ("--freeze", args.freeze), ("--summary", args.summary)) if v]
+                                      ("--freeze", args.freeze), ("--save-summary", args.save_summary)) if v]
         if given:
             raise ConfigError(f"--compare runs every controller from zero parameters in memory and writes no "
                               f"file: it does not take {', '.join(given)}")
@@ -192,7 +202,7 @@ def config_from_args(args: argparse.Namespace):
                      noise_std=args.noise_std, seed=args.seed, model=args.model,
                      freeze=args.freeze, load_params=args.load_params, save_params=args.save_params,
                      return_duration=args.return_duration, baselines=not args.no_baselines,
-                     out_dir=args.out_dir, summary=args.summary, controller_options=opts,
+                     out_dir=args.out_dir, summary=args.save_summary, controller_options=opts,
                      overwrite=args.overwrite, budget=budget, hardware=args.hardware,
                      supervisor=supervisor or None)
 

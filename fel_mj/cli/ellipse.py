@@ -24,13 +24,13 @@ def main(argv=None, prog: str = "fel-mj ellipse") -> int:
     parser = run_parser(__doc__.splitlines()[0], prog=prog)
     t = parser.add_argument_group("the ellipse")
     t.add_argument("--center", type=pair, default=None, metavar="X,Y",
-                   help=f"centre relative to the shoulder [m] (default {refs.CENTER[0]:g},{refs.CENTER[1]:g})")
+                   help=f"centre relative to the shoulder [m] (default: {refs.CENTER[0]:g},{refs.CENTER[1]:g})")
     t.add_argument("--axes", type=pair, default=None, metavar="A,B",
-                   help=f"semi-axes [m] (default {refs.ELLIPSE_SEMI_AXES[0]:g},{refs.ELLIPSE_SEMI_AXES[1]:g})")
-    t.add_argument("--rotation", type=float, default=None, help="rotation of the first axis from +x [deg] (default 0)")
-    t.add_argument("--period", type=float, default=None, help=f"time of one loop [s] (default {refs.ELLIPSE_PERIOD:g})")
+                   help=f"semi-axes [m] (default: {refs.ELLIPSE_SEMI_AXES[0]:g},{refs.ELLIPSE_SEMI_AXES[1]:g})")
+    t.add_argument("--rotation", type=float, default=None, help="rotation of the first axis from +x [deg] (default: 0)")
+    t.add_argument("--period", type=float, default=None, help=f"time of one loop [s] (default: {refs.ELLIPSE_PERIOD:g})")
     t.add_argument("--loops", type=int, default=None, help="loops per trial (ellipse_reference's default)")
-    t.add_argument("--elbow", choices=("down", "up"), default=None, help=f"elbow configuration (default {refs.ELBOW})")
+    t.add_argument("--elbow", choices=("down", "up"), default=None, help=f"elbow configuration (default: {refs.ELBOW})")
 
     def build(args, config):
         rot = None if args.rotation is None else math.radians(args.rotation)

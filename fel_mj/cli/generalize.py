@@ -48,9 +48,9 @@ def _chars(text: str) -> list[str]:
 
 def main(argv=None, prog: str = "fel-mj generalize") -> int:
     p = Parser(prog=prog, description=__doc__.splitlines()[0], formatter_class=HelpFormatter)
-    p.add_argument("--learners", type=_learners, default=list(DEFAULT_LEARNERS),
-                   help=f"comma-separated learner names, each optionally with options "
-                        f"('nl-mimo-fel law=information,ilc'); default: {','.join(DEFAULT_LEARNERS)}")
+    p.add_argument("--learners", type=_learners, default=list(DEFAULT_LEARNERS), metavar="NAME,NAME,...",
+                   help="comma-separated learner names, each optionally with options "
+                        "('nl-mimo-fel law=information,ilc')")
     p.add_argument("--train", default="8", help="training tasks: characters (e.g. 80), 'ellipse', comma-separated, "
                                                 "or 'curriculum' (8,0,ellipse)")
     p.add_argument("--tests", default="".join(DEFAULT_TESTS), help="test characters, e.g. 0123456789Sae")
@@ -65,7 +65,7 @@ def main(argv=None, prog: str = "fel-mj generalize") -> int:
     p.add_argument("--delay-ms", type=float, default=0.0, help="sensor delay [ms] (told to the learners)")
     p.add_argument("--noise-std", type=float, default=0.0, help="sensor noise on the angles [rad]")
     p.add_argument("--seed", type=int, default=None, help="seed of the sensor noise")
-    p.add_argument("--out-dir", default="logs", help="parent folder of the run folder")
+    p.add_argument("--out-dir", default="logs", metavar="DIR", help="parent folder of the run folder")
     args = p.parse_args(argv)
 
     def body() -> int:

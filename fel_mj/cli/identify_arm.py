@@ -33,13 +33,13 @@ def main(argv=None, prog: str = "fel-mj identify-arm") -> int:
 
     p = Parser(prog=prog, description=__doc__.splitlines()[0], formatter_class=HelpFormatter)
     p.add_argument("--posture", type=_floats(2), default=list(ai.DEFAULT_POSTURE), metavar="Q1,Q2",
-                   help=f"joint angles [rad] (default {ai.DEFAULT_POSTURE[0]:g},{ai.DEFAULT_POSTURE[1]:g})")
+                   help="joint angles [rad]")
     p.add_argument("--frequencies", type=_floats(None), default=list(ai.DEFAULT_FREQUENCIES), metavar="W1,W2,...",
-                   help="test frequencies [rad/s] (default " + ",".join(f"{w:g}" for w in ai.DEFAULT_FREQUENCIES) + ")")
-    p.add_argument("--amplitude", type=float, default=0.02, help="sinusoid amplitude [rad] (default 0.02)")
-    p.add_argument("--periods", type=int, default=40, help="periods per run (at least 10 s; default 40)")
-    p.add_argument("--rate", type=float, default=3.0, help="normalized learning rate c (default 3)")
-    p.add_argument("--figure", default="arm_identification.png", help="Bode figure PNG (default arm_identification.png)")
+                   help="test frequencies [rad/s]")
+    p.add_argument("--amplitude", type=float, default=0.02, help="sinusoid amplitude [rad]")
+    p.add_argument("--periods", type=int, default=40, help="periods per run (at least 10 s)")
+    p.add_argument("--rate", type=float, default=3.0, help="normalized learning rate c")
+    p.add_argument("--figure", default="arm_identification.png", metavar="PNG", help="Bode figure")
     args = p.parse_args(argv)
     from fel_mj.errors import FelError
     try:

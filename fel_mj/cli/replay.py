@@ -1,13 +1,15 @@
 """Replay a run's MCAP log in Rerun with the prepared views.
 
-    fel-mj replay logs/<run>/run.mcap                  # spawn a viewer (needs a display)
-    fel-mj replay logs/<run>/run.mcap --save out.rrd   # headless: write a recording file
-    fel-mj replay logs/<run>/run.mcap --connect        # stream to a running `rerun`
+    fel-mj replay logs/<run>/run.mcap                      # spawn a viewer (needs a display)
+    fel-mj replay logs/<run>/run.mcap --save-rrd out.rrd   # headless: write a recording file
+    fel-mj replay logs/<run>/run.mcap --connect            # stream to a running `rerun`
 
-Bad input (missing file, not MCAP, another program's MCAP, a truncated log or a
-damaged chunk; a --save folder that does not exist, a URL that is no Rerun URL
-or where no viewer listens, a view rate that is not finite and >= 0) prints one
-line and exits with status 2, before any file is written.
+Rerun's own MCAP importer reads the log; the replay adds the blueprint and the
+per-trial entities (the run's run.views.rrd, or derived from the log). Bad input
+(missing file, not MCAP, another program's MCAP, a truncated log or a damaged chunk;
+a --save-rrd folder that does not exist, a URL that is no Rerun URL or where no viewer
+listens, a view rate that is not finite and >= 0) prints one line and exits with
+status 2, before any file is written.
 """
 
 from __future__ import annotations
@@ -16,23 +18,27 @@ import sys
 
 
 def main(argv: list[str] | None = None, prog: str = "fel-mj replay") -> int:
+    from fel_mj._argparse import deprecated_alias
     from fel_mj.cli.common import HelpFormatter, Parser
+    from fel_mj.record.checks import DEFAULT_VIEWER_URL
 
     p = Parser(prog=prog, description=__doc__.splitlines()[0], formatter_class=HelpFormatter)
     p.add_argument("log", help="a run's .mcap log (logs/<run>/run.mcap)")
-    p.add_argument("--save", metavar="OUT.rrd", help="write the recording to this .rrd file (works headless)")
-    p.add_argument("--connect", nargs="?", const="", metavar="URL",
-                   help="stream to a running viewer (default URL rerun+http://127.0.0.1:9876/proxy)")
-    p.add_argument("--spawn", action="store_true", help="spawn a viewer even with --save/--connect")
+    p.add_argument("--save-rrd", metavar="OUT.rrd", help="write the recording to this .rrd file (works headless)")
+    p.add_argument("--connect", nargs="?", const="", default=None, metavar="URL",
+                   help=f"stream to a running viewer (URL: {DEFAULT_VIEWER_URL} when none is given)")
+    p.add_argument("--spawn", action="store_true", help="spawn a viewer even with --save-rrd/--connect")
     p.add_argument("--view-rate", type=float, default=None, metavar="HZ",
-                   help="rate of the time-series plots [Hz] (default: the log's view rate; 0 = every step)")
+                   help="rate of the derived time-series plots [Hz], at most the log's (default: the log's "
+                        "view rate); derives the views from the log even when the run left them")
+    deprecated_alias(p, "--save", "--save-rrd", dest="save_rrd", metavar="OUT.rrd")
     a = p.parse_args(argv)
 
     from fel_mj.errors import FelError
     from fel_mj.record.replay import replay
 
     try:
-        line = replay(a.log, save=a.save, connect=a.connect, spawn=True if a.spawn else None,
+        line = replay(a.log, save=a.save_rrd, connect=a.connect, spawn=True if a.spawn else None,
                       view_rate_hz=a.view_rate)
     except FelError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)

@@ -3,11 +3,11 @@
     fel-mj reproduce all                 # every reproduction
     fel-mj reproduce sugimoto_section5   # one (several names are fine)
     fel-mj reproduce --list              # the names
-    fel-mj reproduce all --out /tmp/rep  # run folder under /tmp/rep instead of logs/
+    fel-mj reproduce all --out-dir /tmp/rep  # run folder under /tmp/rep instead of logs/
 
 Each call writes a fresh run folder ``<out>/<YYYYmmdd-HHMMSS>-reproduce[-n]/`` holding
 ``NAME.png`` per reproduction, ``summary.json`` (rows, run times, commit) and
-``reproduce.mcap`` (every simulation's signals at ``--mcap-rate`` Hz, the claims as log
+``reproduce.mcap`` (every simulation's signals at ``--view-rate`` Hz, the claims as log
 messages, the figures; see :mod:`fel_mj.record.lti_log`) with ``reproduce.rbl``, a Rerun
 blueprint that plots them (``rerun reproduce.rbl reproduce.mcap``); ``--no-mcap`` skips both. An existing
 folder is never reused. A problem with the MCAP log is reported as a warning and never
@@ -29,18 +29,20 @@ PROG = ["fel-mj reproduce"]
 
 
 def _parser() -> argparse.ArgumentParser:
+    from fel_mj._argparse import deprecated_alias
     from fel_mj.cli.common import HelpFormatter, Parser
+    from fel_mj.record.checks import DEFAULT_LTI_RATE_HZ
 
     p = Parser(prog=PROG[0], formatter_class=HelpFormatter,
                description="Reproduce the figures of the three FEL papers and check their claims.")
     p.add_argument("names", nargs="*", metavar="NAME", help="reproduction names, or 'all' (see --list)")
     p.add_argument("--list", action="store_true", help="list the reproductions and exit")
-    p.add_argument("--out", default="logs", metavar="DIR",
-                   help="folder in which the run folder is created (default: logs)")
+    p.add_argument("--out-dir", default="logs", metavar="DIR", help="parent folder of the run folder")
     p.add_argument("--no-mcap", action="store_true", help="do not write reproduce.mcap")
-    p.add_argument("--mcap-rate", default=None, metavar="HZ",
-                   help="rate of the logged samples [Hz of simulation time], 0 = every sample "
-                        "(default: fel_mj.record.lti_log.DEFAULT_RATE_HZ)")
+    p.add_argument("--view-rate", default=DEFAULT_LTI_RATE_HZ, metavar="HZ",
+                   help="rate of the logged samples in reproduce.mcap [Hz of simulation time], 0 = every sample")
+    deprecated_alias(p, "--out", "--out-dir", dest="out_dir", metavar="DIR")
+    deprecated_alias(p, "--mcap-rate", "--view-rate", dest="view_rate", metavar="HZ")
     return p
 
 
@@ -132,20 +134,18 @@ def main(argv=None, prog: str = "fel-mj reproduce") -> int:
         if not args.no_mcap:
             try:
                 from fel_mj.record.checks import check_view_rate
-                from fel_mj.record.lti_log import DEFAULT_RATE_HZ
             except ImportError as exc:  # the recording room is broken: run without the log
                 print(f"{PROG[0]}: warning: no MCAP log: {exc}", file=sys.stderr)
                 args.no_mcap = True
             else:
-                rate_hz = (DEFAULT_RATE_HZ if args.mcap_rate is None
-                           else check_view_rate(args.mcap_rate, "--mcap-rate"))
-        check_writable_dir(args.out, what="--out")
-        run_dir = make_run_dir("reproduce", args.out)
+                rate_hz = check_view_rate(args.view_rate, "--view-rate")
+        check_writable_dir(args.out_dir, what="--out-dir")
+        run_dir = make_run_dir("reproduce", args.out_dir)
     except FelError as exc:
         print(f"{PROG[0]}: error: {exc}", file=sys.stderr)
         return 2
     except OSError as exc:  # e.g. --out under /proc, or a read-only file system
-        print(f"{PROG[0]}: error: --out {args.out}: cannot create the run folder there "
+        print(f"{PROG[0]}: error: --out-dir {args.out_dir}: cannot create the run folder there "
               f"({exc.strerror or exc}); give a writable folder", file=sys.stderr)
         return 2
     summary = {"commit": git_commit(), "run_dir": str(run_dir), "reproductions": []}

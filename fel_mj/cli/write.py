@@ -23,13 +23,13 @@ def main(argv=None, prog: str = "fel-mj write") -> int:
     parser = run_parser(__doc__.splitlines()[0], prog=prog)
     t = parser.add_argument_group("the characters")
     t.add_argument("chars", nargs="+", metavar="CHAR", help="one or more characters, e.g. 0 8")
-    t.add_argument("--height", type=float, default=None, help=f"cap height [m] (default {refs.HEIGHT:g})")
+    t.add_argument("--height", type=float, default=None, help=f"cap height [m] (default: {refs.HEIGHT:g})")
     t.add_argument("--duration", type=float, default=None,
-                   help=f"writing time of one character [s] (default {refs.CHAR_DURATION:g})")
+                   help=f"writing time of one character [s] (default: {refs.CHAR_DURATION:g})")
     t.add_argument("--center", type=pair, default=None, metavar="X,Y",
                    help="centre of the character relative to the shoulder [m] "
-                        f"(default {refs.CENTER[0]:g},{refs.CENTER[1]:g}; write --center=-0.05,0.3 for x < 0)")
-    t.add_argument("--elbow", choices=("down", "up"), default=None, help=f"elbow configuration (default {refs.ELBOW})")
+                        f"(default: {refs.CENTER[0]:g},{refs.CENTER[1]:g}; write --center=-0.05,0.3 for x < 0)")
+    t.add_argument("--elbow", choices=("down", "up"), default=None, help=f"elbow configuration (default: {refs.ELBOW})")
 
     def build(args, config):
         chars = [c for arg in args.chars for c in (arg if len(arg) > 1 and arg.isdigit() else [arg])]

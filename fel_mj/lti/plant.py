@@ -10,9 +10,11 @@ A :class:`Plant` is a state-space quadruple with an optional sample time:
 
 It is built from state space (:meth:`Plant.ss`), from transfer-function coefficients
 (:meth:`Plant.tf`, SISO ``num, den`` or MIMO nested lists ``num[i][j], den[i][j]``), from
-any scipy.signal LTI object (:meth:`Plant.from_scipy`), or from any of those by
-:func:`as_plant`. Improper, mismatched, non-finite plants and discrete plants without
-a sample time raise :class:`~fel_mj.errors.PlantError`.
+any scipy.signal LTI object (:meth:`Plant.from_scipy`), from python-control's
+``TransferFunction`` and ``StateSpace`` (:meth:`Plant.from_control`, SISO or MIMO), or from
+any of those by :func:`as_plant`; :meth:`Plant.to_control` goes back to python-control.
+Improper, mismatched, non-finite plants and discrete plants without a sample time raise
+:class:`~fel_mj.errors.PlantError`.
 """
 
 from __future__ import annotations
@@ -186,6 +188,50 @@ class Plant:
             return cls.tf([[row] for row in num], tfs.den, dt=dt)
         s = sys.to_ss()
         return cls(s.A, s.B, s.C, s.D, dt)
+
+    @classmethod
+    def from_control(cls, sys) -> "Plant":
+        """From python-control's ``TransferFunction`` or ``StateSpace`` (SISO or MIMO).
+
+        python-control's time base maps to ``dt``: 0 (and None, no time base: a static gain or
+        a system that is either) is continuous, ``dt > 0`` discrete; ``dt = True`` (discrete
+        with an unspecified sample time) is refused, as for scipy's ``dlti``. A transfer matrix
+        ``num[i][j] / den[i][j]`` (input j to output i) is realized element by element and made
+        minimal (:meth:`tf`); a state space is taken as it is.
+
+        Raises
+        ------
+        PlantError
+            Not a python-control TransferFunction or StateSpace, or an unspecified sample time.
+        """
+        kind = _control_kind(sys)
+        if kind is None:
+            raise PlantError(f"expected a python-control TransferFunction or StateSpace, got {type(sys).__name__}")
+        dt = sys.dt
+        if dt is True or (isinstance(dt, bool) and dt):
+            raise PlantError("a python-control system with dt=True (discrete, unspecified sample time) cannot be "
+                             "used: give the sample time in seconds, e.g. control.tf(num, den, 0.01)")
+        dt = None if dt is None or dt == 0 else check_dt(float(dt))
+        if kind == "ss":
+            return cls(np.asarray(sys.A, dtype=float), np.asarray(sys.B, dtype=float), np.asarray(sys.C, dtype=float),
+                       np.asarray(sys.D, dtype=float), dt)
+        num = [[np.asarray(sys.num[i][j], dtype=float) for j in range(sys.ninputs)] for i in range(sys.noutputs)]
+        den = [[np.asarray(sys.den[i][j], dtype=float) for j in range(sys.ninputs)] for i in range(sys.noutputs)]
+        if sys.ninputs == 1 and sys.noutputs == 1:
+            return cls.tf(num[0][0], den[0][0], dt=dt)
+        return cls.tf(num, den, dt=dt)
+
+    def to_control(self):
+        """This plant as a python-control ``StateSpace`` (the same A, B, C, D; ``dt`` 0 when continuous).
+
+        Needs python-control (``pip install control``); ``control.tf(P.to_control())`` gives its
+        transfer function.
+        """
+        try:
+            import control
+        except ImportError:
+            raise PlantError("Plant.to_control needs python-control: pip install control") from None
+        return control.ss(self.A, self.B, self.C, self.D, 0 if self.dt is None else self.dt)
 
     # ---------------------------------------------------------------- properties
     @property
@@ -411,17 +457,36 @@ def _resolve_dt(dt, discrete: bool):
     return check_dt(dt)
 
 
+def _control_kind(obj) -> str | None:
+    """"tf" or "ss" for python-control's TransferFunction or StateSpace, else None (control is not imported
+    for anything else: it is an optional package)."""
+    mod = type(obj).__module__ or ""
+    if not (mod == "control" or mod.startswith("control.")):
+        return None
+    import control
+
+    if isinstance(obj, control.TransferFunction):
+        return "tf"
+    if isinstance(obj, control.StateSpace):
+        return "ss"
+    return None
+
+
 def as_plant(obj, dt=None, discrete: bool = False, shape=None) -> Plant:
     """Coerce to a :class:`Plant`.
 
-    Accepts a Plant (returned as is), a scipy.signal lti/dlti, a tuple ``(num, den)`` or
-    ``(A, B, C, D)``, or a real scalar / matrix static gain (with ``shape`` to broadcast a
-    scalar to (p, m)). ``dt`` (and ``discrete``) apply to tuples and gains.
+    Accepts a Plant (returned as is), a scipy.signal lti/dlti, a python-control
+    ``TransferFunction`` or ``StateSpace`` (:meth:`Plant.from_control`), a tuple ``(num, den)``
+    or ``(A, B, C, D)``, or a real scalar / matrix static gain (with ``shape`` to broadcast a
+    scalar to (p, m)). ``dt`` (and ``discrete``) apply to tuples and gains; a scipy or
+    python-control system carries its own.
     """
     if isinstance(obj, Plant):
         return obj
     if isinstance(obj, (signal.lti, signal.dlti)):
         return Plant.from_scipy(obj)
+    if _control_kind(obj) is not None:
+        return Plant.from_control(obj)
     if isinstance(obj, tuple) and len(obj) == 2:
         return Plant.tf(obj[0], obj[1], dt=dt, discrete=discrete)
     if isinstance(obj, tuple) and len(obj) == 4:
@@ -430,7 +495,8 @@ def as_plant(obj, dt=None, discrete: bool = False, shape=None) -> Plant:
         g = np.array(obj, dtype=float)
     except (TypeError, ValueError):
         raise PlantError(f"cannot make a plant from {type(obj).__name__}: expected a Plant, a scipy lti/dlti, "
-                         f"(num, den), (A, B, C, D) or a static gain") from None
+                         f"a python-control TransferFunction or StateSpace, (num, den), (A, B, C, D) or a static "
+                         f"gain") from None
     if g.ndim == 0 and shape is not None:
         if shape[0] != shape[1]:
             raise PlantError(f"a scalar gain cannot be broadcast to the non-square shape {shape}")

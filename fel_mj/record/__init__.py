@@ -11,14 +11,25 @@
 This room may import :mod:`fel_mj.arm` and :mod:`fel_mj.lti`, never the other way round.
 """
 
-from fel_mj.record.figure import RunFigure, compare_figure
-from fel_mj.record.lti_log import LtiLogWriter, write_reproductions
-from fel_mj.record.mcap_reader import RunLog, SegmentLog, read_run
-from fel_mj.record.mcap_writer import McapRunWriter
-from fel_mj.record.recover import RecoveryReport, recover
-from fel_mj.record.replay import replay
-from fel_mj.record.rerun_live import RerunLive
-from fel_mj.record.urdf import KinematicChain, chain_from_mjcf, mjcf_to_urdf
+import importlib
 
-__all__ = ["RunFigure", "compare_figure", "McapRunWriter", "read_run", "RunLog", "SegmentLog", "recover", "RecoveryReport", "RerunLive",
-           "replay", "mjcf_to_urdf", "chain_from_mjcf", "KinematicChain", "LtiLogWriter", "write_reproductions"]
+#: name -> module of the room's public objects, imported on first use (``fel-mj replay`` needs neither
+#: the arm nor matplotlib: importing the package costs nothing until an object is asked for).
+_EXPORTS = {
+    "RunFigure": "figure", "compare_figure": "figure", "LtiLogWriter": "lti_log", "write_reproductions": "lti_log",
+    "RunLog": "mcap_reader", "SegmentLog": "mcap_reader", "read_run": "mcap_reader", "McapRunWriter": "mcap_writer",
+    "RecoveryReport": "recover", "recover": "recover", "replay": "replay", "RerunLive": "rerun_live",
+    "KinematicChain": "urdf", "chain_from_mjcf": "urdf", "mjcf_to_urdf": "urdf",
+}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'fel_mj.record' has no attribute {name!r}")
+    return getattr(importlib.import_module(f"fel_mj.record.{module}"), name)
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_EXPORTS))

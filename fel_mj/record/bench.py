@@ -130,7 +130,7 @@ def measure(trials: int = 10, repeats: int = 5, view_rate_hz: float = DEFAULT_VI
                 def lis(d, cpu=cpu):
                     return [_CpuProbe(cpu, "start"), _CpuProbe(cpu, "end")]
             else:
-                extra = ["--save", os.path.join(out, f"live{rep}{mode}.rrd")] if live else []
+                extra = ["--save-rrd", os.path.join(out, f"live{rep}{mode}.rrd")] if live else []
                 args = parser.parse_args(argv + extra)
                 clock: dict[str, float] = {}
 

@@ -14,7 +14,7 @@ from fel_mj._check import finite_number
 from fel_mj.errors import ConfigError
 
 __all__ = ["check_view_rate", "check_new_file_path", "check_viewer_url", "viewer_listening", "DEFAULT_VIEWER_URL",
-           "DEFAULT_VIEW_RATE_HZ"]
+           "DEFAULT_VIEW_RATE_HZ", "DEFAULT_LTI_RATE_HZ"]
 
 #: Where ``rerun`` (the viewer) listens by default.
 DEFAULT_VIEWER_URL = "rerun+http://127.0.0.1:9876/proxy"
@@ -23,6 +23,11 @@ DEFAULT_VIEWER_URL = "rerun+http://127.0.0.1:9876/proxy"
 #: view [Hz]. 100 Hz draws smooth plots and a smooth arm; the full 1 kHz signals are always
 #: in /fel/segment. The one place this default lives (every other signature refers here).
 DEFAULT_VIEW_RATE_HZ = 100.0
+
+#: Default rate of the kept samples of reproduce.mcap [Hz of simulation time] (see
+#: :mod:`fel_mj.record.lti_log`: 50 Hz keeps 002's 50 ms step whole, every 10th sample of 000's 2 ms
+#: and every 20th of 001's 1 ms). The one place this default lives.
+DEFAULT_LTI_RATE_HZ = 50.0
 
 
 def check_view_rate(rate: float | None, option: str = "--view-rate") -> float | None:
@@ -45,7 +50,7 @@ def check_new_file_path(path: str | os.PathLike[str], option: str, *, may_exist:
     ----------
     path : path
     option : str
-        The option's name for the message (``"--save"``).
+        The option's name for the message (``"--save-rrd"``).
     may_exist : bool
         Accept an existing file (the caller picks another name then); else it is an error.
 

@@ -1,7 +1,7 @@
-"""Command-line options of recording and live viewing, shared by every run script.
+"""Command-line options of recording and live viewing, shared by every run command.
 
-A run script calls :func:`add_arguments` on its parser and
-:func:`make_listeners` after it has made the run folder::
+A run command calls :func:`add_arguments` on its parser and :func:`make_listeners`
+after it has made the run folder::
 
     parser = argparse.ArgumentParser()
     ...
@@ -9,11 +9,13 @@ A run script calls :func:`add_arguments` on its parser and
     args = parser.parse_args()
     listeners = fel_mj.record.cli.make_listeners(args, run_dir)
 
-By default a run writes ``run_dir/run.mcap`` and ``run_dir/run.png`` and streams nothing live. The
-standard Rerun flags (``--connect``, ``--url``, ``--serve``, ``--save``,
-``--stdout``, from :func:`rerun.script_add_args`) or ``--spawn`` turn on the
-live Rerun view; a viewer is spawned only on ``--spawn`` and only with a
-display.
+By default a run writes ``run_dir/run.mcap``, ``run_dir/run.views.rrd`` and
+``run_dir/run.png`` and streams nothing live. ``--connect [URL]``, ``--serve``,
+``--save-rrd OUT.rrd``, ``--stdout`` or ``--spawn`` turn on the live Rerun view; a
+viewer is spawned only on ``--spawn`` and only with a display. The same names mean the
+same in ``fel-mj replay`` (``--connect [URL]``, ``--save-rrd``, ``--spawn``,
+``--view-rate``). The spellings of earlier versions (``--save``, ``--connect --url URL``,
+``--headless``) still work and say what replaced them.
 """
 
 from __future__ import annotations
@@ -21,16 +23,17 @@ from __future__ import annotations
 import argparse
 import os
 import sys
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from fel_mj.arm.types import RunListener
+from fel_mj._argparse import deprecated_alias
 from fel_mj.errors import ConfigError
-from fel_mj.record.checks import DEFAULT_VIEW_RATE_HZ, check_new_file_path, check_view_rate, check_viewer_url
+from fel_mj.record.checks import (DEFAULT_VIEWER_URL, DEFAULT_VIEW_RATE_HZ, check_new_file_path, check_view_rate,
+                                  check_viewer_url)
+
+if TYPE_CHECKING:
+    from fel_mj.arm.types import RunListener
 
 __all__ = ["add_arguments", "check_args", "make_listeners", "live_requested", "DEFAULT_VIEW_RATE_HZ"]
-
-#: Rate [Hz] of the per-step viewer topics (joint states, TF, internals) in the MCAP log.
-#: The full-rate signals are always kept, in one bulk message per segment.
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -40,35 +43,42 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     ----------
     parser : argparse.ArgumentParser
     """
-    g = parser.add_argument_group("recording (MCAP log in the run folder)")
+    g = parser.add_argument_group("recording (in the run folder)")
     g.add_argument("--no-mcap", action="store_true",
-                   help="do not write run.mcap (the log of every signal, event and setting)")
+                   help="do not write run.mcap (the log of every signal, event and setting; a ROS 2 bag)")
+    g.add_argument("--no-views", action="store_true",
+                   help="do not write run.views.rrd (the prepared Rerun views fel-mj replay adds to Rerun's own "
+                        "import of the log; without it, the replay derives them from the log)")
     g.add_argument("--no-figure", action="store_true",
                    help="do not draw run.png (pen paths, pen error per trial, u_ff against u_fb) at the run's end")
+    g.add_argument("--stamps", choices=("sim", "wall"), default="sim",
+                   help="stamps of the log: the simulation time from 0 (ROS tools show 1970 dates), or from the "
+                        "wall-clock time of the run's start")
     g.add_argument("--view-rate", type=float, default=DEFAULT_VIEW_RATE_HZ, metavar="HZ",
-                   help="rate of the per-step viewer topics (/joint_states, /tf, /fel/internals) "
-                        f"in the log and the live view [Hz] (default {DEFAULT_VIEW_RATE_HZ:g}; "
-                        "0 = every control step); the full-rate signals are always logged")
+                   help="rate of the per-step topics (/clock, /joint_states, /tf, /fel/internals) in the log and "
+                        "of the live view [Hz]; 0 = every control step; the full-rate signals are always logged")
     r = parser.add_argument_group("live Rerun view (off unless one of these is given)")
-    import rerun as rr
-
-    rr.script_add_args(r)
-    for action in r._group_actions:
-        if "--headless" in action.option_strings:
-            action.help = "accepted for Rerun's script convention: nothing is spawned unless --spawn"
-        if "--save" in action.option_strings:
-            action.metavar = "OUT.rrd"
-            action.help = ("save the live recording to this .rrd file; if it exists (e.g. the second "
-                           "character of a run), OUT-<run folder>.rrd is written instead")
+    r.add_argument("--connect", nargs="?", const="", default=None, metavar="URL",
+                   help=f"stream the run live to a running viewer (URL: {DEFAULT_VIEWER_URL} when none is given)")
     r.add_argument("--spawn", action="store_true",
                    help="spawn a Rerun viewer and stream the run to it live (needs a display)")
+    r.add_argument("--serve", action="store_true",
+                   help="host a gRPC server and a web viewer for the live run (kept up after it until Ctrl-C)")
+    r.add_argument("--save-rrd", default=None, metavar="OUT.rrd",
+                   help="save the live recording to this .rrd file; if it exists (e.g. the second character of "
+                        "a run), OUT-<run folder>.rrd is written instead")
+    r.add_argument("--stdout", action="store_true", help="write the live recording to standard output (pipe it "
+                                                         "into `rerun -`)")
+    deprecated_alias(r, "--save", "--save-rrd", dest="save_rrd", metavar="OUT.rrd")
+    deprecated_alias(r, "--url", "--connect URL", dest="connect", metavar="URL")
+    deprecated_alias(r, "--headless", "nothing is spawned unless --spawn")
 
 
 def live_requested(args: argparse.Namespace) -> bool:
     """True when a Rerun option asks for a live view."""
-    return bool(getattr(args, "spawn", False) or getattr(args, "connect", False)
-                or getattr(args, "serve", False) or getattr(args, "save", None)
-                or getattr(args, "stdout", False) or getattr(args, "url", None))
+    return bool(getattr(args, "spawn", False) or getattr(args, "connect", None) is not None
+                or getattr(args, "serve", False) or getattr(args, "save_rrd", None)
+                or getattr(args, "stdout", False))
 
 
 def _view_rate(args: argparse.Namespace) -> float:
@@ -78,30 +88,30 @@ def _view_rate(args: argparse.Namespace) -> float:
 def check_args(args: argparse.Namespace) -> None:
     """Check the recording and live options (no file, folder or connection is made).
 
-    :func:`make_listeners` calls it first; a script may call it before it makes the
+    :func:`make_listeners` calls it first; a command may call it before it makes the
     run folder, so that a bad option leaves nothing behind.
 
     Raises
     ------
     ConfigError
-        A view rate that is not finite and >= 0, a ``--save`` whose folder is
-        missing or not writable (or that is a folder), a ``--connect``/``--url``
-        that is no Rerun URL, ``--spawn`` without a display.
+        A view rate that is not finite and >= 0, a ``--save-rrd`` whose folder is
+        missing or not writable (or that is a folder), a ``--connect`` URL that is no
+        Rerun URL, ``--spawn`` without a display.
     """
     _view_rate(args)
     if live_requested(args):
-        save = getattr(args, "save", None)
+        save = getattr(args, "save_rrd", None)
         if save:
-            check_new_file_path(save, "--save", may_exist=True)  # an existing one gets another name
-        if getattr(args, "connect", False) or getattr(args, "url", None):
-            check_viewer_url(getattr(args, "url", None) or "", "--url" if getattr(args, "url", None) else "--connect")
+            check_new_file_path(save, "--save-rrd", may_exist=True)  # an existing one gets another name
+        if getattr(args, "connect", None) is not None:
+            check_viewer_url(args.connect, "--connect")
         if getattr(args, "spawn", False) and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
-            raise ConfigError("--spawn needs a display and there is none; use --save out.rrd "
+            raise ConfigError("--spawn needs a display and there is none; use --save-rrd out.rrd "
                               "or --connect to a viewer running elsewhere")
 
 
 def make_listeners(args: argparse.Namespace, run_dir: str | os.PathLike[str]) -> list[RunListener]:
-    """The listeners a run script's options ask for.
+    """The listeners a run command's options ask for.
 
     Every option is checked (:func:`check_args`) before any listener is made, and
     making them creates no file: the MCAP log and the live stream open in
@@ -117,9 +127,11 @@ def make_listeners(args: argparse.Namespace, run_dir: str | os.PathLike[str]) ->
     Returns
     -------
     list of RunListener
-        The MCAP writer (unless ``--no-mcap``), the run figure ``run_dir/run.png``
-        (:class:`~fel_mj.record.figure.RunFigure`, unless ``--no-figure``), then
-        the live Rerun streamer when a Rerun option asks for one.
+        The MCAP writer (unless ``--no-mcap``) and the prepared Rerun views beside it
+        (:class:`~fel_mj.record.replay.ReplayViews`, ``run_dir/run.views.rrd``, unless
+        ``--no-views``), the run figure ``run_dir/run.png``
+        (:class:`~fel_mj.record.figure.RunFigure`, unless ``--no-figure``), then the live
+        Rerun streamer when a Rerun option asks for one.
 
     Raises
     ------
@@ -132,18 +144,24 @@ def make_listeners(args: argparse.Namespace, run_dir: str | os.PathLike[str]) ->
     if live_requested(args):
         from fel_mj.record.rerun_live import RerunLive
 
-        save = getattr(args, "save", None)
+        save = getattr(args, "save_rrd", None)
         if save and os.path.exists(save):
             stem = save[:-4] if save.endswith(".rrd") else save
             new = f"{stem}-{os.path.basename(os.path.normpath(os.fspath(run_dir)))}.rrd"
             print(f"fel_mj: {save} exists; saving this run's live recording to {new}", file=sys.stderr)
-            args = argparse.Namespace(**{**vars(args), "save": new})
+            args = argparse.Namespace(**{**vars(args), "save_rrd": new})
         live = RerunLive.from_args(args, view_rate_hz=rate)
     listeners: list[Any] = []
     if not getattr(args, "no_mcap", False):
         from fel_mj.record.mcap_writer import McapRunWriter
 
-        listeners.append(McapRunWriter(os.path.join(os.fspath(run_dir), "run.mcap"), view_rate_hz=rate))
+        mcap = McapRunWriter(os.path.join(os.fspath(run_dir), "run.mcap"), view_rate_hz=rate,
+                             stamps=getattr(args, "stamps", "sim"))
+        listeners.append(mcap)
+        if not getattr(args, "no_views", False):
+            from fel_mj.record.replay import VIEWS_FILE, ReplayViews
+
+            listeners.append(ReplayViews(os.path.join(os.fspath(run_dir), VIEWS_FILE), mcap))
     if not getattr(args, "no_figure", False):
         from fel_mj.record.figure import RunFigure
 

@@ -75,7 +75,7 @@ from fel_mj.lti.anti_fluctuator import AfResult
 from fel_mj.lti.simulate import FelResult
 from fel_mj.record import _format1 as _pb
 from fel_mj.record import schemas
-from fel_mj.record.checks import check_view_rate
+from fel_mj.record.checks import DEFAULT_LTI_RATE_HZ, check_view_rate
 from fel_mj.record.mcap_writer import CHUNK_SIZE, decimation_indices
 
 __all__ = ["LtiLogWriter", "write_reproductions", "write_rerun_blueprint", "find_runs", "lti_sample_descriptor_set",
@@ -83,11 +83,10 @@ __all__ = ["LtiLogWriter", "write_reproductions", "write_rerun_blueprint", "find
 
 #: Written into the ``fel_mj`` metadata record.
 LTI_LOG_FORMAT = "fel_mj-lti-mcap/1"
-#: Default rate of the kept samples [Hz of simulation time]. 50 Hz keeps 002's 50 ms step
-#: whole, keeps every 10th sample of 000's 2 ms and every 20th of 001's 1 ms: the fastest
-#: reference component (000's 4.5 rad/s, 0.72 Hz) still gets about 70 samples a period.
-#: ``reproduce.py all`` then writes 8.7 MB (34 MB at 200 Hz), see the module docstring.
-DEFAULT_RATE_HZ = 50.0
+#: Default rate of the kept samples [Hz of simulation time] (held in fel_mj.record.checks). 50 Hz
+#: keeps 002's 50 ms step whole, keeps every 10th sample of 000's 2 ms and every 20th of 001's 1 ms:
+#: the fastest reference component (000's 4.5 rad/s, 0.72 Hz) still gets about 70 samples a period.
+DEFAULT_RATE_HZ = DEFAULT_LTI_RATE_HZ
 #: Theta's entries are logged one by one when there are at most this many (``m l``).
 THETA_MAX_ENTRIES = 32
 CLAIMS_TOPIC = "/claims"

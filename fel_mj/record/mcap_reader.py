@@ -20,6 +20,8 @@ import functools
 import io
 import json
 import os
+import struct
+import zlib
 from dataclasses import dataclass, field
 from typing import Any, Iterable, Mapping
 
@@ -27,11 +29,10 @@ import numpy as np
 
 from fel_mj.errors import LogFormatError
 from fel_mj.record import schemas
-from fel_mj.record.mcap_writer import LOG_FORMAT, READABLE_LOG_FORMATS
+from fel_mj.record._mcapfile import LOG_FORMAT, MCAP_MAGIC, READABLE_LOG_FORMATS, check_mcap_file
 
 __all__ = ["read_run", "RunLog", "SegmentLog", "Event", "check_mcap_file", "MCAP_MAGIC"]
 
-MCAP_MAGIC = b"\x89MCAP0\r\n"
 _PHASE_NAMES = {v: k for k, v in schemas.PHASE_CODES.items()}
 _ROS_LEVEL_NAMES = {v: k for k, v in schemas.ROS_LOG_LEVELS.items()}
 
@@ -181,35 +182,6 @@ class RunLog:
         return np.concatenate([s.arrays[name] for s in segs], axis=0)
 
 
-def check_mcap_file(path: str | os.PathLike[str]) -> str:
-    """Check that ``path`` is a complete MCAP file; return it as a str.
-
-    Raises
-    ------
-    LogFormatError
-        Missing file, not an MCAP file, or an MCAP file with no footer (truncated).
-    """
-    p = os.fspath(path)
-    if not os.path.exists(p):
-        raise LogFormatError(f"{p}: no such file; expected a run's .mcap log")
-    if not os.path.isfile(p):
-        raise LogFormatError(f"{p} is not a file; expected a run's .mcap log")
-    with open(p, "rb") as f:
-        head = f.read(len(MCAP_MAGIC))
-        if head != MCAP_MAGIC:
-            raise LogFormatError(f"{p} is not an MCAP file (no MCAP magic bytes)")
-        f.seek(0, os.SEEK_END)
-        size = f.tell()
-        tail = b""
-        if size >= 2 * len(MCAP_MAGIC):
-            f.seek(-len(MCAP_MAGIC), os.SEEK_END)
-            tail = f.read()
-    if tail != MCAP_MAGIC:
-        raise LogFormatError(f"{p} is truncated (no MCAP footer: the run was killed?); "
-                             f"recover its complete chunks with: fel-mj recover {p}")
-    return p
-
-
 def _decode_meta(raw: Mapping[str, str]) -> dict[str, Any]:
     m: dict[str, Any] = dict(raw)
     for key in ("joint_names", "link_lengths", "tf_frames", "tf_static_frames"):
@@ -227,8 +199,15 @@ def _decode_meta(raw: Mapping[str, str]) -> dict[str, Any]:
     return m
 
 
-def _rows(datas: list[bytes], layout: schemas.FixedLayout) -> np.ndarray | None:
+def _datas(msgs):
+    """The message bytes of a topic (its block when it was read as one)."""
+    return msgs if isinstance(msgs, _Rows) else [d for _, d in msgs]
+
+
+def _rows(datas, layout: schemas.FixedLayout) -> np.ndarray | None:
     """Stack equal-length messages that match ``layout`` into an (M, L) array (None if not)."""
+    if isinstance(datas, _Rows):  # read as a block, already checked against the layout
+        return datas.rows
     L = layout.size
     if not datas or any(len(d) != L for d in datas):
         return None
@@ -286,6 +265,66 @@ def _chunk_errors() -> tuple[type[BaseException], ...]:
     return tuple(errs)
 
 
+def _decompress(compression: str, data: bytes, size: int) -> bytes:
+    if compression == "zstd":
+        import zstandard
+
+        return zstandard.decompress(data, max_output_size=size)
+    if compression == "lz4":
+        import lz4.frame
+
+        return lz4.frame.decompress(data)
+    if compression == "":
+        return data
+    raise ValueError(f"unknown chunk compression {compression!r}")
+
+
+def _fixed_size_messages(f, summary, channel_id: int, size: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """Every message of a channel whose messages all have ``size`` bytes, through the chunks' message
+    indexes: ``(log times [ns] (M,), rows (M, size) uint8)`` in log-time order, or None when a message
+    has another size.
+
+    The library's reader parses every record of a chunk in Python; a segment's per-step chunks hold
+    thousands of them. Here each chunk is decompressed and checked against its CRC once, and the
+    channel's messages are cut out of it with numpy at the offsets its message index gives.
+    """
+    from mcap.stream_reader import CRCValidationError
+
+    times, rows = [], []
+    head = struct.Struct("<BQQQQI")
+    for ci in summary.chunk_indexes:
+        mi_at = ci.message_index_offsets.get(channel_id)
+        if mi_at is None:
+            continue
+        f.seek(ci.chunk_start_offset)
+        raw = f.read(ci.chunk_length)
+        _op, _len, _t0, _t1, usize, crc = head.unpack_from(raw, 0)
+        (clen,) = struct.unpack_from("<I", raw, head.size)
+        comp = raw[head.size + 4:head.size + 4 + clen].decode()
+        at = head.size + 4 + clen
+        (rlen,) = struct.unpack_from("<Q", raw, at)
+        data = _decompress(comp, raw[at + 8:at + 8 + rlen], usize)
+        if crc and zlib.crc32(data) != crc:
+            raise CRCValidationError(expected=crc, actual=zlib.crc32(data), record=ci)
+        f.seek(mi_at)
+        op, _rl, _ch, n = struct.unpack("<BQHI", f.read(15))
+        if op != 0x07:
+            raise ValueError(f"no message index at {mi_at}")
+        entries = np.frombuffer(f.read(n), dtype="<u8").reshape(-1, 2)
+        buf = np.frombuffer(data, dtype=np.uint8)
+        off = entries[:, 1].astype(np.int64)
+        lengths = buf[off[:, None] + np.arange(1, 9)].copy().view("<u8").reshape(-1)
+        if buf[off].any() and not np.all(buf[off] == 0x05) or not np.all(lengths == 2 + 4 + 8 + 8 + size):
+            return None
+        rows.append(buf[off[:, None] + (1 + 8 + 2 + 4 + 8 + 8) + np.arange(size)])
+        times.append(entries[:, 0].astype(np.int64))
+    if not rows:
+        return np.zeros(0, dtype=np.int64), np.zeros((0, size), dtype=np.uint8)
+    t = np.concatenate(times)
+    order = np.argsort(t, kind="stable")
+    return t[order], np.concatenate(rows)[order]
+
+
 def read_run(path: str | os.PathLike[str], topics: Iterable[str] | None = None) -> RunLog:
     """Read a fel_mj MCAP log.
 
@@ -333,7 +372,12 @@ def read_run(path: str | os.PathLike[str], topics: Iterable[str] | None = None) 
             by_topic: dict[str, list[tuple[int, bytes]]] = {}
             schema_of: dict[str, str] = {}
             wanted = None if topics is None else list(topics)
-            for schema, channel, message in reader.iter_messages(topics=wanted, log_time_order=True):
+            fixed = _read_fixed(f, summary, meta, wanted)
+            rest = [c.topic for c in summary.channels.values() if c.topic not in fixed] if summary is not None else None
+            if wanted is not None and rest is not None:
+                rest = [t for t in rest if t in wanted]
+            for schema, channel, message in ([] if rest == [] else
+                                             reader.iter_messages(topics=rest, log_time_order=True)):
                 by_topic.setdefault(channel.topic, []).append((message.log_time, bytes(message.data)))
                 schema_of[channel.topic] = schema.name if schema is not None else ""
     except LogFormatError:
@@ -344,7 +388,69 @@ def read_run(path: str | os.PathLike[str], topics: Iterable[str] | None = None) 
     except (McapError, OSError, ValueError, KeyError, EOFError) as exc:
         raise LogFormatError(f"{p} is a damaged MCAP file ({type(exc).__name__}: {exc}); "
                              f"try: fel-mj recover {p}") from None
+    for topic, (t_ns, rows, typename) in fixed.items():
+        by_topic[topic] = _Rows(t_ns, rows)
+        schema_of[topic] = typename
     return _assemble(p, meta, config, run_end, attachments, by_topic, schema_of, _Decoder(texts))
+
+
+class _Rows(list):
+    """Fixed-size messages of one topic read as a block: ``(log time, bytes)`` pairs on demand, and
+    :attr:`rows` (M, size) uint8 for the fixed-layout decoders."""
+
+    def __init__(self, t_ns: np.ndarray, rows: np.ndarray) -> None:
+        super().__init__()
+        self.t_ns, self.rows = t_ns, rows
+        self._n = len(t_ns)
+
+    def __len__(self) -> int:
+        return self._n
+
+    def __bool__(self) -> bool:
+        return self._n > 0
+
+    def __iter__(self):
+        return iter([(int(t), r.tobytes()) for t, r in zip(self.t_ns, self.rows)])
+
+    def __getitem__(self, k):
+        return list(iter(self))[k]
+
+
+def _per_step_layouts(meta: Mapping[str, Any]) -> dict[str, schemas.FixedLayout]:
+    """The fixed layouts of the per-step topics of a log of this format."""
+    fmt = int(meta["log_format"].rsplit("/", 1)[1])
+    names = tuple(meta["joint_names"])
+    out = {"/joint_states": lambda: schemas.joint_state_layout(names)}
+    frames = tuple(tuple(x) for x in meta.get("tf_frames", []))
+    if frames:
+        out["/tf"] = lambda: schemas.tf_layout(frames)
+    if fmt == 3:
+        out["/fel/internals"] = lambda: schemas.controller_state_layout(len(names))
+        out["/clock"] = schemas.clock_layout
+    return out
+
+
+def _read_fixed(f, summary, meta, wanted) -> dict[str, tuple[np.ndarray, np.ndarray, str]]:
+    """The per-step topics whose messages have the writer's fixed layout, read as blocks."""
+    if summary is None or not summary.chunk_indexes:
+        return {}
+    out = {}
+    layouts = _per_step_layouts(meta)
+    for ch in summary.channels.values():
+        if ch.topic not in layouts or (wanted is not None and ch.topic not in wanted):
+            continue
+        lay = layouts[ch.topic]()
+        got = _fixed_size_messages(f, summary, ch.id, lay.size)
+        if got is None:
+            continue
+        t_ns, rows = got
+        if rows.shape[0] and not np.array_equal(rows[:, lay.fixed_mask()],
+                                                np.broadcast_to(np.frombuffer(lay.template, np.uint8)[lay.fixed_mask()],
+                                                                (rows.shape[0], int(lay.fixed_mask().sum())))):
+            continue  # same size, other bytes: decoded one message at a time
+        schema = summary.schemas.get(ch.schema_id)
+        out[ch.topic] = (t_ns, np.ascontiguousarray(rows), schema.name if schema is not None else "")
+    return out
 
 
 def _segment_log(dec: _Decoder, typename: str, data: bytes, fmt: int) -> SegmentLog:
@@ -387,8 +493,8 @@ def _assemble(p, meta, config, run_end, attachments, by_topic, schema_of, dec: _
 
     # /joint_states
     js_msgs = by_topic.get("/joint_states", [])
-    lay = schemas.joint_state_layout(names)
-    rows = _rows([d for _, d in js_msgs], lay)
+    lay = schemas.joint_state_layout(names) if js_msgs else None
+    rows = _rows(_datas(js_msgs), lay) if js_msgs else None
     if rows is not None:
         v = lay.decode(rows)
         t = stamp(v["sec"], v["nanosec"])
@@ -407,8 +513,8 @@ def _assemble(p, meta, config, run_end, attachments, by_topic, schema_of, dec: _
     frames = tuple(tuple(x) for x in meta.get("tf_frames", []))
     tf: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
     tf_msgs = by_topic.get("/tf", [])
-    tl = schemas.tf_layout(frames) if frames else None
-    rows = _rows([d for _, d in tf_msgs], tl) if tl is not None else None
+    tl = schemas.tf_layout(frames) if frames and tf_msgs else None
+    rows = _rows(_datas(tf_msgs), tl) if tl is not None else None
     if rows is not None:
         v = tl.decode(rows)
         t = stamp(v["sec"], v["nanosec"])
@@ -475,7 +581,7 @@ def _assemble(p, meta, config, run_end, attachments, by_topic, schema_of, dec: _
     clock = by_topic.get("/clock", [])
     if clock:
         lay = schemas.clock_layout()
-        rows = _rows([d for _, d in clock], lay)
+        rows = _rows(_datas(clock), lay)
         v = lay.decode(rows) if rows is not None else None
         clock_t = (stamp(v["sec"], v["nanosec"]) if v is not None else
                    np.array([float(stamp([m.clock.sec], [m.clock.nanosec])[0])
@@ -492,7 +598,11 @@ def _assemble(p, meta, config, run_end, attachments, by_topic, schema_of, dec: _
 
 def _internals(msgs, fmt: int, nj: int, dec: _Decoder, typename: str, stamp) -> dict[str, np.ndarray]:
     """``/fel/internals`` as arrays (the fixed layout of the writer, else one message at a time)."""
-    datas = [d for _, d in msgs]
+    datas = _datas(msgs)
+    if not len(datas):
+        empty = np.zeros(0)
+        return {"t": empty, "trial": np.zeros(0, dtype=int), "phase": np.zeros(0, dtype=int), "param_norm": empty,
+                **({"pen_error": empty} if fmt == 3 else {}), **{k: np.zeros((0, nj)) for k in ("e", "u_ff", "u_fb")}}
     if fmt == 1:
         from fel_mj.record._format1 import controller_state_layout as layout_1
 

@@ -76,24 +76,21 @@ import threading
 import time
 import zlib
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import TYPE_CHECKING, Any, Callable, Sequence
 
 import numpy as np
 
-from fel_mj.arm.types import RunInfo, RunSummary, TrialData
 from fel_mj.errors import ConfigError, DiskFullError
 from fel_mj.record import schemas
+from fel_mj.record._mcapfile import LOG_FORMAT, READABLE_LOG_FORMATS
 from fel_mj.record.checks import DEFAULT_VIEW_RATE_HZ, check_view_rate
-from fel_mj.record.urdf import chain_from_mjcf, load_model, mjcf_to_urdf
+
+if TYPE_CHECKING:  # the reader imports this module's constants: it must not load the arm
+    from fel_mj.arm.types import RunInfo, RunSummary, TrialData
 
 __all__ = ["McapRunWriter", "TOPICS", "LOG_FORMAT", "READABLE_LOG_FORMATS", "CHUNK_SIZE", "QUEUE_SEGMENTS",
            "FAST_PATH_MCAP_VERSION", "ZSTD_LEVEL", "ROS_DISTRO", "STAMPS", "decimation_indices", "view_stride"]
 
-#: Written into the ``fel_mj`` metadata record; the reader checks it. Format 3 (``fel_mj_msgs``
-#: types with headers, /clock, baselines, type hashes, trials from 1) replaced 2 and 1; the
-#: reader reads all three.
-LOG_FORMAT = "fel_mj-mcap/3"
-READABLE_LOG_FORMATS = ("fel_mj-mcap/1", "fel_mj-mcap/2", LOG_FORMAT)
 #: Finished segments (and events) that may wait for the writer thread before the loop blocks.
 QUEUE_SEGMENTS = 4
 #: The one ``mcap`` release whose private Writer fields the batch writer reads (the record
@@ -439,6 +436,8 @@ class McapRunWriter:
 
     # -- RunListener -------------------------------------------------------------------------
     def on_run_start(self, info: RunInfo) -> None:
+        from fel_mj.record.urdf import chain_from_mjcf, load_model
+
         # everything that can fail on bad input is done before the file exists
         self.info = info
         self.joint_names = tuple(info.joint_names)
@@ -505,6 +504,9 @@ class McapRunWriter:
         return w.register_channel(topic, "cdr", self._schema_ids[typename], meta)
 
     def _write_start(self, w, info, model, model_bytes, config_json) -> None:
+        from fel_mj.record.rerun_views import rerun_ids
+        from fel_mj.record.urdf import mjcf_to_urdf
+
         meta = {
             "log_format": LOG_FORMAT,
             "version": str(info.version),
@@ -523,6 +525,9 @@ class McapRunWriter:
             "stamp_origin_ns": str(self.origin_ns),
             "trial_numbers": "from 1",
         }
+        # the ids of the run's recording in Rerun: the replay's import of this log and the run's prepared
+        # views (fel_mj.record.replay) carry them, so Rerun merges the two
+        meta["rerun_application_id"], meta["rerun_recording_id"] = rerun_ids(info.task, info.run_dir)
         # absent, not "", when unknown (MCAP metadata values are strings; read_run gives None)
         if info.git_commit:
             meta["git_commit"] = str(info.git_commit)
@@ -679,8 +684,10 @@ class McapRunWriter:
         w = self._w
         w.add_block(enc.block, enc.rows, enc.row_ns)
         for topic, t_ns, data in enc.messages:
-            if topic == "/fel/segment":
-                w.flush()  # the per-step rows and pen paths in chunks apart from the large segment message
+            if topic in ("/pen/trace", "/fel/segment"):
+                # the per-step rows, the pen paths and the large segment message in chunks of their own:
+                # a reader of one of them (the replay reads the pen paths) decompresses nothing else
+                w.flush()
             w.add_message(self.ch[topic], t_ns, data, t_ns)
         if enc.trial_metrics is not None:
             # the trial-end event itself comes from the loop through on_event (TrialMetrics.describe)

@@ -16,12 +16,16 @@ import time
 
 import numpy as np
 
+from typing import TYPE_CHECKING
+
 from fel_mj.record.checks import DEFAULT_VIEW_RATE_HZ
-from fel_mj.arm.types import RunInfo, RunSummary, TrialData
 from fel_mj.errors import ConfigError
 from fel_mj.record.checks import check_new_file_path, check_view_rate, check_viewer_url, viewer_listening
 from fel_mj.record.rerun_views import ArmRerunLogger, arm_blueprint, task_frame
 from fel_mj.record.urdf import chain_from_mjcf
+
+if TYPE_CHECKING:
+    from fel_mj.arm.types import RunInfo, RunSummary, TrialData
 
 __all__ = ["RerunLive", "FLUSH_TIMEOUT_S"]
 
@@ -65,10 +69,10 @@ class RerunLive:
         # every option is checked here, before the run (and its folder's files) start
         rate = check_view_rate(view_rate_hz, "view_rate_hz")
         if spawn and not _has_display():
-            raise ConfigError("--spawn needs a display and there is none; use --save out.rrd "
+            raise ConfigError("--spawn needs a display and there is none; use --save-rrd out.rrd "
                               "or --connect to a viewer running elsewhere")
         if save is not None:
-            save = check_new_file_path(save, "--save")
+            save = check_new_file_path(save, "--save-rrd")
         if connect is not None:
             connect = check_viewer_url(connect)
         if not (save is not None or connect is not None or serve or stdout or spawn):
@@ -84,12 +88,9 @@ class RerunLive:
     @classmethod
     def from_args(cls, args: argparse.Namespace, view_rate_hz: float = DEFAULT_VIEW_RATE_HZ) -> "RerunLive":
         """From the options of :func:`fel_mj.record.cli.add_arguments`."""
-        connect = None
-        if getattr(args, "connect", False) or getattr(args, "url", None):
-            connect = getattr(args, "url", None) or ""
-        return cls(save=getattr(args, "save", None), connect=connect, serve=bool(getattr(args, "serve", False)),
-                   stdout=bool(getattr(args, "stdout", False)), spawn=bool(getattr(args, "spawn", False)),
-                   view_rate_hz=view_rate_hz)
+        return cls(save=getattr(args, "save_rrd", None), connect=getattr(args, "connect", None),
+                   serve=bool(getattr(args, "serve", False)), stdout=bool(getattr(args, "stdout", False)),
+                   spawn=bool(getattr(args, "spawn", False)), view_rate_hz=view_rate_hz)
 
     # -- RunListener -------------------------------------------------------------------------
     def on_run_start(self, info: RunInfo) -> None:
@@ -99,7 +100,7 @@ class RerunLive:
         bp = arm_blueprint(info.joint_names, info.link_lengths)
         sinks = []
         if self.save is not None:
-            self._part = f"{self.save}.part"  # renamed to the --save path when the run ends
+            self._part = f"{self.save}.part"  # renamed to the --save-rrd path when the run ends
             sinks.append(rr.FileSink(self._part))
         if self.connect is not None:
             if viewer_listening(self.connect):
@@ -126,7 +127,8 @@ class RerunLive:
         chain = chain_from_mjcf(info.model_xml_path)
         zero = [[0.0] * len(info.joint_names)]
         pen_z = float(chain.world_positions(zero, info.joint_names).get("pen", [[0, 0, 0]])[0][2])
-        self.logger = ArmRerunLogger(rec, chain, info.joint_names, info.dt, self.view_rate_hz, pen_z)
+        self.logger = ArmRerunLogger(rec, info.joint_names, info.dt, chain=chain, view_rate_hz=self.view_rate_hz,
+                                     pen_z=pen_z)
         self.logger.log_static()
 
     def on_segment(self, segment: TrialData) -> None:

@@ -142,7 +142,7 @@ def metric_row(trials: Sequence[TrialMetrics], *, pd: TrialMetrics | None, alpha
         return float(getattr(m, name)) if m is not None else nan
 
     if error is None:
-        bad = [f"{name} of trial {i}" for i, m in enumerate(trials) for name, v in m.as_dict().items()
+        bad = [f"{name} of trial {i + 1}" for i, m in enumerate(trials) for name, v in m.as_dict().items()
                if not math.isfinite(v)]
         if bad:
             error = f"non-finite result: {bad[0]}"
