@@ -100,14 +100,36 @@ def gl_works() -> bool:
 
 # ----------------------------------------------------------------- registration, check_env
 def test_registered_and_made_with_options():
-    assert gymnasium.spec(ENV_ID).entry_point == "fel_mj.gym.env:TwoLinkWriteEnv"
+    spec = gymnasium.spec(ENV_ID)
+    assert spec.entry_point == "fel_mj.gym.env:make_env"
+    assert spec.vector_entry_point == "fel_mj.gym.vector:TwoLinkWriteVectorEnv"
     env = make(task="ellipse", frame_skip=4, preview=3)
     assert isinstance(env, TwoLinkWriteEnv)
     assert env.reference.name.startswith("ellipse")
     assert env.frame_skip == 4 and env.observation_space.shape == (4 + 4 * 3,)
 
 
-@pytest.mark.parametrize("kw", [{}, {"task": "ellipse", "frame_skip": 5, "noise_std": 1e-3, "torque_cost": 1e-3}])
+@pytest.mark.parametrize("kw", [{}, {"frame_skip": 5}, {"frame_skip": 7}, {"task": "ellipse", "frame_skip": 3},
+                                {"task": "0", "task_options": {"duration": 2.0}}])
+def test_the_spec_holds_the_episode_length_of_the_task_and_frame_skip(kw):
+    """gymnasium.make puts max_episode_steps = ceil((N - 1) / frame_skip) in the env's spec, with a TimeLimit
+    at that step (which is also where the env itself truncates)."""
+    env = gymnasium.make(ENV_ID, **kw)
+    base = env.unwrapped
+    assert env.spec.max_episode_steps == base.max_episode_steps == math.ceil((base.n_samples - 1) / base.frame_skip)
+    env.reset(seed=0)
+    steps, truncated = 0, False
+    while not truncated:
+        _, _, _, truncated, info = env.step(np.zeros(2))
+        steps += 1
+    assert steps == env.spec.max_episode_steps and info["k"] == base.n_samples - 1
+    # a shorter limit asked for is the user's: the outer TimeLimit cuts the episode there
+    short = gymnasium.make(ENV_ID, max_episode_steps=10, **kw)
+    assert short.spec.max_episode_steps == 10
+
+
+@pytest.mark.parametrize("kw", [{}, {"task": "ellipse", "frame_skip": 5, "noise_std": 1e-3, "torque_cost": 1e-3},
+                                {"normalize_action": True}])
 def test_check_env_passes(kw):
     env = make(**kw)
     with warnings.catch_warnings(record=True) as caught:
@@ -115,6 +137,34 @@ def test_check_env_passes(kw):
         check_env(env, skip_render_check=not gl_works())
     unexpected = [str(w.message) for w in caught if not any(e in str(w.message) for e in EXPECTED_WARNINGS)]
     assert unexpected == []
+    # the normalized float32 action box is the one check_env advises: its warning is gone
+    advised = [str(w.message) for w in caught if "symmetric and normalized space" in str(w.message)]
+    assert bool(advised) != bool(kw.get("normalize_action"))
+
+
+def test_the_normalized_action_is_the_torque_as_a_fraction_of_the_limits():
+    torque, frac = make(), make(normalize_action=True)
+    assert frac.action_space.dtype == np.float32 and frac.action_space.low.tolist() == [-1, -1]
+    assert frac.action_space.high.tolist() == [1, 1] and np.all(torque.action_space.high == torque.torque_limits)
+    torque.reset(seed=0)
+    frac.reset(seed=0)
+    rng = np.random.default_rng(1)
+    for _ in range(200):
+        a = rng.uniform(-1.3, 1.3, 2).astype(np.float32)  # beyond the box: clipped to the limits on both sides
+        o1, r1, *_ = torque.step(a.astype(float) * torque.torque_limits)
+        o2, r2, *_ = frac.step(a)
+        np.testing.assert_array_equal(o2, o1)
+        assert r2 == r1
+
+
+def test_human_rendering_needs_a_display(monkeypatch):
+    """render_mode='human' is offered (MuJoCo's passive viewer); without a display the env refuses it at once,
+    in one line, and never opens a viewer (the tests never do)."""
+    assert "human" in TwoLinkWriteEnv.metadata["render_modes"]
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    with pytest.raises(ConfigError, match="render_mode='human' needs a display and there is none"):
+        TwoLinkWriteEnv(render_mode="human")
 
 
 # ---------------------------------------------------------------- the same arm and task
@@ -177,7 +227,7 @@ def test_observation_layout_and_preview():
         np.testing.assert_array_equal(qd_d, ref.qd[rows])
         np.testing.assert_array_equal(obs[4:4 + 2 * H], ref.q[rows].ravel())  # row by row
         np.testing.assert_array_equal(obs[4 + 2 * H:], ref.qd[rows].ravel())
-        assert info["t"] == pytest.approx(k * env.dt)
+        assert info["t"] == pytest.approx(k * env.physics_dt)
         if truncated:
             break
     assert k == n - 1 and steps == env.max_episode_steps == n - 1
@@ -234,7 +284,9 @@ def test_frame_skip_holds_the_action_and_averages_the_error():
             break
     assert ftrunc and steps == slow.max_episode_steps
     assert len(sub) == (n - 1) - skip * (steps - 1)  # the last step is the rest of the trial
-    assert slow.metadata["render_fps"] == pytest.approx(1 / (skip * slow.dt))
+    # dt is the duration of a step, as in Gymnasium's MuJoCo envs
+    assert slow.dt == pytest.approx(skip * slow.physics_dt) and fast.dt == fast.physics_dt == 0.001
+    assert slow.metadata["render_fps"] == pytest.approx(1 / slow.dt)
 
 
 # ------------------------------------------------------------------------- noise and seeds
@@ -311,7 +363,8 @@ def test_render_without_render_mode_returns_none():
     ({"frame_skip": True}, ConfigError, "frame_skip must be a positive integer"),
     ({"torque_cost": -1.0}, ConfigError, "torque_cost must be a number >= 0"),
     ({"noise_std": -1e-3}, ConfigError, "noise_std must be a finite number >= 0"),
-    ({"render_mode": "human"}, ConfigError, "render_mode must be None or one of"),
+    ({"render_mode": "video"}, ConfigError, "render_mode must be None or one of"),
+    ({"normalize_action": 1}, ConfigError, "normalize_action must be True or False"),
     ({"task": "ellipsoid"}, ReferenceError_, "ellipsoid"),
     ({"task": 8}, ConfigError, "task must be 'ellipse', one character"),
     ({"task_options": {"dt": 0.002}}, ConfigError, "must not set 'dt'"),

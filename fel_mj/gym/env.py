@@ -7,18 +7,25 @@ learning-control agent sees the same arm and the same task as the project's own
 controllers. One episode is one trial of the task.
 
 Time
-    The reference is sampled at the model's step ``dt`` (1 ms for the shipped
-    models); sample ``k`` is time ``k dt``. :meth:`~TwoLinkWriteEnv.reset` puts
-    the arm at the reference's first sample (``q_d[0]``, ``qd_d[0]``), ``k = 0``.
-    A :meth:`~TwoLinkWriteEnv.step` holds the action for ``frame_skip`` physics
-    steps (fewer on the last step, so the episode ends exactly at the last sample
-    ``N - 1``); an episode has ``ceil((N - 1) / frame_skip)`` steps and ends with
+    The reference is sampled at the model's step ``physics_dt`` (1 ms for the
+    shipped models); sample ``k`` is time ``k physics_dt``.
+    :meth:`~TwoLinkWriteEnv.reset` puts the arm at the reference's first sample
+    (``q_d[0]``, ``qd_d[0]``), ``k = 0``. A :meth:`~TwoLinkWriteEnv.step` holds the
+    action for ``frame_skip`` physics steps, so ``dt = frame_skip * physics_dt`` is
+    the duration of a step, as in Gymnasium's MuJoCo environments (the last step is
+    shorter when ``N - 1`` is not a multiple of ``frame_skip``: the episode ends
+    exactly at the last sample ``N - 1``). An episode has
+    ``max_episode_steps = ceil((N - 1) / frame_skip)`` steps, which ``gymnasium.make``
+    also puts in the env's spec (a ``TimeLimit`` at the same step), and ends with
     ``truncated=True`` (``terminated`` is always False: the trial has no failure
     state; a diverged simulation raises :class:`~fel_mj.errors.PhysicsError`).
 
-Action, shape (2,) [N m]
-    Joint torques (shoulder, elbow) in a ``Box(-T, T)`` whose bounds ``T`` are
-    the motors' ``ctrlrange`` read from the model; actions outside are clipped.
+Action, shape (2,)
+    Joint torques (shoulder, elbow) [N m] in a ``Box(-T, T)`` (float64) whose bounds
+    ``T`` are the motors' ``ctrlrange`` read from the model; actions outside are
+    clipped. With ``normalize_action=True`` the action is the torque as a fraction of
+    the limits instead, in a float32 ``Box(-1, 1)``: torque = action * T (clipped to
+    [-1, 1] first), the box ``check_env`` advises.
 
 Observation, shape (4 + 4 H,), float64
     ============================  ==================================================
@@ -51,12 +58,23 @@ Info
     ``t`` [s] and ``k`` (the sample the arm is at), ``pen_error_m`` (at that
     sample; ``reset`` gives the initial one, so the ``N`` values of an episode
     with ``frame_skip=1`` are the ``N`` samples a project trial scores).
+
+Rendering
+    ``rgb_array``: offscreen frames (``mujoco.Renderer``). ``human``: MuJoCo's passive
+    viewer, synced once per env step and paced to real time (``dt``); it needs a
+    display, and without one the env refuses the mode when it is made.
+
+Vectorized
+    :class:`fel_mj.gym.vector.TwoLinkWriteVectorEnv` steps N copies in one
+    ``mujoco.batch.Batch``; it is the registered vector entry point
+    (``gymnasium.make_vec(ENV_ID, num_envs=N)``).
 """
 
 from __future__ import annotations
 
 import math
 import os
+import time
 from typing import Any, Mapping
 
 import gymnasium
@@ -71,12 +89,19 @@ from fel_mj.arm.types import Reference
 from fel_mj._check import finite_number
 from fel_mj.errors import ConfigError
 
-__all__ = ["TwoLinkWriteEnv", "DEFAULT_PREVIEW"]
+__all__ = ["TwoLinkWriteEnv", "DEFAULT_PREVIEW", "make_env", "RENDER_MODES", "has_display"]
 
 #: Default preview length H [samples].
 DEFAULT_PREVIEW: int = 10
 
 _REFERENCE_DOTS = 200  # reference pen path markers drawn by render()
+#: The render modes of the env (``human`` only with a display).
+RENDER_MODES = ("human", "rgb_array")
+
+
+def has_display() -> bool:
+    """True when a window can open (an X11 or Wayland display is set)."""
+    return bool(os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"))
 
 
 def _positive_int(x: Any, name: str) -> int:
@@ -113,11 +138,14 @@ class TwoLinkWriteEnv(gymnasium.Env):
         Sensor noise on the measured qd; None means ``10 * noise_std``.
     torque_cost : float [m / (N m)^2], optional
         Weight of the squared torque subtracted from the reward (0: off).
-    render_mode : {None, "rgb_array"}, optional
+    normalize_action : bool, optional
+        The action as a fraction of the torque limits in a float32 ``Box(-1, 1)``
+        (default False: torques [N m] in ``Box(-T, T)``).
+    render_mode : {None, "rgb_array", "human"}, optional
         ``"rgb_array"`` renders offscreen with ``mujoco.Renderer`` (set
         ``MUJOCO_GL=egl`` or ``osmesa`` on a machine without a display); if no
         OpenGL context can be made, :meth:`render` warns once and returns None.
-        No viewer window is ever opened.
+        ``"human"`` opens MuJoCo's passive viewer (needs a display).
     width, height : int [pixels], optional
         Size of a rendered frame (at most the model's offscreen buffer).
     camera : str or None, optional
@@ -129,8 +157,10 @@ class TwoLinkWriteEnv(gymnasium.Env):
     arm : ArmModel
     reference : Reference
         The task; sample ``k`` at time ``k * dt``.
-    dt : float [s]
+    physics_dt : float [s]
         The model's step (the reference's sample period).
+    dt : float [s]
+        The duration of an env step, ``frame_skip * physics_dt``.
     torque_limits : (2,) ndarray [N m]
 
     Raises
@@ -141,12 +171,12 @@ class TwoLinkWriteEnv(gymnasium.Env):
         A task that cannot be built on this arm.
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 1000}
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 1000}
 
     def __init__(self, task: str | Reference = "8", *, model: str | os.PathLike[str] = DEFAULT_MODEL,
                  task_options: Mapping[str, Any] | None = None, preview: int = DEFAULT_PREVIEW,
                  preview_stride: int = 1, frame_skip: int = 1, noise_std: float = 0.0,
-                 noise_std_qd: float | None = None, torque_cost: float = 0.0,
+                 noise_std_qd: float | None = None, torque_cost: float = 0.0, normalize_action: bool = False,
                  render_mode: str | None = None, width: int = 480, height: int = 360,
                  camera: str | None = "top") -> None:
         self.preview = _positive_int(preview, "preview")
@@ -158,6 +188,12 @@ class TwoLinkWriteEnv(gymnasium.Env):
         if render_mode not in (None, *self.metadata["render_modes"]):
             raise ConfigError(f"render_mode must be None or one of {self.metadata['render_modes']}, "
                               f"got {render_mode!r}")
+        if render_mode == "human" and not has_display():
+            raise ConfigError("render_mode='human' needs a display and there is none; use render_mode='rgb_array' "
+                              "(offscreen frames, MUJOCO_GL=egl)")
+        if not isinstance(normalize_action, bool):
+            raise ConfigError(f"normalize_action must be True or False, got {normalize_action!r}")
+        self.normalize_action = normalize_action
         self.render_mode = render_mode
         self._width = _positive_int(width, "width")
         self._height = _positive_int(height, "height")
@@ -165,7 +201,8 @@ class TwoLinkWriteEnv(gymnasium.Env):
             raise ConfigError(f"camera must be a camera name of the model or None, got {camera!r}")
 
         self.arm = ArmModel(model)
-        self.dt = float(self.arm.timestep)
+        self.physics_dt = float(self.arm.timestep)
+        self.dt = self.physics_dt * self.frame_skip
         vis = self.arm.model.vis.global_
         if self._width > vis.offwidth or self._height > vis.offheight:
             raise ConfigError(f"width x height must fit the model's offscreen buffer {vis.offwidth} x "
@@ -173,7 +210,9 @@ class TwoLinkWriteEnv(gymnasium.Env):
                               f"got {self._width} x {self._height}")
         self.reference = self._build_reference(task, task_options)
         self.torque_limits = np.array(self.arm.torque_limits, dtype=float)
-        self.metadata = {**self.metadata, "render_fps": 1.0 / (self.dt * self.frame_skip)}
+        # the modes this instance can render here: "human" only with a display (check_env tries every one)
+        modes = [m for m in self.metadata["render_modes"] if m != "human" or has_display()]
+        self.metadata = {**self.metadata, "render_modes": modes, "render_fps": 1.0 / self.dt}
 
         ref = self.reference
         n = ref.n_steps
@@ -190,13 +229,18 @@ class TwoLinkWriteEnv(gymnasium.Env):
         self._k = 0
         self._done = True
 
-        self.action_space = spaces.Box(-self.torque_limits, self.torque_limits, dtype=np.float64)
+        if normalize_action:
+            self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        else:
+            self.action_space = spaces.Box(-self.torque_limits, self.torque_limits, dtype=np.float64)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(4 + 4 * H,), dtype=np.float64)
 
         self._camera = camera if camera is not None and self._has_camera(camera) else None
         self._renderer: mujoco.Renderer | None = None
         self._render_data: mujoco.MjData | None = None
         self._render_failed = False
+        self._viewer = None
+        self._last_sync = 0.0
         self._trace: list[tuple[float, float]] = []
 
     # ------------------------------------------------------------ building
@@ -204,8 +248,8 @@ class TwoLinkWriteEnv(gymnasium.Env):
         if isinstance(task, Reference):
             if options:
                 raise ConfigError("task_options apply to a named task, not to a ready Reference")
-            if abs(task.dt - self.dt) > 1e-12:
-                raise ConfigError(f"the reference's dt {task.dt} s must equal the model step {self.dt} s")
+            if abs(task.dt - self.physics_dt) > 1e-12:
+                raise ConfigError(f"the reference's dt {task.dt} s must equal the model step {self.physics_dt} s")
             return task
         if options is not None and not isinstance(options, Mapping):
             raise ConfigError(f"task_options must be a mapping of reference options, got {options!r}")
@@ -217,8 +261,8 @@ class TwoLinkWriteEnv(gymnasium.Env):
             raise ConfigError(f"task must be 'ellipse', one character (e.g. '8') or a Reference, got {task!r}")
         try:
             if task == "ellipse":
-                return ellipse_reference(dt=self.dt, link_lengths=self.arm, **kwargs)
-            return character_reference(task, dt=self.dt, link_lengths=self.arm, **kwargs)
+                return ellipse_reference(dt=self.physics_dt, link_lengths=self.arm, **kwargs)
+            return character_reference(task, dt=self.physics_dt, link_lengths=self.arm, **kwargs)
         except TypeError as exc:  # an unknown keyword of the reference builder
             raise ConfigError(f"task_options for {task!r}: {exc}") from None
 
@@ -284,7 +328,10 @@ class TwoLinkWriteEnv(gymnasium.Env):
         self._done = False
         if self.render_mode is not None:
             self._trace_reset()
-        return self._observe(), self._info(self._error())
+        out = self._observe(), self._info(self._error())
+        if self.render_mode == "human":
+            self.render()
+        return out
 
     def step(self, action):
         """Hold the torque ``action`` [N m] for ``frame_skip`` physics steps (clipped to the limits).
@@ -299,11 +346,16 @@ class TwoLinkWriteEnv(gymnasium.Env):
             raise gymnasium.error.ResetNeeded("the trial is over (or never started): call reset() first")
         a = np.asarray(action, dtype=float)
         if a.shape != (2,):
-            raise ConfigError(f"action must be 2 joint torques (shoulder, elbow) [N m], shape (2,) "
-                              f"instead of {a.shape}")
+            what = "2 torques as fractions of the limits" if self.normalize_action else \
+                "2 joint torques (shoulder, elbow) [N m]"
+            raise ConfigError(f"action must be {what}, shape (2,) instead of {a.shape}")
         lim = self.torque_limits
-        t0 = min(max(float(a[0]), -float(lim[0])), float(lim[0]))
-        t1 = min(max(float(a[1]), -float(lim[1])), float(lim[1]))
+        if self.normalize_action:  # the fraction, clipped to [-1, 1], times the limit (NaN passes to apply)
+            t0 = float(lim[0]) * min(max(float(a[0]), -1.0), 1.0)
+            t1 = float(lim[1]) * min(max(float(a[1]), -1.0), 1.0)
+        else:
+            t0 = min(max(float(a[0]), -float(lim[0])), float(lim[0]))
+            t1 = min(max(float(a[1]), -float(lim[1])), float(lim[1]))
         arm = self.arm
         arm.apply((t0, t1))  # raises PhysicsError on NaN (min/max pass NaN through)
         k = self._k
@@ -322,6 +374,8 @@ class TwoLinkWriteEnv(gymnasium.Env):
         self._done = truncated
         if self.render_mode is not None:
             self._trace_add()
+        if self.render_mode == "human":
+            self.render()
         return self._observe(), reward, False, truncated, self._info(err)
 
     # ----------------------------------------------------------- internals
@@ -345,7 +399,7 @@ class TwoLinkWriteEnv(gymnasium.Env):
         return obs.copy()
 
     def _info(self, err: float) -> dict[str, float | int]:
-        return {"t": self._k * self.dt, "k": self._k, "pen_error_m": err}
+        return {"t": self._k * self.physics_dt, "k": self._k, "pen_error_m": err}
 
     # ----------------------------------------------------------- rendering
     def render(self) -> np.ndarray | None:
@@ -358,6 +412,8 @@ class TwoLinkWriteEnv(gymnasium.Env):
             gymnasium.logger.warn("render() called with render_mode=None; make the env with "
                                   "render_mode='rgb_array'")
             return None
+        if self.render_mode == "human":
+            return self._render_human()
         if self._renderer is None:
             if self._render_failed:
                 return None
@@ -386,6 +442,26 @@ class TwoLinkWriteEnv(gymnasium.Env):
         self._add_dots(r.scene, np.vstack([trace, trace[-1:]]) + base, z, (0.85, 0.1, 0.1, 1.0), 0.0012)
         return r.render()
 
+    def _render_human(self) -> None:
+        """MuJoCo's passive viewer on the env's own MjData, synced and paced to real time (``dt``)."""
+        import mujoco.viewer
+
+        if self._viewer is None:
+            self._viewer = mujoco.viewer.launch_passive(self.arm.model, self.arm.data, show_left_ui=False,
+                                                        show_right_ui=False)
+            scn = self._viewer.user_scn  # the reference path, drawn once (the viewer keeps user geoms)
+            ref = self.reference.pen[np.linspace(0, self.reference.pen.shape[0] - 1, _REFERENCE_DOTS).astype(int)]
+            z = float(self.arm.data.site_xpos[self.arm.model.site("pen").id][2])
+            self._add_dots(scn, ref + self.arm.base_xy, z, (0.45, 0.45, 0.45, 1.0), 0.0015)
+        if not self._viewer.is_running():
+            return None
+        wait = self._last_sync + self.dt - time.perf_counter()
+        if wait > 0:
+            time.sleep(wait)
+        self._viewer.sync()
+        self._last_sync = time.perf_counter()
+        return None
+
     def _trace_reset(self) -> None:
         self._trace.clear()
         self._trace_add()
@@ -410,3 +486,22 @@ class TwoLinkWriteEnv(gymnasium.Env):
         if self._renderer is not None:
             self._renderer.close()
             self._renderer = None
+        if self._viewer is not None:
+            self._viewer.close()
+            self._viewer = None
+
+
+def make_env(**kwargs: Any) -> gymnasium.Env:
+    """The registered entry point: a :class:`TwoLinkWriteEnv` under a ``TimeLimit`` of its own episode length.
+
+    ``gymnasium.make(ENV_ID, ...)`` calls it, so the made env's ``spec.max_episode_steps`` is
+    ``ceil((N - 1) / frame_skip)`` for the task and frame skip asked for (a fixed number in the
+    registry would cut a longer task short, or leave the spec empty).
+    """
+    from gymnasium.wrappers import TimeLimit
+
+    env = TwoLinkWriteEnv(**kwargs)
+    return TimeLimit(env, max_episode_steps=env.max_episode_steps)
+
+
+make_env.metadata = TwoLinkWriteEnv.metadata  # gymnasium.make reads the render modes from the entry point
