@@ -236,7 +236,7 @@ def test_record_blocks_equal_per_message_writing(tmp_path, segments, monkeypatch
             chunks = [(ci.message_start_time, ci.message_end_time, ci.uncompressed_size, sorted(ci.message_index_offsets))
                       for ci in s.chunk_indexes]
         with open(path, "rb") as f:
-            raw = [zstandard.decompress(c.data, max_output_size=c.uncompressed_size)
+            raw = [zstandard.decompress(c.data, max_output_size=c.uncompressed_size) if c.compression else c.data
                    for c in StreamReader(f, emit_chunks=True).records if isinstance(c, Chunk)]
         return per_topic, s.statistics.message_count, dict(s.statistics.channel_message_counts), chunks, raw
 
@@ -252,7 +252,11 @@ def test_file_is_chunked_compressed_indexed_and_flushed_per_segment(logged):
     with open(path, "rb") as f:
         s = make_reader(f).get_summary()
     assert s.statistics.message_count == sum(log.message_counts.values())
-    assert {ci.compression for ci in s.chunk_indexes} == {"zstd"}
+    # ZSTD, but the chunks of one full-rate segment message each (doubles: 4 % smaller under ZSTD), stored
+    ids = {c.id: c.topic for c in s.channels.values()}
+    for ci in s.chunk_indexes:
+        alone = {ids[c] for c in ci.message_index_offsets} in ({"/fel/segment"}, {"/fel/baselines"})
+        assert ci.compression == ("" if alone else "zstd"), ci
     # a chunk is closed once it passes CHUNK_SIZE, so it holds at most CHUNK_SIZE plus the one
     # message that pushed it over (a full-rate /fel/segment message is larger than a chunk)
     from mcap.reader import make_reader as _mr
@@ -301,8 +305,9 @@ def test_exception_finishes_the_file_with_an_error_event(tmp_path, segments):
 
 
 def test_same_input_same_bytes(tmp_path, segments):
-    a, _ = write_log(str(tmp_path / "a"), segments)
-    b, _ = write_log(str(tmp_path / "b"), segments)
+    # the same run folder name (it names the run's Rerun recording), under two parents
+    a, _ = write_log(str(tmp_path / "a" / "run"), segments)
+    b, _ = write_log(str(tmp_path / "b" / "run"), segments)
     # the MJCF attachment name and model path are identical; no wall clock goes into the file
     assert open(a, "rb").read() == open(b, "rb").read()
 
@@ -381,7 +386,8 @@ def test_two_real_runs_with_the_same_seed_log_the_same_arrays(tmp_path):
         np.testing.assert_array_equal(xa[key], xb[key], err_msg=key)
     assert [(e.t, e.level, e.message) for e in a.events] == [(e.t, e.level, e.message) for e in b.events]
     assert [s.metrics for s in a.segments] == [s.metrics for s in b.segments]
-    assert a.meta == b.meta and a.meta["seed"] == 11
+    same = lambda m: {k: v for k, v in m.items() if k != "rerun_recording_id"}  # noqa: E731  (names the run folder)
+    assert same(a.meta) == same(b.meta) and a.meta["seed"] == 11
     # the noise is really drawn from the seed: another seed changes the measured angles
     assert not np.array_equal(xa["seg0.q"], xc["seg0.q"]) and not np.array_equal(xa["seg0.tau_fb"], xc["seg0.tau_fb"])
     # and the loop's own events: one run start, one trial-end line per trial
@@ -685,8 +691,8 @@ def test_the_fast_path_reads_internals_of_the_verified_mcap_release_only():
 
 
 def test_threaded_and_in_thread_writing_give_the_same_bytes(tmp_path, segments):
-    a, _ = write_log(str(tmp_path / "a"), segments)
-    b, _ = write_log(str(tmp_path / "b"), segments, threaded=False)
+    a, _ = write_log(str(tmp_path / "a" / "run"), segments)
+    b, _ = write_log(str(tmp_path / "b" / "run"), segments, threaded=False)
     assert open(a, "rb").read() == open(b, "rb").read()
 
 

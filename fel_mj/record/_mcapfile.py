@@ -10,7 +10,7 @@ import os
 
 from fel_mj.errors import LogFormatError
 
-__all__ = ["MCAP_MAGIC", "LOG_FORMAT", "READABLE_LOG_FORMATS", "check_mcap_file"]
+__all__ = ["MCAP_MAGIC", "LOG_FORMAT", "READABLE_LOG_FORMATS", "check_mcap_file", "check_chunks"]
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 #: Written into the ``fel_mj`` metadata record; the reader checks it. Format 3 (``fel_mj_msgs``
@@ -47,3 +47,54 @@ def check_mcap_file(path: str | os.PathLike[str]) -> str:
         raise LogFormatError(f"{p} is truncated (no MCAP footer: the run was killed?); "
                              f"recover its complete chunks with: fel-mj recover {p}")
     return p
+
+
+def check_chunks(path: str, summary) -> None:
+    """Check every chunk of a log against its CRC (each decompressed once, nothing parsed).
+
+    For a command that hands the log to another program (Rerun's importer checks no CRC, and a
+    flipped bit would reach the viewer as a wrong number).
+
+    Parameters
+    ----------
+    path : str
+    summary : mcap.records.Summary
+        The file's summary (its chunk indexes).
+
+    Raises
+    ------
+    LogFormatError
+        A chunk that does not decompress or fails its CRC.
+    """
+    import struct
+    import zlib
+
+    head = struct.Struct("<BQQQQI")
+    with open(path, "rb") as f:
+        for ci in summary.chunk_indexes:
+            f.seek(ci.chunk_start_offset)
+            raw = f.read(ci.chunk_length)
+            try:
+                _op, _len, _t0, _t1, size, crc = head.unpack_from(raw, 0)
+                (clen,) = struct.unpack_from("<I", raw, head.size)
+                comp = raw[head.size + 4:head.size + 4 + clen].decode()
+                at = head.size + 4 + clen
+                (rlen,) = struct.unpack_from("<Q", raw, at)
+                data = raw[at + 8:at + 8 + rlen]
+                if comp == "zstd":
+                    import zstandard
+
+                    data = zstandard.decompress(data, max_output_size=size)
+                elif comp == "lz4":
+                    import lz4.frame
+
+                    data = lz4.frame.decompress(data)
+                elif comp != "":
+                    raise ValueError(f"unknown compression {comp!r}")
+                ok = len(data) == size and (crc == 0 or zlib.crc32(data) == crc)
+                why = "" if ok else f"CRC or size check failed at offset {ci.chunk_start_offset}"
+            except Exception as exc:  # a chunk whose framing or compressed data is broken
+                ok, why = False, f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
+            if not ok:
+                raise LogFormatError(f"{path} has a damaged chunk ({why}); run: fel-mj recover {path} "
+                                     f"(it keeps every intact chunk)")

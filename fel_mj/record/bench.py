@@ -111,7 +111,7 @@ def measure(trials: int = 10, repeats: int = 5, view_rate_hz: float = DEFAULT_VI
     out = out_dir or tempfile.mkdtemp(prefix="fel_mj_bench_")
     parser = argparse.ArgumentParser()
     cli.add_arguments(parser)
-    argv = ["--view-rate", str(view_rate_hz), "--no-figure"]  # the MCAP writer (and the live view) only
+    argv = ["--view-rate", str(view_rate_hz), "--no-figure", "--no-views"]  # the MCAP writer (and the live view) only
     cfg = RunConfig(trials=trials, out_dir=out, baselines=False, controller="mimo-fel")
     modes = ("off", "on", "inline") if inline else ("off", "on")
     runs: dict[str, list[dict[str, float]]] = {m: [] for m in modes}
@@ -160,6 +160,9 @@ def measure(trials: int = 10, repeats: int = 5, view_rate_hz: float = DEFAULT_VI
             ratios = [on[clk] / off[clk] - 1.0 for on, off in zip(runs[mode], runs["off"])]
             res[f"{key}_{mode}"] = _median(ratios)
             res[f"{key}_{mode}_range"] = (min(ratios), max(ratios))
+            # the least of each against the least of the other: waiting for a core, and the slow runs of a
+            # busy machine, are in neither (the other estimate; both are printed)
+            res[f"{key}_{mode}_least"] = min(x[clk] for x in runs[mode]) / min(x[clk] for x in runs["off"]) - 1.0
     res.update({"thread_cpu_share": _median(thread_shares), "overhead_in_run": _median(shares),
                 "fixed_s": _median(fixeds), "mcap_bytes": float(size), "bytes_per_trial": size / trials,
                 "bytes_per_sim_s": size / sim if sim else float("nan"), "sim_time_s": sim, "repeats": repeats})
@@ -181,13 +184,14 @@ def main(argv: list[str] | None = None) -> int:
 
     def pct(key: str) -> str:
         lo, hi = r[f"{key}_range"]
-        return f"{100 * r[key]:+.1f}% ({100 * lo:+.1f} to {100 * hi:+.1f})"
+        return f"{100 * r[key]:+.1f}% ({100 * lo:+.1f} to {100 * hi:+.1f}; least/least {100 * r[key + '_least']:+.1f}%)"
 
     print(f"{a.trials} trials of the 8 ({r['sim_time_s']:.1f} s simulated), view rate {a.view_rate:g} Hz, "
           f"{a.repeats} interleaved repetitions; without logging: {r['cpu_off_s']:.3f} s CPU, "
           f"{r['wall_off_s']:.3f} s wall (medians)")
     print(f"{what}, writer thread:  process CPU {pct('cpu_proc_on')}, loop thread CPU {pct('cpu_main_on')}, "
-          f"wall {pct('wall_on')}  (median of on/off - 1 per repetition, range)")
+          f"wall {pct('wall_on')}  (median of on/off - 1 per repetition, its range, and the least run of each "
+          f"against the least of the other)")
     if a.inline:
         print(f"{what}, in the loop:    process CPU {pct('cpu_proc_inline')}, loop thread CPU "
               f"{pct('cpu_main_inline')}, wall {pct('wall_inline')}")

@@ -318,6 +318,48 @@ def _batch_writer_class():
                     self._Writer__finalize_chunk()
                 r0 = r1
 
+        def add_alone(self, channel_id: int, log_time: int, data) -> None:
+            """One large message in an uncompressed chunk of its own, written straight to the stream.
+
+            The records a ``flush(); add_message(...); flush()`` would put in that chunk (the chunk
+            under way is finished first), without copying the message through the chunk builder
+            and without compressing it: the full-rate doubles of ``/fel/segment`` shrink by 4 % under
+            ZSTD (docs/recording.md), not worth a pass over them.
+            """
+            priv = self._private()
+            if priv is None:
+                self.flush()
+                self.add_message(channel_id, log_time, bytes(data), log_time)
+                self.flush()
+                return
+            _cb, stats, _size = priv
+            self._Writer__finalize_chunk()
+            rb, stream = self._Writer__record_builder, self._Writer__stream
+            self._Writer__flush()
+            data = memoryview(data).cast("B")
+            head = struct.pack("<BQHIQQ", 0x05, 2 + 4 + 8 + 8 + len(data), channel_id, 0, log_time, log_time)
+            n = len(head) + len(data)
+            chunk = struct.pack("<BQQQQIIQ", 0x06, 8 + 8 + 8 + 4 + 4 + 8 + n, log_time, log_time, n,
+                                zlib.crc32(data, zlib.crc32(head)), 0, n)
+            start = stream.tell()
+            stream.write(chunk)
+            stream.write(head)
+            stream.write(data)
+            index = ChunkIndex(message_start_time=log_time, message_end_time=log_time, chunk_start_offset=start,
+                               chunk_length=len(chunk) + n, message_index_offsets={}, message_index_length=0,
+                               compression="", compressed_size=n, uncompressed_size=n)
+            if self._Writer__index_types & IndexType.MESSAGE:
+                index.message_index_offsets[channel_id] = stream.tell() + rb.count
+                MessageIndex(channel_id=channel_id, records=[(log_time, 0)]).write(rb)
+            index.message_index_length = rb.count
+            self._Writer__flush()
+            self._Writer__chunk_indices.append(index)
+            stats.chunk_count += 1
+            stats.message_start_time = log_time if stats.message_count == 0 else min(stats.message_start_time, log_time)
+            stats.message_end_time = max(stats.message_end_time, log_time)
+            stats.message_count += 1
+            stats.channel_message_counts[channel_id] += 1
+
         def _Writer__finalize_chunk(self):  # noqa: N802 - overrides Writer.__finalize_chunk (mcap 1.6.0)
             """The library's chunk finalization (mcap 1.6.0), compressing at :data:`ZSTD_LEVEL`."""
             if not self.fast:
@@ -453,6 +495,7 @@ class McapRunWriter:
         self.tf_frames = [(j.parent, j.child) for j in chain.joints if j.moving]
         self.tf_static_frames = [(j.parent, j.child) for j in chain.joints if not j.moving]
         self._moving = [k for k, j in enumerate(chain.joints) if j.moving]
+        self._tf_rows = self._revolute_frames(chain)
         # pen height in the world frame, for the 3-D pen paths (the arm moves in a plane)
         zero = np.zeros((1, len(self.joint_names)))
         self.pen_z = float(chain.world_positions(zero, self.joint_names).get("pen", np.zeros((1, 3)))[0, 2])
@@ -484,6 +527,23 @@ class McapRunWriter:
         except BaseException:  # in the caller's thread (threaded=False): no on_run_end will follow
             self._close_quietly()
             raise
+
+    def _revolute_frames(self, chain):
+        """Per moving frame: (joint column, its fixed translation (3,), P, Q (4,)) with the frame's quaternion
+        ``cos(q/2) P + sin(q/2) Q`` (the origin's rotation times the one about the axis), when every
+        moving joint is a revolute one of the log's joints; else None (the chain computes them)."""
+        from fel_mj.record.urdf import _quat_mul
+
+        out = []
+        for j in chain.joints:
+            if not j.moving:
+                continue
+            if j.kind not in ("revolute", "continuous") or j.name not in self.joint_names:
+                return None
+            q0 = np.asarray(j.origin_quat, dtype=float)
+            Q = _quat_mul(q0[None, :], np.concatenate([[0.0], j.axis])[None, :])[0]
+            out.append((self.joint_names.index(j.name), np.asarray(j.origin_xyz, dtype=float), q0, Q))
+        return out
 
     def _register(self, w) -> None:
         """Schemas, channels and the per-step record block."""
@@ -569,7 +629,7 @@ class McapRunWriter:
         topic = BASELINE_TRACE_TOPIC.format(kind)
         if topic not in self.ch:
             self.ch[topic] = self._channel(w, topic, schemas.POINT_CLOUD2)
-        w.add_message(self.ch["/fel/baselines"], t0, msg, t0)
+        w.add_alone(self.ch["/fel/baselines"], t0, msg)
         w.add_message(self.ch[topic], t0, cloud, t0)
         w.flush()
 
@@ -648,20 +708,30 @@ class McapRunWriter:
         t_ns = _ns(seg.t[idx]) + self.origin_ns
         sec, nsec = schemas.time_split(t_ns)
         trial = int(seg.index) + 1
-        q, qd, tau, e, uff, ufb = (np.asarray(a)[idx] for a in (seg.q, seg.qd, seg.tau, seg.e, seg.tau_ff, seg.tau_fb))
-        pen, pen_ref = np.asarray(seg.pen)[idx], np.asarray(seg.pen_ref)[idx]
+        take = np.take
+        q, qd, tau, e, uff, ufb, pen, pen_ref = (take(a, idx, axis=0) for a in (
+            seg.q, seg.qd, seg.tau, seg.e, seg.tau_ff, seg.tau_fb, seg.pen, seg.pen_ref))
         stamp = {"sec": sec, "nanosec": nsec}
         js = dict(stamp)
         cs = {**stamp, "trial": trial, "phase": schemas.PHASE_CODES[seg.phase],
               "pen_error": np.hypot(pen[:, 0] - pen_ref[:, 0], pen[:, 1] - pen_ref[:, 1]),
-              "param_norm": np.asarray(seg.param_norm)[idx]}
+              "param_norm": take(seg.param_norm, idx)}
         for i in range(len(self.joint_names)):
             js[f"position_{i}"], js[f"velocity_{i}"], js[f"effort_{i}"] = q[:, i], qd[:, i], tau[:, i]
             cs[f"e_{i}"], cs[f"u_ff_{i}"], cs[f"u_fb_{i}"] = e[:, i], uff[:, i], ufb[:, i]
         tf = dict(stamp)
-        for k, (_j, xyz, quat) in enumerate(self.chain.transforms(q, self.joint_names, only_moving=True)):
-            tf[f"tx_{k}"], tf[f"ty_{k}"], tf[f"tz_{k}"] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
-            tf[f"qw_{k}"], tf[f"qx_{k}"], tf[f"qy_{k}"], tf[f"qz_{k}"] = quat[:, 0], quat[:, 1], quat[:, 2], quat[:, 3]
+        if self._tf_rows is not None:  # revolute joints: the translation is fixed, the quaternion closed-form
+            for k, (col, xyz, P, Q) in enumerate(self._tf_rows):
+                half = 0.5 * q[:, col]
+                c, s_ = np.cos(half), np.sin(half)
+                tf[f"tx_{k}"], tf[f"ty_{k}"], tf[f"tz_{k}"] = xyz
+                for n, comp in enumerate("wxyz"):
+                    tf[f"q{comp}_{k}"] = c * P[n] + s_ * Q[n]
+        else:
+            for k, (_j, xyz, quat) in enumerate(self.chain.transforms(q, self.joint_names, only_moving=True)):
+                tf[f"tx_{k}"], tf[f"ty_{k}"], tf[f"tz_{k}"] = xyz[:, 0], xyz[:, 1], xyz[:, 2]
+                for n, comp in enumerate("wxyz"):
+                    tf[f"q{comp}_{k}"] = quat[:, n]
         rows = self._block.encode(t_ns, idx.astype(np.uint32), [stamp, js, tf, cs])
 
         t_end = int(t_ns[-1])  # the last step is always kept
@@ -684,9 +754,12 @@ class McapRunWriter:
         w = self._w
         w.add_block(enc.block, enc.rows, enc.row_ns)
         for topic, t_ns, data in enc.messages:
-            if topic in ("/pen/trace", "/fel/segment"):
-                # the per-step rows, the pen paths and the large segment message in chunks of their own:
-                # a reader of one of them (the replay reads the pen paths) decompresses nothing else
+            # the per-step rows, the pen paths and the large segment message in chunks of their own: a
+            # reader of one of them (the replay reads the pen paths) decompresses nothing else
+            if topic == "/fel/segment":
+                w.add_alone(self.ch[topic], t_ns, data)
+                continue
+            if topic == "/pen/trace":
                 w.flush()
             w.add_message(self.ch[topic], t_ns, data, t_ns)
         if enc.trial_metrics is not None:

@@ -245,6 +245,8 @@ def _head(path: str) -> tuple[dict[str, str], set[str]]:
 
     from fel_mj.record._mcapfile import LOG_FORMAT, READABLE_LOG_FORMATS, check_mcap_file
 
+    from fel_mj.record._mcapfile import check_chunks
+
     p = check_mcap_file(path)
     try:
         with open(p, "rb") as f:
@@ -252,6 +254,10 @@ def _head(path: str) -> tuple[dict[str, str], set[str]]:
             meta = next((dict(m.metadata) for m in r.iter_metadata() if m.name == "fel_mj"), None)
             summary = r.get_summary()
             names = {a.name for a in summary.attachment_indexes} if summary is not None else set()
+        if summary is not None:
+            check_chunks(p, summary)  # Rerun's importer checks none: a flipped bit must not reach the viewer
+    except LogFormatError:
+        raise
     except Exception as exc:  # the full reader below says what is wrong, in its words
         from fel_mj.record.mcap_reader import read_run
 

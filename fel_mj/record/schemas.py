@@ -161,6 +161,11 @@ def serialize(msg: Any, typename: str) -> bytes:
     return bytes(typestore().serialize_cdr(msg, typename))
 
 
+def serialize_view(msg: Any, typename: str) -> memoryview:
+    """CDR of a message as rosbags' own buffer (no copy: a large message goes to the file from it)."""
+    return typestore().serialize_cdr(msg, typename)
+
+
 def deserialize(data: bytes, typename: str) -> Any:
     """The rosbags message object of CDR bytes of ``typename``."""
     return typestore().deserialize_cdr(data, typename)
@@ -416,8 +421,8 @@ def clock_layout() -> FixedLayout:
 
 def segment_bytes(*, t_ns: int, frame_id: str, controller: str, trial: int, phase: str,
                   joint_names: Sequence[str], arrays: Mapping[str, np.ndarray],
-                  metrics: Mapping[str, float] | None) -> bytes:
-    """One ``fel_mj_msgs/msg/Segment`` (CDR): every signal of a segment at the control rate.
+                  metrics: Mapping[str, float] | None) -> memoryview:
+    """One ``fel_mj_msgs/msg/Segment`` (CDR, a buffer of its own): every signal of a segment at the control rate.
 
     Parameters
     ----------
@@ -441,7 +446,7 @@ def segment_bytes(*, t_ns: int, frame_id: str, controller: str, trial: int, phas
         n_steps=int(np.asarray(arrays["t"]).size), joint_names=list(joint_names), metric_names=names,
         metric_values=np.array([float(metrics[n]) for n in names], dtype=np.float64),
         **{name: np.ascontiguousarray(arrays[name], dtype=np.float64).reshape(-1) for name in SEGMENT_ARRAYS})
-    return serialize(msg, SEGMENT)
+    return serialize_view(msg, SEGMENT)
 
 
 def decode_segment(msg: Any) -> tuple[dict[str, np.ndarray], dict[str, float] | None]:
