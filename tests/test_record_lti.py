@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 from mcap.reader import make_reader
-from mcap_protobuf.decoder import DecoderFactory
+
+DecoderFactory = pytest.importorskip("mcap_ros2.decoder", reason="mcap-ros2-support (the test extra)").DecoderFactory
 
 from fel_mj.errors import ConfigError
 from fel_mj.lti import experiments
@@ -147,12 +148,12 @@ def test_claims_metadata_and_figures(cheap, tmp_path):
     logs = [d for _, d in by_topic[lti_log.CLAIMS_TOPIC]]
     for name, (res, _) in cheap.items():
         mine = [d for d in logs if d.name == name]
-        assert [d.message.split(" | ")[0] for d in mine] == [f"{name}: {r.claim}" for r in res.rows]
-        assert all(d.level == 2 for d in mine)  # foxglove.Log INFO (every 002 claim agrees)
-    assert [d.level for d in logs if d.name == "odd"] == [2, 3, 4]
-    assert "finding: why" in [d.message for d in logs if d.name == "odd"][1]
+        assert [d.msg.split(" | ")[0] for d in mine] == [f"{name}: {r.claim}" for r in res.rows]
+        assert all(d.level == 20 for d in mine)  # rcl_interfaces/msg/Log INFO (every 002 claim agrees)
+    assert [d.level for d in logs if d.name == "odd"] == [20, 30, 40]
+    assert "finding: why" in [d.msg for d in logs if d.name == "odd"][1]
     (err,) = [d for d in logs if d.name == "broken"]
-    assert err.level == 4 and "factory raised" in err.message
+    assert err.level == 40 and "factory raised" in err.msg
 
     assert meta["fel_mj"]["log_format"] == lti_log.LTI_LOG_FORMAT
     assert meta["fel_mj"]["version"] and meta["fel_mj"]["note"] == "test"
@@ -172,6 +173,36 @@ def test_claims_metadata_and_figures(cheap, tmp_path):
     assert set(att) == {f"{n}.png" for n in CHEAP}
     for name, (_, png) in cheap.items():
         assert att[f"{name}.png"] == ("image/png", png.read_bytes())
+
+
+def test_the_log_is_a_ros2_bag_rosbags_reads_with_the_package_s_message(cheap, tmp_path):
+    """reproduce.mcap follows run.mcap's conventions: profile ros2, ros2msg schemas (LtiSample is the
+    interface package's .msg file), rosbag2's QoS and type hash on every channel; rosbags reads it."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag2.metadata import parse_qos
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    path = tmp_path / "reproduce.mcap"
+    write_reproductions(path, {n: r for n, (r, _) in cheap.items()})
+    with open(path, "rb") as f:
+        r = make_reader(f)
+        assert r.get_header().profile == "ros2"
+        s = r.get_summary()
+        assert [m.metadata for m in r.iter_metadata() if m.name == "rosbag2"] == [{"ROS_DISTRO": "jazzy"}]
+    texts = {sc.name: sc.data.decode() for sc in s.schemas.values()}
+    assert texts["fel_mj_msgs/msg/LtiSample"] == (ROOT / "ros2" / "fel_mj_msgs" / "msg" / "LtiSample.msg").read_text()
+    store = get_typestore(Stores.ROS2_JAZZY)
+    store.register(get_types_from_msg(texts["fel_mj_msgs/msg/LtiSample"], "fel_mj_msgs/msg/LtiSample"))
+    for c in s.channels.values():
+        assert c.message_encoding == "cdr" and s.schemas[c.schema_id].encoding == "ros2msg"
+        parse_qos(c.metadata["offered_qos_profiles"])
+        assert c.metadata["topic_type_hash"] == store.hash_rihs01(s.schemas[c.schema_id].name)
+    res = cheap["wongsura_fig8"][0].runs["af_disturbed"]
+    with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        con = [c for c in reader.connections if c.topic == "/wongsura_fig8/runs/af_disturbed"]
+        got = [reader.deserialize(raw, c.msgtype) for c, _t, raw in reader.messages(connections=con)]
+    np.testing.assert_array_equal([m.y[0] for m in got], np.asarray(res.y)[:, 0])
+    assert [bool(m.af_on) for m in got] == [bool(x) for x in res.af_on] and all(len(m.target) == 0 for m in got)
 
 
 # --- safety --------------------------------------------------------------------------------
@@ -238,7 +269,7 @@ def test_rerun_imports_the_log(cheap, tmp_path):
     pr = subprocess.run([RERUN, "rrd", "print", "-v", str(rrd)], capture_output=True, text=True, timeout=60)
     assert pr.returncode == 0, pr.stderr
     # the custom messages become queryable structs, the claims a TextLog, time a duration
-    assert "/wongsura_fig8/runs/af_disturbed@fel_mj.LtiSample:message" in pr.stdout
+    assert "/wongsura_fig8/runs/af_disturbed@fel_mj_msgs.msg.LtiSample:message" in pr.stdout
     assert "/claims@TextLog:text" in pr.stdout
 
 
@@ -268,7 +299,7 @@ def test_the_blueprint_plots_every_run(cheap, tmp_path):
         entity = str(chunk.entity_path).split("/ViewContents/overrides", 1)[1].split("/visualizers")[0]
         for maps in batch.column("VisualizerInstruction:component_map").to_pylist():
             for mp in maps or []:
-                assert mp["source_component"] == "fel_mj.LtiSample:message" and mp["target"] == "Scalars:scalars"
+                assert mp["source_component"] == "fel_mj_msgs.msg.LtiSample:message" and mp["target"] == "Scalars:scalars"
                 mapped.add((entity, mp["selector"]))
     fel = {".r[]", ".target[]", ".y[]", ".e[]", ".u_ff[]", ".u_fb[]", ".theta_norm"}
     af = {".r[]", ".y[]", ".e[]", ".u_ff[]", ".u_fb[]", ".a[]", ".d[]", ".theta_norm"}

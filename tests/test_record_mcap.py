@@ -494,9 +494,9 @@ def test_the_shipped_msg_files_equal_the_schemas_in_the_bag(logged):
         found = {sc.name: sc.data.decode() for sc in make_reader(f).get_summary().schemas.values()}
     pkg = REPO / "ros2" / "fel_mj_msgs"
     msgs = sorted(p.stem for p in (pkg / "msg").glob("*.msg"))
-    assert msgs == ["ControllerState", "Segment"]
+    assert msgs == ["ControllerState", "LtiSample", "Segment"]
     sep = "=" * 80 + "\n"
-    for name in msgs:
+    for name in ("ControllerState", "Segment"):  # LtiSample is reproduce.mcap's (tests/test_record_lti.py)
         text = (pkg / "msg" / f"{name}.msg").read_text()
         schema = found[f"fel_mj_msgs/msg/{name}"]
         head, *deps = schema.split(sep)

@@ -1,9 +1,12 @@
 """The MCAP log of the paper reproductions: ``reproduce.mcap`` in the reproduce run folder.
 
-One file per ``scripts/reproduce.py`` call, ZSTD-compressed, chunked (128 KiB), indexed,
-with a summary. Written incrementally by :class:`LtiLogWriter` (a chunk is closed after
-every reproduction, so a crash keeps the reproductions already done: ``scripts/recover_mcap.py``
-reads every complete chunk), or in one call by :func:`write_reproductions`.
+One file per ``fel-mj reproduce`` call, a ROS 2 bag in MCAP as the arm's ``run.mcap`` is
+(profile ``ros2``, ``ros2msg`` schemas, CDR messages, rosbag2's ``offered_qos_profiles`` and
+``topic_type_hash`` on every channel, a ``rosbag2`` metadata record), ZSTD-compressed,
+chunked (128 KiB), indexed, with a summary. Written incrementally by :class:`LtiLogWriter`
+(a chunk is closed after every reproduction, so a crash keeps the reproductions already
+done: ``fel-mj recover`` reads every complete chunk), or in one call by
+:func:`write_reproductions`. It has no ``/clock``: its runs each start at 0.
 
 Time base
 ---------
@@ -17,12 +20,12 @@ Topics
 ======================================  ======================  ===============================================
 topic                                   schema                  what
 ======================================  ======================  ===============================================
-``/<reproduction>/<field path>``        ``fel_mj.LtiSample``    one message per kept sample of one simulation
+``/<reproduction>/<field path>``        ``LtiSample``           one message per kept sample of one simulation
                                                                 (a FelResult or AfResult found in the result:
                                                                 e.g. ``/miyamura2002_fig3/learning``,
                                                                 ``/sugimoto_section5/fel_noisy/2/runs/1/result``,
                                                                 ``/wongsura_fig8/runs/af_disturbed``)
-``/claims``                             ``foxglove.Log``        one per claim row: info = agrees, warning = a
+``/claims``                             ``Log``                 one per claim row: info = agrees, warning = a
                                                                 documented finding, error = an unexplained
                                                                 disagreement (or a reproduction that raised);
                                                                 ``name`` (and the text's prefix) = the
@@ -30,7 +33,9 @@ topic                                   schema                  what
                                                                 of that reproduction's longest run
 ======================================  ======================  ===============================================
 
-``fel_mj.LtiSample`` fields: ``t`` [s] (the sample time, also the log time), ``r``,
+``LtiSample`` is ``fel_mj_msgs/msg/LtiSample`` (``ros2/fel_mj_msgs/msg/LtiSample.msg``), ``Log``
+``rcl_interfaces/msg/Log`` (its ``name`` the reproduction). ``LtiSample`` fields: ``t`` [s]
+(the sample time, also the log time), ``r``,
 ``target`` (FelResult only: W r with a prefilter, else r), ``y``, ``e``, ``u_ff``, ``u_fb``
 (each ``m`` values), ``theta_norm`` (Frobenius norm of the whole Theta(t_k), ``m x l``),
 ``theta`` (Theta(t_k) row-major, when ``m l <= 32``), and for an AfResult ``u``, ``a``, ``d``
@@ -46,8 +51,9 @@ completed names, status). Attachments: each reproduction's figure, ``<name>.png`
 Viewers
 -------
 Foxglove plots the fields directly (``/wongsura_fig8/runs/af_disturbed.y[0]`` in a Plot
-panel; ``/claims`` in a Log panel). Rerun turns ``/claims`` into a TextLog on its own, but
-imports ``fel_mj.LtiSample`` as a queryable struct, not as plots; :func:`write_rerun_blueprint`
+panel; ``/claims`` in a Log panel), rosbags reads every message with no project code. Rerun
+turns ``/claims`` into a TextLog on its own, but imports ``LtiSample`` as a queryable struct,
+not as plots; :func:`write_rerun_blueprint`
 writes ``reproduce.rbl``, which maps the fields onto time-series views (one tab per
 reproduction): ``rerun reproduce.rbl reproduce.mcap``, or with durations for times,
 ``rerun mcap convert --timeline-type duration --application-id reproduce reproduce.mcap
@@ -68,21 +74,20 @@ import pathlib
 from typing import Any, Iterable, Mapping
 
 import numpy as np
-from google.protobuf import descriptor_pb2
 
 from fel_mj.errors import ConfigError
 from fel_mj.lti.anti_fluctuator import AfResult
 from fel_mj.lti.simulate import FelResult
-from fel_mj.record import _format1 as _pb
 from fel_mj.record import schemas
 from fel_mj.record.checks import DEFAULT_LTI_RATE_HZ, check_view_rate
-from fel_mj.record.mcap_writer import CHUNK_SIZE, decimation_indices
+from fel_mj.record.mcap_writer import CHUNK_SIZE, ROS_DISTRO, RecordBlock, _batch_writer_class, decimation_indices
 
-__all__ = ["LtiLogWriter", "write_reproductions", "write_rerun_blueprint", "find_runs", "lti_sample_descriptor_set",
-           "lti_sample_class", "LTI_LOG_FORMAT", "DEFAULT_RATE_HZ", "THETA_MAX_ENTRIES", "CLAIMS_TOPIC"]
+__all__ = ["LtiLogWriter", "write_reproductions", "write_rerun_blueprint", "find_runs", "sample_layout",
+           "LTI_LOG_FORMAT", "DEFAULT_RATE_HZ", "THETA_MAX_ENTRIES", "CLAIMS_TOPIC", "SCHEMA_NAME"]
 
-#: Written into the ``fel_mj`` metadata record.
-LTI_LOG_FORMAT = "fel_mj-lti-mcap/1"
+#: Written into the ``fel_mj`` metadata record. Format 2 (ROS 2: ``fel_mj_msgs/msg/LtiSample`` and
+#: ``rcl_interfaces/msg/Log``) replaced format 1 (protobuf ``fel_mj.LtiSample`` and ``foxglove.Log``).
+LTI_LOG_FORMAT = "fel_mj-lti-mcap/2"
 #: Default rate of the kept samples [Hz of simulation time] (held in fel_mj.record.checks). 50 Hz
 #: keeps 002's 50 ms step whole, keeps every 10th sample of 000's 2 ms and every 20th of 001's 1 ms:
 #: the fastest reference component (000's 4.5 rad/s, 0.72 Hz) still gets about 70 samples a period.
@@ -90,81 +95,54 @@ DEFAULT_RATE_HZ = DEFAULT_LTI_RATE_HZ
 #: Theta's entries are logged one by one when there are at most this many (``m l``).
 THETA_MAX_ENTRIES = 32
 CLAIMS_TOPIC = "/claims"
-SCHEMA_NAME = "fel_mj.LtiSample"
+SCHEMA_NAME = schemas.LTI_SAMPLE
+#: The component Rerun's importer makes of a sample (its ROS 2 reflection of the message).
+RERUN_COMPONENT = "fel_mj_msgs.msg.LtiSample:message"
 
-#: fel_mj.LtiSample: field -> (number, kind); kind "d" = double, "v" = packed doubles,
-#: "b" = bool. The widths of the "v" fields are fixed per channel (m, or m l for theta).
-_FIELDS: dict[str, tuple[int, str]] = {
-    "t": (1, "d"), "r": (2, "v"), "target": (3, "v"), "y": (4, "v"), "e": (5, "v"),
-    "u_ff": (6, "v"), "u_fb": (7, "v"), "theta_norm": (8, "d"), "theta": (9, "v"),
-    "u": (10, "v"), "a": (11, "v"), "d": (12, "v"), "af_on": (13, "b"),
+#: LtiSample's fields, in order: kind "d" = float64, "v" = float64[] (its width fixed per channel:
+#: m, or m l for theta; 0 when the run has no such signal), "b" = bool.
+_FIELDS: dict[str, str] = {
+    "t": "d", "r": "v", "target": "v", "y": "v", "e": "v", "u_ff": "v", "u_fb": "v", "theta_norm": "d",
+    "theta": "v", "u": "v", "a": "v", "d": "v", "af_on": "b",
 }
 
 
-# --- schema --------------------------------------------------------------------------------
+# --- the sample's fixed layout ------------------------------------------------------------
 
-def _file_descriptor_proto() -> descriptor_pb2.FileDescriptorProto:
-    F = descriptor_pb2.FieldDescriptorProto
-    fdp = descriptor_pb2.FileDescriptorProto(name="fel_mj/lti.proto", package="fel_mj", syntax="proto3")
-    msg = fdp.message_type.add(name="LtiSample")
-    types = {"d": (F.TYPE_DOUBLE, F.LABEL_OPTIONAL), "v": (F.TYPE_DOUBLE, F.LABEL_REPEATED),
-             "b": (F.TYPE_BOOL, F.LABEL_OPTIONAL)}
-    for name, (number, kind) in _FIELDS.items():
-        ftype, label = types[kind]
-        msg.field.add(name=name, number=number, type=ftype, label=label)
-    return fdp
-
-
-def lti_sample_descriptor_set() -> bytes:
-    """The serialized ``FileDescriptorSet`` of ``fel_mj.LtiSample`` (the MCAP schema data)."""
-    fds = descriptor_pb2.FileDescriptorSet()
-    fds.file.append(_file_descriptor_proto())
-    return fds.SerializeToString()
-
-
-def lti_sample_class() -> type:
-    """The run-time protobuf class of ``fel_mj.LtiSample`` (for decoding by hand)."""
-    from google.protobuf import descriptor_pool, message_factory
-
-    pool = descriptor_pool.DescriptorPool()
-    fd = pool.Add(_file_descriptor_proto())
-    return message_factory.GetMessageClass(fd.message_types_by_name["LtiSample"])
-
-
-def _sample_layout(widths: Mapping[str, int]) -> schemas.FixedLayout:
-    """A fixed byte layout of ``fel_mj.LtiSample`` with these fields (every one present).
-
-    Every field is written even when zero (valid proto3 wire format: a decoder accepts an
-    explicit default), so each numeric value sits at a fixed offset and a run's samples are
-    encoded in one numpy pass (:meth:`FixedLayout.encode`).
+def sample_layout(widths: Mapping[str, int]) -> schemas.FixedLayout:
+    """The fixed byte layout of ``fel_mj_msgs/msg/LtiSample`` for a channel's array widths.
 
     Parameters
     ----------
     widths : mapping of str to int
         Field name -> number of values (1 for the scalar fields ``t``, ``theta_norm``,
-        ``af_on``); column ``i`` of a vector field ``x`` is the layout field ``x_i``.
+        ``af_on``); a field not given is empty (0 values). Column ``i`` of an array field ``x``
+        is the layout field ``x_i``.
+
+    Notes
+    -----
+    The template is serialized by rosbags (:func:`fel_mj.record.schemas.serialize`) with a
+    sentinel in every numeric place; ``af_on``, one byte, is the message's last.
     """
-    parts: list[bytes] = []
-    fields: dict[str, tuple[int, str]] = {}
-    pos = 0
-    for name, width in widths.items():
-        number, kind = _FIELDS[name]
-        if kind == "d":
-            key = _pb.varint((number << 3) | 1)
-            fields[name] = (pos + len(key), "<f8")
-            body = key + bytes(8)
-        elif kind == "b":
-            key = _pb.varint(number << 3)
-            fields[name] = (pos + len(key), "u1")
-            body = key + b"\x00"
-        else:
-            head = _pb.varint((number << 3) | 2) + _pb.varint(8 * width)
-            for i in range(width):
-                fields[f"{name}_{i}"] = (pos + len(head) + 8 * i, "<f8")
-            body = head + bytes(8 * width)
-        parts.append(body)
-        pos += len(body)
-    return schemas.FixedLayout(template=b"".join(parts), fields=fields)
+    T = schemas.typestore().types
+    fields: dict[str, str] = {}
+    for name, kind in _FIELDS.items():
+        if kind == "d" and name in widths:
+            fields[name] = "<f8"
+        elif kind == "v":
+            for i in range(int(widths.get(name, 0))):
+                fields[f"{name}_{i}"] = "<f8"
+
+    def make(v):
+        arrays = {name: np.array([v[f"{name}_{i}"] for i in range(int(widths.get(name, 0)))], dtype=float)
+                  for name, kind in _FIELDS.items() if kind == "v"}
+        return T[SCHEMA_NAME](t=v.get("t", 0.0), theta_norm=v.get("theta_norm", 0.0), af_on="af_on" in widths,
+                              **arrays)
+
+    lay = schemas._find_layout(make, SCHEMA_NAME, fields)
+    if "af_on" in widths:
+        return schemas.FixedLayout(template=lay.template, fields={**lay.fields, "af_on": (lay.size - 1, "u1")})
+    return lay
 
 
 # --- finding the simulations in a result ---------------------------------------------------
@@ -304,10 +282,6 @@ class LtiLogWriter:
     def __init__(self, path: str | os.PathLike[str], *, metadata: Mapping[str, Any] | None = None,
                  names: Iterable[str] = (), rate_hz: float = DEFAULT_RATE_HZ,
                  chunk_size: int = CHUNK_SIZE) -> None:
-        from foxglove_schemas_protobuf.Log_pb2 import Log
-        from mcap.writer import CompressionType, Writer
-        from mcap_protobuf.schema import build_file_descriptor_set
-
         rate = check_view_rate(rate_hz, "rate_hz")
         if rate is None:
             raise ConfigError("rate_hz must be a rate >= 0 Hz (0 = every sample), got None")
@@ -326,13 +300,14 @@ class LtiLogWriter:
         except OSError as exc:
             raise ConfigError(f"cannot create {self.path}: {exc.strerror or exc}") from None
         try:
-            w = Writer(self._file, chunk_size=int(chunk_size), compression=CompressionType.ZSTD)
-            w.start(profile="", library=f"fel_mj {meta.get('version', '')}".strip())
-            self._schema = w.register_schema(SCHEMA_NAME, "protobuf", lti_sample_descriptor_set())
-            log_schema = w.register_schema("foxglove.Log", "protobuf",
-                                           build_file_descriptor_set(Log).SerializeToString())
-            self._claims = w.register_channel(CLAIMS_TOPIC, "protobuf", log_schema)
+            w = _batch_writer_class()(self._file, int(chunk_size))
+            w.start(profile="ros2", library=f"fel_mj {meta.get('version', '')}".strip())
+            self._schema = w.register_schema(SCHEMA_NAME, "ros2msg", schemas.SCHEMAS[SCHEMA_NAME].encode())
+            log_schema = w.register_schema(schemas.ROS_LOG, "ros2msg", schemas.SCHEMAS[schemas.ROS_LOG].encode())
+            self._claims = w.register_channel(CLAIMS_TOPIC, "cdr", log_schema,
+                                              _ros2_channel_meta(schemas.ROS_LOG, latched=True, depth=1000))
             w.add_metadata("fel_mj", meta)
+            w.add_metadata("rosbag2", {"ROS_DISTRO": ROS_DISTRO})
             w.flush()
         except BaseException:
             self._file.close()
@@ -475,7 +450,7 @@ class LtiLogWriter:
         return name
 
     def _log(self, t_ns: int, level: str, message: str, name: str) -> None:
-        self._w.add_message(self._claims, int(t_ns), _pb.log_bytes(int(t_ns), level, message, name=name),
+        self._w.add_message(self._claims, int(t_ns), schemas.ros_log_bytes(int(t_ns), level, message, name=name),
                             int(t_ns))
         self.message_count += 1
 
@@ -494,7 +469,7 @@ class LtiLogWriter:
             widths["theta"] = m * l_
         if is_af:
             widths.update({"u": m, "a": m, "d": m, "af_on": 1})
-        layout = _sample_layout(widths)
+        layout = sample_layout(widths)
         theta = np.asarray(res.theta)[idx].reshape(idx.size, m * l_)
         values: dict[str, Any] = {"t": np.asarray(res.t)[idx],
                                   "theta_norm": np.sqrt(np.sum(theta * theta, axis=1))}
@@ -507,13 +482,15 @@ class LtiLogWriter:
                 values[f"theta_{i}"] = theta[:, i]
         if is_af:
             values["af_on"] = np.asarray(res.af_on)[idx].astype(np.uint8)
-        payload = layout.encode(idx.size, values)
         meta = {"kind": type(res).__name__, "field": path, "dt": repr(dt), "stride": str(stride),
                 "n_samples": str(n), "n_logged": str(idx.size), "m": str(m), "l": str(l_),
                 "theta_logged": "yes" if with_theta else "no", "discrete": str(bool(getattr(res, "discrete", True)))}
-        ch = self._w.register_channel(topic, "protobuf", self._schema, meta)
+        meta.update(_ros2_channel_meta(SCHEMA_NAME, latched=False, depth=10))
+        ch = self._w.register_channel(topic, "cdr", self._schema, meta)
         self._topics.add(topic)
-        _add_rows(self._w, ch, _ns(values["t"]), payload, idx)
+        t_ns = _ns(values["t"])
+        block = RecordBlock([(ch, layout)])
+        self._w.add_block(block, block.encode(t_ns, idx.astype(np.uint32), [values]), t_ns)
         self.message_count += int(idx.size)
 
 
@@ -526,7 +503,7 @@ def write_rerun_blueprint(path: str | os.PathLike[str], channels: Mapping[str, I
                           *, application_id: str = "reproduce") -> str:
     """A Rerun blueprint (``.rbl``) that plots the log's signals: one tab per reproduction.
 
-    Rerun imports ``fel_mj.LtiSample`` as a queryable struct, not as plots; this blueprint
+    Rerun imports ``fel_mj_msgs/msg/LtiSample`` as a queryable struct, not as plots; this blueprint
     maps its fields onto time-series lines (``SeriesLines`` with the selectors ``.y[]``,
     ``.theta_norm``, ...): per run a tracking view (r, target, y, e) and a learning view
     (u_ff, u_fb, theta_norm; a and d for an AfResult), plus the ``/claims`` text log. Rerun applies a
@@ -569,7 +546,7 @@ def write_rerun_blueprint(path: str | os.PathLike[str], channels: Mapping[str, I
         names = field if (m == 1 or field == "theta_norm") else [f"{field}[{i}]" for i in range(m)]
         return rr.SeriesLines(names=names).visualizer(mappings=[VisualizerComponentMapping(
             target="Scalars:scalars", source_kind=ComponentSourceKind.SourceComponent,
-            source_component=f"{SCHEMA_NAME}:message", selector=f".{field}" + ("" if field == "theta_norm" else "[]"))])
+            source_component=RERUN_COMPONENT, selector=f".{field}" + ("" if field == "theta_norm" else "[]"))])
 
     def view(topic: str, title: str, fields: tuple[str, ...], m: int):
         return rrb.TimeSeriesView(origin="/", contents=[topic], name=title,
@@ -601,9 +578,10 @@ def write_rerun_blueprint(path: str | os.PathLike[str], channels: Mapping[str, I
     return path
 
 
-def _add_rows(w: Any, channel: int, t_ns: np.ndarray, payload: np.ndarray, seq: np.ndarray) -> None:
-    for r in range(payload.shape[0]):
-        w.add_message(channel, int(t_ns[r]), payload[r].tobytes(), int(t_ns[r]), int(seq[r]))
+def _ros2_channel_meta(typename: str, *, latched: bool, depth: int) -> dict[str, str]:
+    """rosbag2's channel metadata: the offered QoS and the type's REP-2016 hash."""
+    return {"offered_qos_profiles": schemas.qos_profiles_yaml(depth=depth, latched=latched),
+            "topic_type_hash": schemas.type_hash(typename)}
 
 
 def write_reproductions(path: str | os.PathLike[str], results: Mapping[str, Any] | Iterable[Any], *,

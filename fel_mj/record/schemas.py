@@ -35,7 +35,7 @@ from typing import Any, Callable, Mapping, Sequence
 import numpy as np
 
 __all__ = [
-    "PACKAGE", "SEGMENT", "CONTROLLER_STATE", "STRING", "JOINT_STATE", "TF_MESSAGE", "POINT_CLOUD2", "ROS_LOG",
+    "PACKAGE", "SEGMENT", "CONTROLLER_STATE", "LTI_SAMPLE", "STRING", "JOINT_STATE", "TF_MESSAGE", "POINT_CLOUD2", "ROS_LOG",
     "CLOCK", "SCHEMAS", "MSG_DIR", "msg_file", "typestore", "type_hash", "serialize", "deserialize",
     "FixedLayout", "joint_state_layout", "tf_layout", "controller_state_layout", "clock_layout",
     "PHASE_CODES", "SEGMENT_ARRAYS", "ROS_LOG_LEVELS", "time_split", "qos_profiles_yaml",
@@ -47,6 +47,7 @@ __all__ = [
 PACKAGE = "fel_mj_msgs"
 SEGMENT = f"{PACKAGE}/msg/Segment"
 CONTROLLER_STATE = f"{PACKAGE}/msg/ControllerState"
+LTI_SAMPLE = f"{PACKAGE}/msg/LtiSample"
 STRING = "std_msgs/msg/String"
 JOINT_STATE = "sensor_msgs/msg/JointState"
 TF_MESSAGE = "tf2_msgs/msg/TFMessage"
@@ -78,7 +79,7 @@ MSG_DIR: pathlib.Path = pathlib.Path(os.environ.get("FEL_MJ_MSGS", _msg_dir()))
 
 
 def msg_file(name: str) -> str:
-    """The text of ``ros2/fel_mj_msgs/msg/<name>.msg`` (``name`` "Segment" or "ControllerState")."""
+    """The text of ``ros2/fel_mj_msgs/msg/<name>.msg`` ("Segment", "ControllerState" or "LtiSample")."""
     return (MSG_DIR / f"{name}.msg").read_text()
 
 
@@ -127,6 +128,7 @@ _DEPS: dict[str, tuple[str, ...]] = {
     CLOCK: (_TIME[0],),
     SEGMENT: (_HEADER[0], _TIME[0]),
     CONTROLLER_STATE: (_HEADER[0], _TIME[0]),
+    LTI_SAMPLE: (),
 }
 
 

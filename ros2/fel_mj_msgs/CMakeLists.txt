@@ -8,6 +8,7 @@ find_package(std_msgs REQUIRED)
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Segment.msg"
   "msg/ControllerState.msg"
+  "msg/LtiSample.msg"
   DEPENDENCIES std_msgs
 )
 

@@ -3,9 +3,10 @@
 <package format="3">
   <name>fel_mj_msgs</name>
   <version>0.1.0</version>
-  <description>Message definitions of fel_mj's run logs (ROS 2 bags in MCAP): the full-rate
-    signals of a segment (Segment) and the learner's state per step (ControllerState).
-    Build it to play a fel_mj log with ros2 bag play.</description>
+  <description>Message definitions of fel_mj's logs (ROS 2 bags in MCAP): the full-rate
+    signals of a segment of an arm run (Segment), the learner's state per step (ControllerState),
+    and a sample of a paper reproduction's simulation (LtiSample). Build it to play a fel_mj log
+    with ros2 bag play.</description>
   <maintainer email="fel_mj@example.org">fel_mj</maintainer>
   <license>MIT</license>
 
