@@ -10,13 +10,11 @@ decodes format-1 files with the classes here.
 
 from __future__ import annotations
 
-from typing import Any
-
 from google.protobuf import descriptor_pb2
 
 from fel_mj.record.schemas import FixedLayout
 
-__all__ = ["SEGMENT_FIELDS", "fel_message_classes", "controller_state_layout", "varint", "LOG_LEVELS", "log_bytes"]
+__all__ = ["SEGMENT_FIELDS", "fel_message_classes", "controller_state_layout", "varint", "LOG_LEVELS"]
 
 
 PROTO_PACKAGE = "fel_mj"
@@ -129,20 +127,5 @@ def controller_state_layout(n_joints: int) -> FixedLayout:
     return FixedLayout(template=b"".join(parts), fields=fields)
 
 
-# --- Foxglove messages ---
-
+#: foxglove.Log levels (the events of format 1).
 LOG_LEVELS = {"debug": 1, "info": 2, "warning": 3, "error": 4, "fatal": 5}
-
-
-def _timestamp(msg_ts: Any, t_ns: int) -> None:
-    msg_ts.seconds = int(t_ns // 1_000_000_000)
-    msg_ts.nanos = int(t_ns % 1_000_000_000)
-
-
-def log_bytes(t_ns: int, level: str, message: str, name: str = "fel_mj") -> bytes:
-    """A ``foxglove.Log`` message."""
-    from foxglove_schemas_protobuf.Log_pb2 import Log
-
-    msg = Log(level=LOG_LEVELS[level], message=message, name=name)
-    _timestamp(msg.timestamp, t_ns)
-    return msg.SerializeToString()

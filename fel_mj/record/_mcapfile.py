@@ -10,7 +10,12 @@ import os
 
 from fel_mj.errors import LogFormatError
 
-__all__ = ["MCAP_MAGIC", "LOG_FORMAT", "READABLE_LOG_FORMATS", "check_mcap_file", "check_chunks"]
+try:  # zlib-ng's CRC-32 (the same checksum, with the CPU's carry-less multiply: ~10x zlib's here)
+    from zlib_ng.zlib_ng import crc32
+except ImportError:  # pragma: no cover - zlib-ng is a dependency; zlib's is the same function
+    from zlib import crc32
+
+__all__ = ["MCAP_MAGIC", "LOG_FORMAT", "READABLE_LOG_FORMATS", "check_mcap_file", "check_chunks", "crc32"]
 
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 #: Written into the ``fel_mj`` metadata record; the reader checks it. Format 3 (``fel_mj_msgs``
@@ -67,7 +72,6 @@ def check_chunks(path: str, summary) -> None:
         A chunk that does not decompress or fails its CRC.
     """
     import struct
-    import zlib
 
     head = struct.Struct("<BQQQQI")
     with open(path, "rb") as f:
@@ -91,7 +95,7 @@ def check_chunks(path: str, summary) -> None:
                     data = lz4.frame.decompress(data)
                 elif comp != "":
                     raise ValueError(f"unknown compression {comp!r}")
-                ok = len(data) == size and (crc == 0 or zlib.crc32(data) == crc)
+                ok = len(data) == size and (crc == 0 or crc32(data) == crc)
                 why = "" if ok else f"CRC or size check failed at offset {ci.chunk_start_offset}"
             except Exception as exc:  # a chunk whose framing or compressed data is broken
                 ok, why = False, f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"

@@ -1,14 +1,17 @@
 """Measure what logging costs: the same run with and without the recorders.
 
     python -m fel_mj.record.bench [--trials 10] [--repeats 5] [--view-rate 200] [--live] [--inline]
+    python -m fel_mj.record.bench --replay [--trials 10] [--repeats 7]
+    python -m fel_mj.record.bench --parts [--trials 10] [--repeats 7]
 
 Runs a digit-8 task (MIMO-FEL, no baselines) alternately with logging off and
 with the MCAP writer (and, with ``--live``, the Rerun stream to a file; with
 ``--inline``, also the MCAP writer writing in the loop's thread), interleaved,
 and prints the medians over the repetitions of each one's cost against the run
 without logging beside it: process CPU (the writer thread included), the loop
-thread's CPU, wall time; and the log size. Timings are only meaningful as ratios
-measured side by side on the same machine.
+thread's CPU, wall time; and the log size. With ``--replay``, the wall time of
+``fel-mj replay --save-rrd`` against Rerun's own ``rerun mcap convert`` on the same
+log. Timings are only meaningful as ratios measured side by side on the same machine.
 """
 
 from __future__ import annotations
@@ -121,6 +124,12 @@ def measure(trials: int = 10, repeats: int = 5, view_rate_hz: float = DEFAULT_VI
     thread_shares: list[float] = []
     write_character("8", config=RunConfig(trials=1, out_dir=out, baselines=False),
                     listeners=lambda d: cli.make_listeners(parser.parse_args(argv), d))  # warm-up: imports, caches
+    # The objects of the imports (some 95k: mujoco, numpy, rerun, ...) out of the collector's reach: a
+    # full (generation-2) collection of them takes ~100 ms, about a third of a run, and falls about once
+    # a run, in or out of the timed span, whether the run logs or not; frozen, the collections the
+    # run's own allocations trigger (the writer's included) still run and are charged to it.
+    gc.collect()
+    gc.freeze()
     for rep in range(repeats):
         order = modes[rep % len(modes):] + modes[:rep % len(modes)]
         for mode in order:
@@ -153,6 +162,7 @@ def measure(trials: int = 10, repeats: int = 5, view_rate_hz: float = DEFAULT_VI
                 fixeds.append(fixed)
                 size = os.path.getsize(os.path.join(r.run_dir, "run.mcap"))
                 sim = r.summary.sim_time_s
+    gc.unfreeze()
     res: dict[str, Any] = {"wall_off_s": _median([x["wall"] for x in runs["off"]]),
                            "cpu_off_s": _median([x["proc"] for x in runs["off"]])}
     for mode in modes[1:]:
@@ -169,6 +179,120 @@ def measure(trials: int = 10, repeats: int = 5, view_rate_hz: float = DEFAULT_VI
     return res
 
 
+def measure_parts(trials: int = 10, repeats: int = 7, view_rate_hz: float = DEFAULT_VIEW_RATE_HZ,
+                  out_dir: str | None = None) -> dict[str, float]:
+    """The writer's own work on a run's segments, in the caller's thread, part by part (process CPU [s]).
+
+    One ``trials``-trial MIMO-FEL run of the 8 (no baselines) is run once, its segments kept; then
+    ``repeats`` times: ``on_run_start``, the encoding of every segment, the writing of every
+    segment, ``on_run_end``, each the least of the repeats (the least disturbed by other processes).
+    ``loop_s`` is the run's own CPU time without logging (least of ``repeats`` runs).
+    """
+    from fel_mj.arm.api import RunConfig, write_character
+    from fel_mj.record.mcap_writer import McapRunWriter
+
+    out = out_dir or tempfile.mkdtemp(prefix="fel_mj_bench_parts_")
+    segs: list = []
+    info: list = []
+    cpu: dict[str, float] = {}
+
+    class _Keep(_CpuProbe):
+        def on_run_start(self, i):
+            info.append(i)
+            super().on_run_start(i)
+
+        def on_segment(self, seg):
+            segs.append(seg)
+
+    loops = []
+    for rep in range(repeats):
+        segs.clear()
+        gc.collect()
+        write_character("8", config=RunConfig(trials=trials, out_dir=out, baselines=False),
+                        listeners=lambda d: [_Keep(cpu, "start"), _CpuProbe(cpu, "end")])
+        loops.append(cpu["proc"])
+    parts: dict[str, list[float]] = {"start": [], "encode": [], "write": [], "end": []}
+    for rep in range(repeats):
+        w = McapRunWriter(os.path.join(out, f"parts{rep}.mcap"), view_rate_hz=view_rate_hz, threaded=False)
+        gc.collect()
+        t = time.process_time()
+        w.on_run_start(info[-1])
+        parts["start"].append(time.process_time() - t)
+        t = time.process_time()
+        enc = [w._encode_segment(s) for s in segs]
+        parts["encode"].append(time.process_time() - t)
+        t = time.process_time()
+        for e in enc:
+            w._write_segment(e)
+        parts["write"].append(time.process_time() - t)
+        t = time.process_time()
+        w.on_run_end(None, None)
+        parts["end"].append(time.process_time() - t)
+    out_ = {f"{k}_s": min(v) for k, v in parts.items()}
+    out_["writer_s"] = sum(out_.values())
+    out_["loop_s"] = min(loops)
+    out_["segments"] = len(segs)
+    return out_
+
+
+def measure_replay(trials: int = 10, repeats: int = 7, out_dir: str | None = None) -> dict[str, Any]:
+    """Wall time of ``fel-mj replay --save-rrd`` against ``rerun mcap convert`` on the same log, interleaved.
+
+    Two logs of one ``trials``-trial MIMO-FEL run of the 8 (made as ``fel-mj write`` makes them): one
+    with the run's prepared views (``run.views.rrd``) and one without (``--no-views``: the replay
+    derives them from the log). Each repetition times, as a user waits for them (a fresh process each,
+    imports included): ``rerun mcap convert LOG -o X.rrd``, the replay of the first log and the replay
+    of the second.
+
+    Returns
+    -------
+    dict
+        ``convert_s``, ``replay_views_s``, ``replay_derived_s`` (medians [s]), their lists, the ratios
+        ``views_ratio`` and ``derived_ratio`` (median of the per-repetition ratios), ``mcap_bytes``.
+    """
+    import shutil
+    import subprocess
+
+    from fel_mj.arm.api import RunConfig, write_character
+    from fel_mj.record import cli
+
+    out = out_dir or tempfile.mkdtemp(prefix="fel_mj_bench_replay_")
+    parser = argparse.ArgumentParser()
+    cli.add_arguments(parser)
+    logs = {}
+    for kind, argv in (("views", ["--no-figure"]), ("derived", ["--no-figure", "--no-views"])):
+        args = parser.parse_args(argv)
+        r = write_character("8", config=RunConfig(trials=trials, out_dir=os.path.join(out, kind)),
+                            listeners=lambda d, a=args: cli.make_listeners(a, d))[0]
+        logs[kind] = os.path.join(r.run_dir, "run.mcap")
+    rerun = shutil.which("rerun", path=os.path.dirname(sys.executable)) or "rerun"
+    fel_mj = shutil.which("fel-mj", path=os.path.dirname(sys.executable))
+    replay_cmd = [fel_mj, "replay"] if fel_mj else [sys.executable, "-m", "fel_mj", "replay"]
+    times: dict[str, list[float]] = {"convert": [], "views": [], "derived": []}
+
+    def timed(cmd: list[str], dest: str) -> float:
+        if os.path.exists(dest):
+            os.remove(dest)
+        t = time.perf_counter()
+        subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        return time.perf_counter() - t
+
+    for rep in range(repeats + 1):  # the first round warms the file cache and is not counted
+        dest = os.path.join(out, "out.rrd")
+        c = timed([rerun, "mcap", "convert", logs["views"], "-o", dest], dest)
+        v = timed([*replay_cmd, logs["views"], "--save-rrd", dest], dest)
+        d = timed([*replay_cmd, logs["derived"], "--save-rrd", dest], dest)
+        if rep:
+            times["convert"].append(c)
+            times["views"].append(v)
+            times["derived"].append(d)
+    return {"convert_s": _median(times["convert"]), "replay_views_s": _median(times["views"]),
+            "replay_derived_s": _median(times["derived"]), "times": times,
+            "views_ratio": _median([v / c for v, c in zip(times["views"], times["convert"])]),
+            "derived_ratio": _median([d / c for d, c in zip(times["derived"], times["convert"])]),
+            "mcap_bytes": os.path.getsize(logs["views"]), "trials": trials, "repeats": repeats}
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description="logging overhead of the MCAP writer (and the live Rerun stream)")
     p.add_argument("--trials", type=int, default=10, help="trials of the digit-8 MIMO-FEL run")
@@ -178,7 +302,32 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--live", action="store_true", help="also stream to Rerun (a file sink)")
     p.add_argument("--inline", action="store_true",
                    help="also time the MCAP writer writing in the loop's thread (no writer thread)")
+    p.add_argument("--replay", action="store_true",
+                   help="time `fel-mj replay --save-rrd` against `rerun mcap convert` on a log of the run instead")
+    p.add_argument("--parts", action="store_true",
+                   help="time the writer's own work on the run's segments, part by part, instead")
     a = p.parse_args(argv)
+    if a.parts:
+        r = measure_parts(a.trials, a.repeats, a.view_rate)
+        ms = {k: 1e3 * v for k, v in r.items() if k.endswith("_s")}
+        print(f"the writer on a {a.trials}-trial run of the 8 ({r['segments']} segments), in the caller's thread, "
+              f"process CPU, least of {a.repeats}:")
+        print(f"  start {ms['start_s']:.1f} ms, encoding {ms['encode_s']:.1f} ms, writing {ms['write_s']:.1f} ms, "
+              f"finish {ms['end_s']:.1f} ms: {ms['writer_s']:.1f} ms in all, against {ms['loop_s']:.0f} ms for the "
+              f"run without logging ({100 * r['writer_s'] / r['loop_s']:.1f}%)")
+        return 0
+    if a.replay:
+        r = measure_replay(a.trials, a.repeats)
+        t = r["times"]
+        print(f"a {a.trials}-trial run of the 8 ({r['mcap_bytes'] / 1e6:.1f} MB log), {a.repeats} interleaved "
+              f"repetitions, wall time of each command in a fresh process (medians, range):")
+        for key, label in (("convert", "rerun mcap convert LOG -o X.rrd"),
+                           ("views", "fel-mj replay LOG --save-rrd X.rrd  (the run's prepared views)"),
+                           ("derived", "fel-mj replay LOG --save-rrd X.rrd  (views derived from the log)")):
+            print(f"  {label:<66} {_median(t[key]):.3f} s ({min(t[key]):.3f}-{max(t[key]):.3f})")
+        print(f"replay / convert, median of the per-repetition ratios: {r['views_ratio']:.2f}x with the run's views, "
+              f"{r['derived_ratio']:.2f}x deriving them")
+        return 0
     r = measure(a.trials, a.repeats, a.view_rate, a.live, inline=a.inline)
     what = "MCAP + live Rerun" if a.live else "MCAP"
 

@@ -21,7 +21,6 @@ import io
 import json
 import os
 import struct
-import zlib
 from dataclasses import dataclass, field
 from typing import Any, Iterable, Mapping
 
@@ -29,7 +28,7 @@ import numpy as np
 
 from fel_mj.errors import LogFormatError
 from fel_mj.record import schemas
-from fel_mj.record._mcapfile import LOG_FORMAT, MCAP_MAGIC, READABLE_LOG_FORMATS, check_mcap_file
+from fel_mj.record._mcapfile import LOG_FORMAT, MCAP_MAGIC, READABLE_LOG_FORMATS, check_mcap_file, crc32
 
 __all__ = ["read_run", "RunLog", "SegmentLog", "Event", "check_mcap_file", "MCAP_MAGIC"]
 
@@ -304,8 +303,8 @@ def _fixed_size_messages(f, summary, channel_id: int, size: int) -> tuple[np.nda
         at = head.size + 4 + clen
         (rlen,) = struct.unpack_from("<Q", raw, at)
         data = _decompress(comp, raw[at + 8:at + 8 + rlen], usize)
-        if crc and zlib.crc32(data) != crc:
-            raise CRCValidationError(expected=crc, actual=zlib.crc32(data), record=ci)
+        if crc and crc32(data) != crc:
+            raise CRCValidationError(expected=crc, actual=crc32(data), record=ci)
         f.seek(mi_at)
         op, _rl, _ch, n = struct.unpack("<BQHI", f.read(15))
         if op != 0x07:

@@ -66,6 +66,7 @@ the next listener call.
 from __future__ import annotations
 
 import errno
+import functools
 import io
 import json
 import os
@@ -74,7 +75,6 @@ import struct
 import sys
 import threading
 import time
-import zlib
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Callable, Sequence
 
@@ -82,7 +82,7 @@ import numpy as np
 
 from fel_mj.errors import ConfigError, DiskFullError
 from fel_mj.record import schemas
-from fel_mj.record._mcapfile import LOG_FORMAT, READABLE_LOG_FORMATS
+from fel_mj.record._mcapfile import LOG_FORMAT, READABLE_LOG_FORMATS, crc32
 from fel_mj.record.checks import DEFAULT_VIEW_RATE_HZ, check_view_rate
 
 if TYPE_CHECKING:  # the reader imports this module's constants: it must not load the arm
@@ -162,6 +162,16 @@ def view_stride(dt: float, view_rate_hz: float) -> int:
 
 def _ns(t: np.ndarray) -> np.ndarray:
     return np.maximum(np.round(np.asarray(t, dtype=float) * 1e9), 0).astype(np.int64)
+
+
+@functools.lru_cache(maxsize=8)
+def _robot(path: str, mtime_ns: int, size: int):
+    """The kinematic chain and the URDF of an MJCF file, compiled once per version of the file (a
+    process that runs many arms on one model, a sweep or a benchmark, pays it once)."""
+    from fel_mj.record.urdf import chain_from_mjcf, load_model, mjcf_to_urdf
+
+    model = load_model(path)
+    return chain_from_mjcf(model), mjcf_to_urdf(model)
 
 
 def _params_npz(params: Any) -> bytes:
@@ -340,7 +350,7 @@ def _batch_writer_class():
             head = struct.pack("<BQHIQQ", 0x05, 2 + 4 + 8 + 8 + len(data), channel_id, 0, log_time, log_time)
             n = len(head) + len(data)
             chunk = struct.pack("<BQQQQIIQ", 0x06, 8 + 8 + 8 + 4 + 4 + 8 + n, log_time, log_time, n,
-                                zlib.crc32(data, zlib.crc32(head)), 0, n)
+                                crc32(data, crc32(head)), 0, n)
             start = stream.tell()
             stream.write(chunk)
             stream.write(head)
@@ -376,7 +386,7 @@ def _batch_writer_class():
             # the Chunk record, as Chunk.write builds it, written straight to the stream (no copy
             # of the compressed data through the record builder)
             head = struct.pack("<BQQQQI", 0x06, 8 + 8 + 8 + 4 + 4 + 4 + 8 + len(compressed), cb.message_start_time,
-                               cb.message_end_time, len(data), zlib.crc32(data)) \
+                               cb.message_end_time, len(data), crc32(data)) \
                 + struct.pack("<I", 4) + b"zstd" + struct.pack("<Q", len(compressed))
             stream.write(head)
             stream.write(compressed)
@@ -478,15 +488,17 @@ class McapRunWriter:
 
     # -- RunListener -------------------------------------------------------------------------
     def on_run_start(self, info: RunInfo) -> None:
-        from fel_mj.record.urdf import chain_from_mjcf, load_model
-
         # everything that can fail on bad input is done before the file exists
         self.info = info
         self.joint_names = tuple(info.joint_names)
         self.controller = str(info.controller)
         self.stride = view_stride(info.dt, self.view_rate_hz)
-        model = load_model(info.model_xml_path)  # compiled once for the chain and the URDF
-        chain = chain_from_mjcf(model)
+        path = os.fspath(info.model_xml_path)
+        try:
+            st = os.stat(path)
+        except OSError as exc:
+            raise ConfigError(f"MJCF model file {path!r} cannot be read: {exc.strerror}") from None
+        chain, urdf = _robot(os.path.abspath(path), st.st_mtime_ns, st.st_size)
         missing = [n for n in chain.moving_joint_names if n not in self.joint_names]
         if missing:
             raise ConfigError(f"joint names {list(self.joint_names)} miss the model's joints {missing}")
@@ -523,7 +535,7 @@ class McapRunWriter:
             self._thread.start()
         # the URDF and the file's first records: the writer thread's first job
         try:
-            self._submit(self._write_start, self._w, info, model, model_bytes, config_json)
+            self._submit(self._write_start, self._w, info, urdf, model_bytes, config_json)
         except BaseException:  # in the caller's thread (threaded=False): no on_run_end will follow
             self._close_quietly()
             raise
@@ -563,9 +575,8 @@ class McapRunWriter:
                 "topic_type_hash": schemas.type_hash(typename)}
         return w.register_channel(topic, "cdr", self._schema_ids[typename], meta)
 
-    def _write_start(self, w, info, model, model_bytes, config_json) -> None:
+    def _write_start(self, w, info, urdf: str, model_bytes, config_json) -> None:
         from fel_mj.record.rerun_views import rerun_ids
-        from fel_mj.record.urdf import mjcf_to_urdf
 
         meta = {
             "log_format": LOG_FORMAT,
@@ -598,7 +609,7 @@ class McapRunWriter:
         w.add_metadata("rosbag2", {"ROS_DISTRO": ROS_DISTRO})
         w.add_attachment(0, self.origin_ns, os.path.basename(info.model_xml_path), "application/xml", model_bytes)
         t0 = self.origin_ns
-        w.add_message(self.ch["/robot_description"], t0, schemas.string_bytes(mjcf_to_urdf(model)), t0)
+        w.add_message(self.ch["/robot_description"], t0, schemas.string_bytes(urdf), t0)
         if self.tf_static_frames:  # the fixed frames, once, at the start
             zero = np.zeros((1, len(self.joint_names)))
             fixed = [(j.parent, j.child, xyz[0], quat[0])
