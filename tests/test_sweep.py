@@ -326,7 +326,8 @@ def test_metric_row_marks_non_finite_results_diverged():
     bad = TrialMetrics(float("nan"), 2.0, 0.01, 0.5, 3.0, 1.0)
     assert not metric_row([good], pd=good, alpha_used=1.0, error=None, wall_time_s=0.0)["diverged"]
     row = metric_row([good, bad], pd=None, alpha_used=None, error=None, wall_time_s=0.0)
-    assert row["diverged"] and row["diverged_reason"] == "non-finite result: pen_error_rms_mm of trial 1"
+    # the second trial, numbered from 1 as everywhere
+    assert row["diverged"] and row["diverged_reason"] == "non-finite result: pen_error_rms_mm of trial 2"
     assert math.isnan(row["pct_of_pd_last"]) and math.isnan(row["alpha_used"])
 
 

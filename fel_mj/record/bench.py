@@ -122,7 +122,7 @@ def measure(trials: int = 10, repeats: int = 5, view_rate_hz: float = DEFAULT_VI
     shares: list[float] = []
     fixeds: list[float] = []
     thread_shares: list[float] = []
-    write_character("8", config=RunConfig(trials=1, out_dir=out, baselines=False),
+    write_character("8", config=RunConfig(trials=1, out_dir=out, baselines=False, controller="mimo-fel"),
                     listeners=lambda d: cli.make_listeners(parser.parse_args(argv), d))  # warm-up: imports, caches
     # The objects of the imports (some 95k: mujoco, numpy, rerun, ...) out of the collector's reach: a
     # full (generation-2) collection of them takes ~100 ms, about a third of a run, and falls about once
@@ -208,7 +208,7 @@ def measure_parts(trials: int = 10, repeats: int = 7, view_rate_hz: float = DEFA
     for rep in range(repeats):
         segs.clear()
         gc.collect()
-        write_character("8", config=RunConfig(trials=trials, out_dir=out, baselines=False),
+        write_character("8", config=RunConfig(trials=trials, out_dir=out, baselines=False, controller="mimo-fel"),
                         listeners=lambda d: [_Keep(cpu, "start"), _CpuProbe(cpu, "end")])
         loops.append(cpu["proc"])
     parts: dict[str, list[float]] = {"start": [], "encode": [], "write": [], "end": []}
@@ -262,8 +262,8 @@ def measure_replay(trials: int = 10, repeats: int = 7, out_dir: str | None = Non
     logs = {}
     for kind, argv in (("views", ["--no-figure"]), ("derived", ["--no-figure", "--no-views"])):
         args = parser.parse_args(argv)
-        r = write_character("8", config=RunConfig(trials=trials, out_dir=os.path.join(out, kind)),
-                            listeners=lambda d, a=args: cli.make_listeners(a, d))[0]
+        cfg = RunConfig(trials=trials, out_dir=os.path.join(out, kind), controller="mimo-fel")
+        r = write_character("8", config=cfg, listeners=lambda d, a=args: cli.make_listeners(a, d))[0]
         logs[kind] = os.path.join(r.run_dir, "run.mcap")
     rerun = shutil.which("rerun", path=os.path.dirname(sys.executable)) or "rerun"
     fel_mj = shutil.which("fel-mj", path=os.path.dirname(sys.executable))
