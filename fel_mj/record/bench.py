@@ -3,6 +3,7 @@
     python -m fel_mj.record.bench [--trials 10] [--repeats 5] [--view-rate 200] [--live] [--inline]
     python -m fel_mj.record.bench --replay [--trials 10] [--repeats 7]
     python -m fel_mj.record.bench --parts [--trials 10] [--repeats 7]
+    valgrind --tool=cachegrind --cache-sim=no python -m fel_mj.record.bench --once {none,off,on,inline}
 
 Runs a digit-8 task (MIMO-FEL, no baselines) alternately with logging off and
 with the MCAP writer (and, with ``--live``, the Rerun stream to a file; with
@@ -293,6 +294,45 @@ def measure_replay(trials: int = 10, repeats: int = 7, out_dir: str | None = Non
             "mcap_bytes": os.path.getsize(logs["views"]), "trials": trials, "repeats": repeats}
 
 
+def run_once(mode: str, trials: int = 10, view_rate_hz: float = DEFAULT_VIEW_RATE_HZ) -> None:
+    """One warm-up run (imports, caches), then one ``trials``-trial MIMO-FEL run of the 8 in ``mode``.
+
+    For an instruction count, which other processes do not disturb: under valgrind, the
+    difference between two modes is the cost of logging in instructions, ``none`` (the
+    warm-up alone) the part to subtract for the run itself::
+
+        valgrind --tool=cachegrind --cache-sim=no python -m fel_mj.record.bench --once MODE
+
+    ``mode``: ``none``, ``off`` (no listener), ``on`` (the MCAP writer and its thread) or
+    ``inline`` (the MCAP writer in the loop's thread).
+    """
+    from fel_mj.arm.api import RunConfig, write_character
+    from fel_mj.record import cli
+
+    parser = argparse.ArgumentParser()
+    cli.add_arguments(parser)
+    args = parser.parse_args(["--view-rate", str(view_rate_hz), "--no-figure", "--no-views"])
+
+    def lis(d, m):
+        if m == "off":
+            return []
+        xs = cli.make_listeners(args, d)
+        for x in xs:
+            if hasattr(x, "threaded"):
+                x.threaded = m == "on"
+        return xs
+
+    with tempfile.TemporaryDirectory(prefix="fel_mj_bench_once_") as out:
+        write_character("8", config=RunConfig(trials=1, out_dir=out, baselines=False, controller="mimo-fel"),
+                        listeners=lambda d: lis(d, "on"))
+        gc.collect()
+        gc.freeze()  # as in measure()
+        if mode != "none":
+            write_character("8", config=RunConfig(trials=trials, out_dir=out, baselines=False, controller="mimo-fel"),
+                            listeners=lambda d: lis(d, mode))
+        gc.unfreeze()
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(description="logging overhead of the MCAP writer (and the live Rerun stream)")
     p.add_argument("--trials", type=int, default=10, help="trials of the digit-8 MIMO-FEL run")
@@ -306,7 +346,13 @@ def main(argv: list[str] | None = None) -> int:
                    help="time `fel-mj replay --save-rrd` against `rerun mcap convert` on a log of the run instead")
     p.add_argument("--parts", action="store_true",
                    help="time the writer's own work on the run's segments, part by part, instead")
+    p.add_argument("--once", choices=("none", "off", "on", "inline"), default=None, metavar="MODE",
+                   help="a warm-up and one run in MODE (none, off, on, inline), nothing printed: to count "
+                        "instructions under valgrind")
     a = p.parse_args(argv)
+    if a.once is not None:
+        run_once(a.once, a.trials, a.view_rate)
+        return 0
     if a.parts:
         r = measure_parts(a.trials, a.repeats, a.view_rate)
         ms = {k: 1e3 * v for k, v in r.items() if k.endswith("_s")}
