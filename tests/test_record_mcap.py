@@ -395,6 +395,57 @@ def test_two_real_runs_with_the_same_seed_log_the_same_arrays(tmp_path):
     assert sum(m.startswith("run start") for m in msgs) == 1 and sum(" done:" in m for m in msgs) == 2
 
 
+def test_logging_on_and_off_give_the_same_trajectories(tmp_path):
+    """The same seeded run with no recorder, the writer thread and the writer in the loop's thread:
+    every array of every segment is the same, bit for bit, and the log holds exactly those arrays."""
+    from fel_mj.arm import write_character
+    from fel_mj.arm.api import RunConfig
+
+    class Keep:
+        def __init__(self):
+            self.segs = []
+
+        def on_run_start(self, info):
+            pass
+
+        def on_segment(self, seg):
+            self.segs.append({name: np.array(getattr(seg, name)) for name in schemas.SEGMENT_ARRAYS})
+
+        def on_event(self, t, level, message):
+            pass
+
+        def on_run_end(self, summary, error):
+            pass
+
+    runs, logs = {}, {}
+    for mode in ("off", "thread", "inline"):
+        keep = Keep()
+
+        def lis(d, mode=mode, keep=keep):
+            if mode == "off":
+                return [keep]
+            return [McapRunWriter(d / "run.mcap", threaded=mode == "thread"), keep]
+
+        cfg = RunConfig(trials=2, out_dir=str(tmp_path / mode), baselines=False, seed=5, noise_std=1e-4,
+                        controller="mimo-fel")
+        res = write_character("8", config=cfg, listeners=lis)[0]
+        runs[mode] = keep.segs
+        if mode != "off":
+            logs[mode] = read_run(res.run_dir / "run.mcap")
+    assert len(runs["off"]) == 3  # two trials and the return between them
+    for mode in ("thread", "inline"):
+        assert len(runs[mode]) == len(runs["off"])
+        for k, (a, b) in enumerate(zip(runs["off"], runs[mode])):
+            for name in schemas.SEGMENT_ARRAYS:
+                np.testing.assert_array_equal(a[name], b[name], err_msg=f"{mode} segment {k} {name}")
+        logged = logs[mode].segments
+        assert len(logged) == len(runs["off"])
+        for k, (a, seg) in enumerate(zip(runs["off"], logged)):
+            for name in schemas.SEGMENT_ARRAYS:
+                np.testing.assert_array_equal(np.asarray(seg.arrays[name]).reshape(a[name].shape), a[name],
+                                              err_msg=f"{mode} log segment {k} {name}")
+
+
 def test_no_seed_is_absent_not_empty(tmp_path, segments):
     """A run without a seed: no "seed" (nor empty git commit) in the fel_mj record; read_run gives None."""
     from mcap.reader import make_reader
