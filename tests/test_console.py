@@ -121,6 +121,10 @@ def test_no_help_shows_a_default_twice_and_every_default_is_a_value(name):
         for d in re.findall(r"\(default:? ([^)]*)\)?", para):
             # a value as one types it: no Python list or tuple, no name of a constant or a call
             assert not re.search(r"[\[\]]|fel_mj\.|\w+\.\w+\(|DEFAULT_", d), (opt, para)
+            # nor the value said again as an example ("e.g. X (default: X)")
+            rest = re.sub(r"\(default:? [^)]*\)?", "", para, count=1)
+            said = re.search(r"e\.g\.[^()]*(?<![\w.])" + re.escape(d.strip()) + r"(?![\w.])", rest)
+            assert len(d.strip()) < 3 or not said, (opt, para)
 
 
 def test_one_name_per_concept_across_the_subcommands():

@@ -66,7 +66,7 @@ def main(argv=None, prog: str = "fel-mj generalize") -> int:
                         "('nl-mimo-fel law=information,ilc')")
     p.add_argument("--train", default="8", help="training tasks: characters (e.g. 80), 'ellipse', comma-separated, "
                                                 "or 'curriculum' (8,0,ellipse)")
-    p.add_argument("--tests", default="".join(DEFAULT_TESTS), help="test characters, e.g. 0123456789Sae")
+    p.add_argument("--tests", default="".join(DEFAULT_TESTS), help="test characters, one string (e.g. 08S)")
     p.add_argument("--trials", type=int, default=10, help="trials per training task")
     p.add_argument("--sequence", default="0123456789", help="the writing session's characters")
     p.add_argument("--passes", type=int, default=2, help="passes of the writing session")
