@@ -18,6 +18,9 @@ from typing import Any, Callable
 from fel_mj._argparse import deprecated_alias
 from fel_mj.errors import ConfigError, DiskFullError, DivergedError, FelError
 
+# The arm room is imported where a function needs it, not here: commands that only parse options
+# (reproduce, replay, recover) would otherwise pay for mujoco, the learners and scipy.signal.
+
 __all__ = ["EXIT_OK", "EXIT_BAD_INPUT", "EXIT_DIVERGED", "EXIT_DISK_FULL", "EXIT_INTERRUPTED", "EXIT_TERMINATED",
            "Parser", "HelpFormatter", "pair", "controller_option", "run_parser",
            "config_from_args", "run_main", "guarded"]
@@ -31,6 +34,13 @@ EXIT_DIVERGED = 3
 EXIT_DISK_FULL = 4
 EXIT_INTERRUPTED = 130
 EXIT_TERMINATED = 143
+
+
+def parse_option_value(text: str):
+    """:func:`fel_mj.arm.learners.base.parse_option_value` (imported when first used)."""
+    from fel_mj.arm.learners.base import parse_option_value as parse
+
+    return parse(text)
 
 
 def controller_option(text: str) -> tuple[str, Any]:

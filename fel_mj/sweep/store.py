@@ -26,8 +26,8 @@ import pyarrow.parquet as pq
 
 from fel_mj._io import write_bytes_atomic, write_text_atomic
 from fel_mj.errors import ConfigError
-from fel_mj.sweep.grid import RUN_FIELDS, Grid, _kind
-from fel_mj.sweep.runner import METRIC_COLUMNS
+from fel_mj.sweep.columns import table_schema
+from fel_mj.sweep.grid import Grid
 
 __all__ = ["SweepFolder", "row_schema", "rows_to_table", "read_table", "MANIFEST", "TABLE"]
 
@@ -35,36 +35,10 @@ MANIFEST = "manifest.json"
 TABLE = "results.parquet"
 _FORMAT = "fel_mj.sweep"
 
-_ARROW = {"float64": pa.float64(), "int64": pa.int64(), "bool": pa.bool_(), "string": pa.string(),
-          "list<float64>": pa.list_(pa.float64())}
-
-
-def _option_type(values: Sequence[Any]) -> str:
-    vals = [v for v in values if v is not None]
-    if vals and all(isinstance(v, bool) for v in vals):
-        return "bool"
-    if vals and all(isinstance(v, int) and not isinstance(v, bool) for v in vals):
-        return "int64"
-    if vals and all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in vals):
-        return "float64"
-    return "string"
-
-
-def row_schema(grid: Grid) -> pa.Schema:
-    """The table's columns: every input (RunConfig, options, model factors, task), then the metrics."""
-    cols: list[tuple[str, str]] = [("grid_index", "int64")]
-    for name in RUN_FIELDS:
-        kind = _kind(name).rstrip("?")
-        if kind == "pair":
-            cols += [(f"{name}_shoulder", "float64"), (f"{name}_elbow", "float64")]
-        else:
-            cols.append((name, {"bool": "bool", "int": "int64", "float": "float64"}.get(kind, "string")))
-    cols.append(("controller_options", "string"))
-    cols += [(k, _option_type(v)) for k, v in grid.axes.items() if k.startswith("controller_options.")]
-    cols += [(k, "float64") for k in ("mass_scale", "damping_scale", "armature_scale", "tool_mass")]
-    cols += [("character", "string"), ("duration", "float64"), ("height", "float64")]
-    cols += list(METRIC_COLUMNS.items())
-    return pa.schema([pa.field(n, _ARROW[t]) for n, t in cols])
+def row_schema(grid: Grid, extra=()) -> pa.Schema:
+    """The table's columns: every input (resolved), then the metrics (and a runner's ``extra``), units in
+    each field's metadata (:mod:`fel_mj.sweep.columns`)."""
+    return table_schema(grid, extra)
 
 
 def rows_to_table(rows: Sequence[Mapping[str, Any]], schema: pa.Schema) -> pa.Table:
@@ -106,11 +80,13 @@ class SweepFolder:
     chunks : list of (start, stop)
     """
 
-    def __init__(self, path, grid: Grid, chunks: Sequence[tuple[int, int]]) -> None:
+    def __init__(self, path, grid: Grid, chunks: Sequence[tuple[int, int]], columns=(),
+                 tags: Mapping[str, Any] | None = None) -> None:
         self.path = pathlib.Path(path).expanduser()
         self.grid = grid
         self.chunks = [tuple(c) for c in chunks]
-        self.schema = row_schema(grid)
+        self.schema = row_schema(grid, columns)
+        self.tags = dict(tags or {})
         self.parts = self.path / "parts"
 
     # --------------------------------------------------------------- checks
@@ -174,7 +150,7 @@ class SweepFolder:
                    "grid_hash": self.grid.hash(), "n_runs": self.grid.n_runs, "chunk_size": chunk_size,
                    "chunks": [list(c) for c in self.chunks], "runner": runner, "engine": engine,
                    "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-                   "fel_mj_version": __version__, "git_commit": git_commit()}
+                   "fel_mj_version": __version__, "git_commit": git_commit(), "tags": self.tags}
             write_text_atomic(self.path / MANIFEST, json.dumps(doc, indent=2) + "\n")
         (self.path / TABLE).unlink(missing_ok=True)  # a table is only ever the complete one
         return [i for i in range(len(self.chunks)) if not self._part_ok(i)]

@@ -13,7 +13,10 @@ import numpy as np
 
 from fel_mj.errors import ConfigError
 
-__all__ = ["ClaimRow", "ExperimentResult", "save_figure", "envelope"]
+__all__ = ["ClaimRow", "ExperimentResult", "save_figure", "envelope", "new_figure", "lean"]
+
+#: Resolution of the reproductions' PNGs [dots per inch].
+DPI = 90
 
 
 @dataclass(frozen=True)
@@ -92,11 +95,39 @@ class ExperimentResult:
         save_figure(fig, path)
 
 
-def save_figure(fig, path) -> None:
-    """Write a matplotlib figure to ``path`` as PNG, atomically (fel_mj._io); closes it."""
-    import io
+def new_figure(nrows: int, ncols: int, figsize, **subplots):
+    """A matplotlib Figure and its axes, without pyplot (no global state, ~0.1 s less to import).
 
-    import matplotlib.pyplot as plt
+    Returns ``(fig, axes)`` as :meth:`matplotlib.figure.Figure.subplots` gives them.
+    """
+    import matplotlib
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize)
+    # titles at a fixed height (axes.titley = 1): matplotlib otherwise places each title above the
+    # tight bounding box of its axis at every draw, a third of the figures' drawing time
+    with matplotlib.rc_context({"axes.titley": 1.0}):
+        return fig, fig.subplots(nrows, ncols, **subplots)
+
+
+def lean(*axes) -> None:
+    """Fewer ticks on these axes: no minor ticks on a log axis, at most about five major ones on a
+    linear axis. Ticks are most of matplotlib's drawing time (a tick is a handful of artists, each
+    reading the rc parameters), and the figures read the same with fewer."""
+    from matplotlib.ticker import MaxNLocator, NullLocator
+
+    for ax in axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            if axis.get_scale() == "log":
+                axis.set_minor_locator(NullLocator())
+            elif axis.get_scale() == "linear":
+                axis.set_major_locator(MaxNLocator(nbins=5, steps=[1, 2, 2.5, 5, 10]))
+
+
+def save_figure(fig, path) -> None:
+    """Write a matplotlib figure to ``path`` as PNG, atomically (fel_mj._io); closes it if pyplot holds it."""
+    import io
+    import sys
 
     from fel_mj._io import write_bytes_atomic
 
@@ -106,10 +137,12 @@ def save_figure(fig, path) -> None:
         if not os.path.isdir(d):
             raise ConfigError(f"cannot write {path}: folder {d} does not exist")
         buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=110)
+        lean(*fig.axes)
+        fig.savefig(buf, format="png", dpi=DPI)
         write_bytes_atomic(path, buf.getvalue())
     finally:
-        plt.close(fig)
+        if "matplotlib.pyplot" in sys.modules:
+            sys.modules["matplotlib.pyplot"].close(fig)
 
 
 def envelope(t, y, buckets: int = 2000):
