@@ -266,7 +266,7 @@ def test_a_diverging_arm_is_a_row_and_does_not_stop_the_chunk():
     assert not ok["diverged"] and ok["trials_done"] == 2 and math.isfinite(ok["rms_last_mm"])
     phys = by[(1e-6, 10.0)]
     assert phys["diverged"] and "non-finite physics" in phys["diverged_reason"]
-    assert phys["diverged_reason"].startswith("DivergedError: diverged in write segment of trial 0")
+    assert phys["diverged_reason"].startswith("DivergedError: diverged in write segment of trial 1")
     over = by[(1.0, 1e300)]
     assert over["diverged"] and "torque limit" in over["diverged_reason"]
     assert [r["grid_index"] for r in rows] == list(range(4))
@@ -330,7 +330,8 @@ def test_metric_row_marks_non_finite_results_diverged():
     bad = TrialMetrics(float("nan"), 2.0, 0.01, 0.5, 3.0, 1.0)
     assert not metric_row([good], pd=good, error=None, wall_time_s=0.0)["diverged"]
     row = metric_row([good, bad], pd=None, error=None, wall_time_s=0.0)
-    assert row["diverged"] and row["diverged_reason"] == "non-finite result: pen_error_rms_mm of trial 1"
+    # the second trial, numbered from 1 as everywhere
+    assert row["diverged"] and row["diverged_reason"] == "non-finite result: pen_error_rms_mm of trial 2"
     assert row["pct_of_pd_last"] is None and row["pd_rms_mm"] is None  # no baseline: null, not NaN
     none = metric_row([], pd=None, error=None, wall_time_s=0.0)
     assert none["diverged"] and none["rms_last_mm"] is None and none["diverged_reason"] == "no trial finished"

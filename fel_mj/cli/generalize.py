@@ -61,12 +61,12 @@ def _chars(text: str) -> list[str]:
 
 def main(argv=None, prog: str = "fel-mj generalize") -> int:
     p = Parser(prog=prog, description=__doc__.splitlines()[0], formatter_class=HelpFormatter)
-    p.add_argument("--learners", type=_learners, default=list(DEFAULT_LEARNERS),
-                   help=f"comma-separated learner names, each optionally with options "
-                        f"('nl-mimo-fel law=information,ilc'); default: {','.join(DEFAULT_LEARNERS)}")
+    p.add_argument("--learners", type=_learners, default=list(DEFAULT_LEARNERS), metavar="NAME,NAME,...",
+                   help="comma-separated learner names, each optionally with options "
+                        "('nl-mimo-fel law=information,ilc')")
     p.add_argument("--train", default="8", help="training tasks: characters (e.g. 80), 'ellipse', comma-separated, "
                                                 "or 'curriculum' (8,0,ellipse)")
-    p.add_argument("--tests", default="".join(DEFAULT_TESTS), help="test characters, e.g. 0123456789Sae")
+    p.add_argument("--tests", default="".join(DEFAULT_TESTS), help="test characters, one string (e.g. 08S)")
     p.add_argument("--trials", type=int, default=10, help="trials per training task")
     p.add_argument("--sequence", default="0123456789", help="the writing session's characters")
     p.add_argument("--passes", type=int, default=2, help="passes of the writing session")
@@ -87,7 +87,7 @@ def main(argv=None, prog: str = "fel-mj generalize") -> int:
     p.add_argument("--curve", action="store_true",
                    help="also the generalization curve: zero-shot over the digits after training on the 8, "
                         "on 8+0+3, and on all but the test digit")
-    p.add_argument("--out-dir", default="logs", help="parent folder of the run folder")
+    p.add_argument("--out-dir", default="logs", metavar="DIR", help="parent folder of the run folder")
     args = p.parse_args(argv)
 
     def body() -> int:
