@@ -342,10 +342,10 @@ def test_direct_inverse_is_identification_and_exact_on_the_ideal_arm(arm, refs):
 def test_quantization_does_not_bias_the_instrumental_variable_fit(arm, refs):
     """A 204,800-count encoder (the desktop's) and its velocity estimate: the IV fit stays within a stated bound.
 
-    The angle is quantized to 3.1e-5 rad. On the 2 (3 trials) the feedforward that the instrumental-variable
-    fit learns (with the velocity it takes by one backward difference of the measured angle,
-    ``velocity="angle"``) stays within 1 % RMS of the exact fit's torque along the path (measured 0.03 %);
-    least squares on the same data is off by 7.1 %: the errors-in-variables bias.
+    The angle is quantized to 3.1e-5 rad and the velocity estimated from it. On the 2 (3 trials) the
+    feedforward that the instrumental-variable fit learns stays within 0.5 % RMS of the exact fit's
+    torque along the path (measured 0.15 %); least squares on the same data is off by 0.74 %, 5x more:
+    the errors-in-variables bias.
     """
     ref = refs["2"]
     enc = HardwareProfile(name="encoder", encoder_counts=4096, gear_ratio=50.0, velocity_filter_hz=250.0)
@@ -355,11 +355,11 @@ def test_quantization_does_not_bias_the_instrumental_variable_fit(arm, refs):
     tau = Y @ exact.params()["theta"][0]
     err = {}
     for est in ("iv", "ls"):
-        lr = make_learner("direct-inverse", estimator=est, velocity="angle")
+        lr = make_learner("direct-inverse", estimator=est)
         _rms(arm, lr, ref, trials=3, learn=True, hardware=enc)
         err[est] = np.sqrt(np.mean((Y @ lr.params()["theta"][0] - tau) ** 2) / np.mean(tau ** 2))
-    assert err["iv"] < 0.01, err
-    assert err["ls"] > 10 * err["iv"], err
+    assert err["iv"] < 0.005, err
+    assert err["ls"] > 3 * err["iv"], err
 
 
 def test_direct_inverse_refuses_a_basis_not_affine_in_the_acceleration():
@@ -396,7 +396,7 @@ def test_learner_modules_read_no_model():
     ("nl-mimo-fel", {"alpha": 1.0}, "alpha"),
     ("nl-mimo-fel-online", {"alpha": -1.0}, "alpha"),
     ("direct-inverse", {"estimator": "tls"}, "estimator"),
-    ("direct-inverse", {"velocity": "exact"}, "velocity"),
+    ("direct-inverse", {"velocity": "angle"}, "unexpected keyword argument 'velocity'"),
     ("direct-inverse", {"cutoff": 0.0}, "cutoff"),
 ])
 def test_bad_options(kind, opts, match):

@@ -29,7 +29,7 @@ DESKTOP_LEARNERS: tuple[tuple[str, str, Mapping[str, Any]], ...] = (
     ("nonlinear MIMO-FEL (default: Lagrangian basis, Coulomb + Stribeck friction)", "nl-mimo-fel", {}),
     ("nonlinear MIMO-FEL without dry friction", "nl-mimo-fel", {"friction_v0": None, "stribeck": []}),
     ("nonlinear MIMO-FEL, revolute basis (trig x motion)", "nl-mimo-fel", {"basis": "revolute"}),
-    ("direct inverse modelling (IV, velocity from the angle)", "direct-inverse", {"velocity": "angle"}),
+    ("direct inverse modelling (identification, IV)", "direct-inverse", {}),
     ("linear MIMO-FEL (default)", "mimo-fel", {}),
 )
 

@@ -79,12 +79,9 @@ class DirectInverse(BasisLearner):
     name = "direct-inverse"
 
     def __init__(self, *, estimator: str = "iv", cutoff: float = 20.0, regularization: float = 1e-6,
-                 velocity: str = "measured",
+
                  basis="lagrangian", time_scale=_DEFAULT, harmonics=_DEFAULT,
                  base_angle=_DEFAULT, friction_v0=_DEFAULT, stribeck=_DEFAULT, **kw) -> None:
-        if velocity not in ("measured", "angle"):
-            raise ConfigError(f"velocity must be 'measured' or 'angle', got {velocity!r}")
-        self.velocity = velocity
         if estimator not in ESTIMATORS:
             raise ConfigError(f"estimator must be one of {', '.join(ESTIMATORS)}, got {estimator!r}")
         self.estimator = estimator
@@ -116,7 +113,6 @@ class DirectInverse(BasisLearner):
 
     def options(self):
         return {"estimator": self.estimator, "cutoff": self.cutoff, "regularization": self.regularization,
-                "velocity": self.velocity,
                 **self.basis.options(), "param_names": self.basis.param_names()}
 
     def reset(self, dt):
@@ -168,11 +164,7 @@ class DirectInverse(BasisLearner):
         Zr = self.filtered_rows(np.asarray(ref.q, float), np.asarray(s.qd, float))
         for a in range(self.n_arms):
             q = np.asarray(signals.q, float)[:, a]
-            if self.velocity == "measured":
-                v = np.asarray(signals.qd, float)[:, a]
-            else:  # the backward difference of the measured angle (the sampled arm's own velocity)
-                v = np.diff(q, axis=0, prepend=q[:1])
-                v /= self.dt
+            v = np.asarray(signals.qd, float)[:, a]  # the sensing stage's velocity, differenced once below
             tau = np.asarray(signals.u_ff, float)[:, a] + np.asarray(signals.u_fb, float)[:, a]
             # seen q(k) is the true q(k - d): the torque of step k moved the arm from q(k) (seen at k + d)
             n = q.shape[0] - d
