@@ -13,10 +13,10 @@ from fel_mj.cli import bench
     (["--batch-reps", "0"], "--batch-reps must be >= 1"),
     (["--batch-n", "0,16"], "arm counts must be >= 1"),
     (["--batch-n", "16,x"], "expected comma-separated arm counts"),
-    (["--nthread", "0"], "--nthread must be >= 1"),
+    (["--nthread", "0"], "--nthread must be from 1 to"),
     (["--trials", "0"], "--trials must be >= 1"),
     (["--figure", "f.png", "--no-batch"], "drop --no-batch"),
-    (["--figure", "/no/such/dir/f.png"], "no such directory"),
+    (["--figure", "/no/such/dir/f.png"], "does not exist"),
     (["--char", "@", "--no-batch"], "@"),
 ])
 def test_bad_input_is_one_line_and_exit_2(argv, match, capsys):

@@ -135,7 +135,7 @@ def test_replay_save_is_rerun_s_import_plus_the_views_derived_from_the_log(run_l
     # the replay refuses to overwrite
     again = subprocess.run([sys.executable, os.path.join(REPO, "scripts", "replay.py"), str(run_log), "--save-rrd",
                             str(out)], capture_output=True, text=True)
-    assert again.returncode == 2 and "already exists" in again.stderr
+    assert again.returncode == 2 and "exists: choose another file, or give --overwrite" in again.stderr
 
 
 def test_a_run_leaves_its_views_and_the_replay_merges_them_with_rerun_tools_only(tmp_path):
@@ -206,11 +206,10 @@ def test_cli_listeners(tmp_path, monkeypatch):
     assert live.connect == "rerun+http://127.0.0.1:9876/proxy"
     live = cli.make_listeners(parse("--no-mcap", "--no-figure", "--connect", "rerun+http://127.0.0.1:9/proxy"), tmp_path)[0]
     assert live.connect == "rerun+http://127.0.0.1:9/proxy"
-    # a second run with the same --save-rrd path gets its own file, never the first one's
+    # an existing --save-rrd file is refused (never written over, never silently renamed) unless --overwrite
     (tmp_path / "taken.rrd").write_bytes(b"first run")
-    ls = cli.make_listeners(parse("--no-mcap", "--no-figure", "--save-rrd", str(tmp_path / "taken.rrd")),
-                            tmp_path / "20261212-0800-digit-8")
-    assert ls[0].save == str(tmp_path / "taken-20261212-0800-digit-8.rrd")
+    with pytest.raises(ConfigError, match="taken.rrd exists: choose another file, or give --overwrite"):
+        cli.make_listeners(parse("--no-mcap", "--no-figure", "--save-rrd", str(tmp_path / "taken.rrd")), tmp_path)
     assert (tmp_path / "taken.rrd").read_bytes() == b"first run"
     with pytest.raises(ConfigError, match="--spawn needs a display"):
         cli.make_listeners(parse("--spawn"), tmp_path)

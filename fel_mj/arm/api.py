@@ -149,7 +149,8 @@ class RunConfig:
         if self.alpha is not None:
             _number("alpha", self.alpha, strict=True)
         _nonneg("delay_ms", self.delay_ms)
-        _nonneg("noise_std", self.noise_std)
+        if _nonneg("noise_std", self.noise_std) > math.pi:  # half a turn of noise is no sensor (1e300 made NaN)
+            raise ConfigError(f"noise_std must be at most pi rad, got {self.noise_std!r}")
         rd = _nonneg("return_duration", self.return_duration)
         if rd < 0.05:
             raise ConfigError(f"return_duration must be at least 0.05 s, got {self.return_duration!r}")
@@ -267,18 +268,12 @@ def build_learner(config: RunConfig, arm, spec=None, alpha=None, options: Mappin
 
 
 def _check_out_file(path: str | None, what: str, overwrite: bool = False) -> None:
-    """The one checker of an output file the user names: a file path in a writable folder, not there yet."""
+    """The one checker of an output file the user names (:func:`fel_mj.outfiles.check_output_file`)."""
     if path is None:
         return
-    p = pathlib.Path(path).expanduser()
-    if p.is_dir():
-        raise ConfigError(f"{what} {p} is a folder, expected a file path")
-    if not p.parent.is_dir():
-        raise ConfigError(f"{what}: folder {p.parent} does not exist")
-    if not os.access(p.parent, os.W_OK):
-        raise ConfigError(f"{what}: folder {p.parent} is not writable")
-    if p.exists() and not overwrite:
-        raise ConfigError(f"{what} {p} exists: choose another file, or give --overwrite to replace it")
+    from fel_mj.outfiles import check_output_file
+
+    check_output_file(path, what, overwrite=overwrite)
 
 
 def _output_files(config: RunConfig) -> None:
@@ -465,7 +460,8 @@ def run_task(reference: Reference, *, task: str, config: RunConfig = RunConfig()
     check_delay(config.delay_ms, reference)
     n_return = config.budget.check_segment(config.return_duration, reference.dt, "the return path")
     config.budget.check_segment(reference.duration, reference.dt, "the task")
-    if listeners is not None:
+    config.budget.check_trials(config.trials)
+    if listeners is not None and getattr(listeners, "writes_log", True):  # a log is written: its size too
         config.budget.check_log(config.trials * reference.n_steps + (config.trials - 1) * n_return)
     ctrl = build_learner(config, arm)
     notes: list[str] = []

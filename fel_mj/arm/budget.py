@@ -19,12 +19,16 @@ from dataclasses import dataclass
 from fel_mj._check import finite_number
 from fel_mj.errors import ConfigError
 
-__all__ = ["Budget", "MEMORY_PER_STEP", "LOG_PER_STEP"]
+__all__ = ["Budget", "MEMORY_PER_STEP", "LOG_PER_STEP", "MEMORY_PER_TRIAL"]
 
 #: Bytes of memory per control step of one segment (measured peak 1.4-2.8 KB, see the module docstring).
 MEMORY_PER_STEP = 3072
 #: Bytes of MCAP log per logged control step (measured 165 B).
 LOG_PER_STEP = 200
+#: Bytes of memory a run keeps per trial until its end (the metrics in the summary, the loop's results,
+#: the figure and the supervisor's history; measured with tracemalloc as the growth of the peak between
+#: 10 and 60 trials of the default 8: pd 0.27 KB, mimo-fel 0.69 KB, ilc 0.82 KB per trial), with a margin.
+MEMORY_PER_TRIAL = 4096
 
 
 @dataclass(frozen=True)
@@ -63,6 +67,22 @@ class Budget:
             raise ConfigError(f"{what} of {duration_s:g} s is {n} control steps, about {need:,.0f} MB of memory, "
                               f"over the {self.memory_mb:g} MB budget: shorten {what} or raise --memory-budget")
         return n
+
+    def check_trials(self, trials: int, what: str = "the run", per_trial: int = MEMORY_PER_TRIAL) -> None:
+        """ConfigError if ``trials`` would keep more than the memory budget (``per_trial`` bytes each) until the end."""
+        need = int(trials) * per_trial / 1e6
+        if need > self.memory_mb:
+            most = int(self.memory_mb * 1e6 // per_trial)
+            raise ConfigError(f"{what} keeps about {per_trial / 1024:g} KB per trial until its end: {int(trials)} "
+                              f"trials need about {need:,.0f} MB, over the {self.memory_mb:g} MB memory budget; "
+                              f"give at most {most} trials or raise --memory-budget")
+
+    def check_bytes(self, nbytes: float, what: str, hint: str) -> None:
+        """ConfigError if an allocation of ``nbytes`` (``what``) passes the memory budget; ``hint`` says what to change."""
+        need = float(nbytes) / 1e6
+        if not need <= self.memory_mb:
+            raise ConfigError(f"{what} needs about {need:,.0f} MB of memory, over the {self.memory_mb:g} MB "
+                              f"budget: {hint}")
 
     def check_log(self, steps: int) -> None:
         """ConfigError if ``steps`` logged control steps would pass the log budget."""

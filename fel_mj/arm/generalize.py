@@ -288,6 +288,7 @@ def zero_shot_study(learners: Sequence[str] = DEFAULT_LEARNERS, *, train: Sequen
     tests = _check_names("tests", tests)
     if isinstance(trials, bool) or not isinstance(trials, (int, np.integer)) or trials < 1:
         raise ConfigError(f"trials must be a positive integer, got {trials!r}")
+    config.budget.check_trials(trials, "a training run")  # before any reference is built
     tasks = tasks or StudyTasks(config, duration)
     if test_elbow is not None or test_center is not None:
         parts = ([f"elbow {test_elbow}"] if test_elbow is not None else []) + \
@@ -363,6 +364,9 @@ def generalization_curve(learners: Sequence[str] = DEFAULT_LEARNERS, *, sets: Se
     """
     learners = _check_names("learners", learners)
     sets = _check_names("sets", sets)
+    if isinstance(trials, bool) or not isinstance(trials, (int, np.integer)) or trials < 1:
+        raise ConfigError(f"trials must be a positive integer, got {trials!r}")
+    config.budget.check_trials(trials, "a training run")
     tasks = tasks or StudyTasks(config, duration)
     digits = [c for c in tests]
     plan: dict[str, list[tuple[tuple[str, ...], tuple[str, ...]]]] = {}
@@ -443,6 +447,7 @@ def writing_session(learners: Sequence[str] = DEFAULT_LEARNERS, *, sequence: str
         raise ConfigError(f"sequence must be a non-empty string of characters, got {sequence!r}")
     if isinstance(passes, bool) or not isinstance(passes, (int, np.integer)) or passes < 1:
         raise ConfigError(f"passes must be a positive integer, got {passes!r}")
+    config.budget.check_trials(passes * len(sequence), "the writing session")  # one result per character written
     tasks = tasks or StudyTasks(config, duration)
     for c in sequence:
         tasks.ref(c)

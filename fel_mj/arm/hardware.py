@@ -56,7 +56,6 @@ import dataclasses
 import math
 import pathlib
 import statistics
-import tomllib
 from dataclasses import dataclass, fields
 from typing import Any, Mapping
 
@@ -69,25 +68,44 @@ from fel_mj.errors import ConfigError
 __all__ = ["HardwareProfile", "PRESETS", "load_profile", "ArmStages", "profile_names", "PROFILE_UNITS"]
 
 
+#: The sane range of every profile field: far outside any real arm, and inside what float64 stages compute
+#: exactly (``gear_ratio = 1e308`` once validated, then overflowed the count size to 0 and crashed the run).
+MAX_ENCODER_COUNTS = 2 ** 32
+MAX_GEAR_RATIO = 1e5
+MAX_FILTER_HZ = 1e6
+MAX_FRICTION_NM = 1e3
+MIN_STRIBECK, MAX_STRIBECK = 1e-6, 1e3
+MAX_RIPPLE_CYCLES = 1e3
+#: For current_tau_ms, jitter_ms and delay_ms (one minute; the period and the trial bound them further).
+MAX_TIME_MS = 6e4
+#: Angle noise of half a turn is no sensor.
+MAX_NOISE_RAD = math.pi
+
+
 def _num(name: str, v: Any, *, lo: float = 0.0, strict: bool = False, hi: float | None = None,
-         unit: str = "") -> float:
+         closed: bool = False, unit: str = "") -> float:
     bound = f"> {lo:g}" if strict else f">= {lo:g}"
-    span = bound + (f" and < {hi:g}" if hi is not None else "")
+    span = bound + (f" and {'<=' if closed else '<'} {hi:g}" if hi is not None else "")
     msg = f"hardware {name} must be a finite number {span}{(' ' + unit) if unit else ''}, got {v!r}"
     if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
         raise ConfigError(msg)
-    x = float(v)
-    if not math.isfinite(x) or (x <= lo if strict else x < lo) or (hi is not None and x >= hi):
+    try:
+        x = float(v)
+    except OverflowError:  # an integer past float's range (gear_ratio = 10**400)
+        raise ConfigError(msg) from None
+    if not math.isfinite(x) or (x <= lo if strict else x < lo) or (hi is not None and (x > hi if closed else x >= hi)):
         raise ConfigError(msg)
     return x
 
 
-def _pair(name: str, v: Any, *, lo: float = 0.0, hi: float | None = None, unit: str = "") -> tuple[float, float]:
+def _pair(name: str, v: Any, *, lo: float = 0.0, hi: float | None = None, closed: bool = False,
+          unit: str = "") -> tuple[float, float]:
     if isinstance(v, (list, tuple, np.ndarray)):
         if len(v) != 2:
             raise ConfigError(f"hardware {name} must be one number or two (shoulder, elbow), got {v!r}")
-        return (_num(name, v[0], lo=lo, hi=hi, unit=unit), _num(name, v[1], lo=lo, hi=hi, unit=unit))
-    x = _num(name, v, lo=lo, hi=hi, unit=unit)
+        return (_num(name, v[0], lo=lo, hi=hi, closed=closed, unit=unit),
+                _num(name, v[1], lo=lo, hi=hi, closed=closed, unit=unit))
+    x = _num(name, v, lo=lo, hi=hi, closed=closed, unit=unit)
     return (x, x)
 
 
@@ -154,32 +172,41 @@ class HardwareProfile:
             raise ConfigError(f"hardware name must be a non-empty string, got {self.name!r}")
         c = self.encoder_counts
         if c is not None:
-            if isinstance(c, bool) or not isinstance(c, (int, np.integer)) or c < 4:
-                raise ConfigError(f"hardware encoder_counts must be an integer >= 4 (counts per motor turn) "
-                                  f"or none, got {c!r}")
+            if isinstance(c, bool) or not isinstance(c, (int, np.integer)) or not 4 <= c <= MAX_ENCODER_COUNTS:
+                raise ConfigError(f"hardware encoder_counts must be an integer from 4 to 2**32 (counts per motor "
+                                  f"turn) or none, got {c!r}")
             put("encoder_counts", int(c))
-        put("gear_ratio", _num("gear_ratio", self.gear_ratio, lo=1.0))
+        # every bound below is far outside any real arm and keeps the derived quantities (count size,
+        # ripple phase, filter and current-loop factors) finite and exact enough in float64
+        put("gear_ratio", _num("gear_ratio", self.gear_ratio, lo=1.0, hi=MAX_GEAR_RATIO, closed=True))
         if self.velocity_filter_hz is not None:
-            put("velocity_filter_hz", _num("velocity_filter_hz", self.velocity_filter_hz, strict=True, unit="[Hz]"))
+            put("velocity_filter_hz", _num("velocity_filter_hz", self.velocity_filter_hz, strict=True,
+                                           hi=MAX_FILTER_HZ, closed=True, unit="[Hz]"))
         elif self.encoder_counts is not None:
             raise ConfigError("hardware velocity_filter_hz is needed with an encoder: the velocity is estimated "
                               "from the quantized angle (give the filter's corner in Hz)")
-        put("coulomb_nm", _pair("coulomb_nm", self.coulomb_nm, unit="[N m]"))
+        put("coulomb_nm", _pair("coulomb_nm", self.coulomb_nm, hi=MAX_FRICTION_NM, unit="[N m]"))
         if self.breakaway_nm is not None:
-            b = _pair("breakaway_nm", self.breakaway_nm, unit="[N m]")
+            b = _pair("breakaway_nm", self.breakaway_nm, hi=MAX_FRICTION_NM, unit="[N m]")
             if b[0] < self.coulomb_nm[0] or b[1] < self.coulomb_nm[1]:
                 raise ConfigError(f"hardware breakaway_nm must be >= coulomb_nm per joint, got {list(b)} "
                                   f"< {list(self.coulomb_nm)}")
             put("breakaway_nm", b)
-        put("stribeck_velocity", _num("stribeck_velocity", self.stribeck_velocity, strict=True, unit="[rad/s]"))
+        put("stribeck_velocity", _num("stribeck_velocity", self.stribeck_velocity, lo=MIN_STRIBECK, hi=MAX_STRIBECK,
+                                      closed=True, unit="[rad/s]"))
         put("kt_error", _pair("kt_error", self.kt_error, lo=-1.0 + 1e-12, hi=10.0))
         put("ripple", _num("ripple", self.ripple, hi=1.0))
-        put("ripple_cycles", _num("ripple_cycles", self.ripple_cycles))
-        put("current_tau_ms", _num("current_tau_ms", self.current_tau_ms, unit="[ms]"))
-        put("jitter_ms", _num("jitter_ms", self.jitter_ms, unit="[ms]"))
+        put("ripple_cycles", _num("ripple_cycles", self.ripple_cycles, hi=MAX_RIPPLE_CYCLES, closed=True))
+        put("current_tau_ms", _num("current_tau_ms", self.current_tau_ms, hi=MAX_TIME_MS, closed=True, unit="[ms]"))
+        put("jitter_ms", _num("jitter_ms", self.jitter_ms, hi=MAX_TIME_MS, closed=True, unit="[ms]"))
         put("drop_rate", _num("drop_rate", self.drop_rate, hi=0.5))
-        put("delay_ms", _num("delay_ms", self.delay_ms, unit="[ms]"))
-        put("noise_std", _num("noise_std", self.noise_std, unit="[rad]"))
+        put("delay_ms", _num("delay_ms", self.delay_ms, hi=MAX_TIME_MS, closed=True, unit="[ms]"))
+        put("noise_std", _num("noise_std", self.noise_std, hi=MAX_NOISE_RAD, closed=True, unit="[rad]"))
+        for k in ("counts_per_joint_rev", "count_rad"):  # derived: finite and positive (the bounds see to it)
+            v = getattr(self, k)
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise ConfigError(f"hardware {k} = {v!r} is not a finite positive number: lower encoder_counts "
+                                  f"or gear_ratio")
 
     # ------------------------------------------------------------------ derived
     @property
@@ -364,13 +391,9 @@ def load_profile(spec: Any) -> HardwareProfile | None:
         path = pathlib.Path(spec).expanduser()
         if not path.is_file():
             raise ConfigError(f"hardware profile file not found: {path}")
-        try:
-            with path.open("rb") as f:
-                doc = tomllib.load(f)
-        except tomllib.TOMLDecodeError as exc:
-            raise ConfigError(f"hardware profile {path}: not valid TOML: {exc}") from None
-        except OSError as exc:
-            raise ConfigError(f"hardware profile {path}: cannot read: {exc.strerror}") from None
+        from fel_mj._toml import load_toml_file
+
+        doc = load_toml_file(path, "hardware profile")
         if set(doc) == {"hardware"} and isinstance(doc["hardware"], dict):
             doc = doc["hardware"]
         doc.setdefault("name", path.stem)

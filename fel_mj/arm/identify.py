@@ -595,9 +595,16 @@ def smallest_spr_kd_scale(model, kp, kd, scales=None) -> float | None:
 
 
 def bode_figure(ident: ArmIdentification, lin: Linearization, path, n_grid: int = 300) -> None:
-    """2 x 2 Bode plots (magnitude and phase per channel): linearization vs FEL identification, saved to ``path``."""
-    fig = _bode(ident, lin, n_grid)
-    fig.savefig(path, dpi=70)
+    """2 x 2 Bode plots (magnitude and phase per channel): linearization vs FEL identification, saved to ``path``
+    (atomically: a replaced file is the old one or the whole new one)."""
+    from fel_mj.outfiles import save_figure
+
+    save_figure(_bode(ident, lin, n_grid), path, dpi=70)
+
+
+def bode_figure_object(ident: ArmIdentification, lin: Linearization, n_grid: int = 300):
+    """The figure of :func:`bode_figure`, not saved (a matplotlib Figure)."""
+    return _bode(ident, lin, n_grid)
 
 
 def _bode(ident: ArmIdentification, lin: Linearization, n_grid: int = 300):

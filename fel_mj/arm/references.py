@@ -323,6 +323,11 @@ def _ramped_phase(t: np.ndarray, omega: float, ramp: float, total: float, phase_
     return phi, phid, phidd
 
 
+#: The fewest control steps one loop of an ellipse may take: fewer draw a polygon of a handful of
+#: corners (``--period 1e-6`` once ran on 2 samples and reported 0.0000 mm).
+MIN_LOOP_SAMPLES = 20
+
+
 def ellipse_duration(period: float = ELLIPSE_PERIOD, loops: int = 1, ramp: float | None = None) -> float:
     """The duration of :func:`ellipse_reference`'s path, ``loops * period + ramp`` [s] (ramp: period / 2)."""
     return loops * period + (period / 2 if ramp is None else ramp)
@@ -398,6 +403,10 @@ def ellipse_reference(
         raise ReferenceError_(f"loops must be a whole number of revolutions >= 1, got {loops!r}")
     loops = int(loops)
     dt = _positive(dt, "dt", "s")
+    if period < MIN_LOOP_SAMPLES * dt * (1 - 1e-12):  # a loop of a handful of samples is no ellipse
+        raise ReferenceError_(f"period {period:g} s is {period / dt:.3g} control steps of {dt * 1e3:g} ms: too few "
+                              f"samples for a loop; give at least {MIN_LOOP_SAMPLES} (period >= "
+                              f"{MIN_LOOP_SAMPLES * dt:g} s)")
     ramp = period / 2 if ramp is None else _positive(ramp, "ramp", "s")
     if ramp > loops * period * (1 + 1e-12):
         raise ReferenceError_(f"ramp must be at most loops * period = {loops * period} s, got {ramp} s")

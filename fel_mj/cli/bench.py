@@ -307,6 +307,10 @@ def measure_batch(char: str = "8", sizes: tuple[int, ...] = BATCH_N, reps: int =
     from fel_mj.arm.references import character_reference
 
     nthread = (os.cpu_count() or 1) if nthread is None else int(nthread)
+    if not 1 <= nthread <= max_nthread():  # before any thread is made
+        from fel_mj.errors import ConfigError
+
+        raise ConfigError(f"nthread must be from 1 to {max_nthread()} ({MAX_THREADS_PER_CORE} per core), got {nthread}")
     arm = ArmModel()
     ref = character_reference(char)
     n = ref.n_steps
@@ -407,7 +411,9 @@ def figure(res: dict[str, Any], single: tuple[float, float] | None, path: str) -
     axes[0].legend(fontsize=8)
     fig.suptitle(f"two-link arm, {res['steps']} steps of 1 ms per arm, nthread = {res['nthread']}")
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    from fel_mj.outfiles import save_figure
+
+    save_figure(fig, path, dpi=110)  # atomic: an --overwrite replaces the old file only with a whole new one
     plt.close(fig)
 
 
@@ -457,6 +463,16 @@ def paths_table(res: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
+#: Threads of the batched rows per core at most: more only add switching (32,281 threads were once made
+#: for --nthread 100000, and SIGTERM went unanswered while they were).
+MAX_THREADS_PER_CORE = 4
+
+
+def max_nthread() -> int:
+    """The largest ``--nthread`` accepted: :data:`MAX_THREADS_PER_CORE` per core of this machine."""
+    return MAX_THREADS_PER_CORE * (os.cpu_count() or 1)
+
+
 def _sizes(text: str) -> tuple[int, ...]:
     import argparse
 
@@ -483,19 +499,41 @@ def main(argv=None, prog: str = "fel-mj bench") -> int:
     p.add_argument("--batch-n", type=_sizes, default=BATCH_N, metavar="N,N,...",
                    help=f"arm counts of the batched rows (default: {','.join(map(str, BATCH_N))})")
     p.add_argument("--nthread", type=int, default=None, help="threads of the batched rows (default: every core)")
-    p.add_argument("--figure", default=None, metavar="PNG", help="save arm-steps/s against N as a PNG")
+    p.add_argument("--figure", default=None, metavar="PNG",
+                   help="save arm-steps/s against N as a PNG (a folder: FOLDER/batch_speed.png; never replaces a "
+                        "file without --overwrite)")
+    p.add_argument("--overwrite", action="store_true", help="let --figure replace an existing file")
     p.add_argument("--paths", action="store_true",
                    help="only the single arm's fast path against the engine with one arm (what the fast path saves)")
     args = p.parse_args(argv)
     for name in ("reps", "batch_reps", "trials"):
         if getattr(args, name) < 1:
             p.error(f"--{name.replace('_', '-')} must be >= 1, got {getattr(args, name)}")
-    if args.nthread is not None and args.nthread < 1:
-        p.error(f"--nthread must be >= 1, got {args.nthread}")
+    most = max_nthread()
+    if args.nthread is not None and not 1 <= args.nthread <= most:  # before any thread exists
+        p.error(f"--nthread must be from 1 to {most} ({MAX_THREADS_PER_CORE} per core of the {os.cpu_count() or 1} "
+                f"here), got {args.nthread}")
     if args.figure is not None and args.no_batch:
         p.error("--figure draws the batched rows: drop --no-batch")
-    if args.figure is not None and not os.path.isdir(os.path.dirname(os.path.abspath(args.figure))):
-        p.error(f"--figure: no such directory {os.path.dirname(os.path.abspath(args.figure))!r}")
+    from fel_mj.errors import ConfigError
+
+    try:
+        from fel_mj.arm.budget import MEMORY_PER_STEP, Budget
+        from fel_mj.outfiles import check_output_file
+
+        if args.figure is not None:  # the figure's path, before anything is measured
+            args.figure = str(check_output_file(args.figure, "--figure", overwrite=args.overwrite,
+                                                default_name="batch_speed.png", figure=True))
+        budget = Budget()
+        budget.check_trials(args.trials, "a learner row's run (--trials)")
+        if not args.no_batch:  # every arm of a batch holds its trial's arrays
+            from fel_mj.arm.references import CHAR_DURATION, DT
+
+            steps = int(CHAR_DURATION / DT) + 1
+            budget.check_bytes(max(args.batch_n) * steps * MEMORY_PER_STEP,
+                               f"a batch of {max(args.batch_n)} arms (--batch-n)", "fewer arms per batch")
+    except ConfigError as exc:
+        p.error(str(exc))
 
     def body() -> int:
         from fel_mj.arm.references import character_reference

@@ -167,7 +167,8 @@ def run_parser(description: str, prog: str | None = None) -> argparse.ArgumentPa
     g.add_argument("--out-dir", default="logs", metavar="DIR", help="parent folder of the run folders")
     g.add_argument("--save-summary", default=None, metavar="JSON", help="also write summary.json here")
     g.add_argument("--overwrite", action="store_true",
-                   help="let --save-params and --save-summary replace existing files")
+                   help="let --save-params, --save-summary and --save-rrd replace existing files (each is "
+                        "checked before the run; without it an existing file is refused)")
     g.add_argument("--memory-budget", type=float, default=None, metavar="MB",
                    help="refuse a task whose segment would need more memory (default: 4096 MB)")
     g.add_argument("--log-budget", type=float, default=None, metavar="MB",
@@ -250,8 +251,11 @@ def run_main(parser: argparse.ArgumentParser, build: Callable, argv=None) -> int
 
     def body() -> int:
         config = config_from_args(args)
+        if args.compare and recording.live_requested(args):
+            raise ConfigError("--compare runs every controller in memory and streams nothing: it does not take "
+                              "--save-rrd, --connect, --serve, --stdout or --spawn")
+        refs, runner = build(args, config)  # every reference, its reach and budget, and per-run file names
         recording.check_args(args)  # bad recording options fail before any run folder exists
-        refs, runner = build(args, config)
         if args.compare:
             from fel_mj.record.figure import compare_figure
             from fel_mj.runs import check_writable_dir, make_run_dir, task_slug, write_text_atomic
@@ -267,7 +271,12 @@ def run_main(parser: argparse.ArgumentParser, build: Callable, argv=None) -> int
                     fig = compare_figure(rows, folder / "compare.png", pd, title=f"{ref.name}: {args.trials} trials")
                     print(f"figure: {fig}")
             return EXIT_OK
-        results = runner(config, lambda run_dir: recording.make_listeners(args, run_dir), not args.quiet)
+        def listeners(run_dir, **per_run):
+            return recording.make_listeners(argparse.Namespace(**{**vars(args), **per_run}), run_dir)
+
+        # nothing is logged without the MCAP log and a live view: no log budget then (the memory one holds)
+        listeners.writes_log = not args.no_mcap or recording.live_requested(args)
+        results = runner(config, listeners, not args.quiet)
         for r in results:
             print(r.table())
             print(format_stability(r.config["stability"]))

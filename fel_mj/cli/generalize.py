@@ -88,6 +88,8 @@ def main(argv=None, prog: str = "fel-mj generalize") -> int:
                    help="also the generalization curve: zero-shot over the digits after training on the 8, "
                         "on 8+0+3, and on all but the test digit")
     p.add_argument("--out-dir", default="logs", metavar="DIR", help="parent folder of the run folder")
+    p.add_argument("--memory-budget", type=float, default=None, metavar="MB",
+                   help="refuse a study whose runs would need more memory (default: 4096 MB)")
     args = p.parse_args(argv)
 
     def body() -> int:
@@ -97,8 +99,21 @@ def main(argv=None, prog: str = "fel-mj generalize") -> int:
             raise ConfigError(f"--figure-char {args.figure_char!r} is not one of the test characters {''.join(tests)}")
         if args.no_zero_shot and args.no_session:
             raise ConfigError("nothing to do: --no-zero-shot and --no-session together")
+        from fel_mj.arm.budget import Budget
+
+        budget = Budget() if args.memory_budget is None else Budget(memory_mb=args.memory_budget)
         config = RunConfig(delay_ms=args.delay_ms, noise_std=args.noise_std, seed=args.seed,
-                           hardware=args.hardware)
+                           hardware=args.hardware, budget=budget)
+        # every study's options and size before the first of them runs (each also checks its own)
+        for flag, v in (("--trials", args.trials), ("--passes", args.passes)):
+            if v < 1:
+                raise ConfigError(f"{flag} must be a positive integer, got {v}")
+        if not args.no_session and not args.sequence:
+            raise ConfigError("--sequence must name at least one character")
+        if not (args.no_zero_shot and not args.curve):
+            config.budget.check_trials(args.trials, "a training run (--trials)")
+        if not args.no_session:
+            config.budget.check_trials(args.passes * len(args.sequence), "the writing session (--passes x --sequence)")
         from fel_mj.runs import check_writable_dir
 
         check_writable_dir(args.out_dir)

@@ -2,7 +2,8 @@
 
     fel-mj recover logs/<run>/run.mcap     # writes logs/<run>/run.recovered.mcap
 
-Never overwrites a file. Bad input prints one line and exits with status 2.
+Never overwrites a file without --overwrite (and never the damaged log). Bad input prints one
+line and exits with status 2, before anything is read.
 """
 
 from __future__ import annotations
@@ -17,13 +18,14 @@ def main(argv: list[str] | None = None, prog: str = "fel-mj recover") -> int:
     p.add_argument("log", help="the damaged .mcap file")
     p.add_argument("-o", "--output", default=None,
                    help="where to write (default: LOG.recovered.mcap next to it; must not exist)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output file")
     a = p.parse_args(argv)
 
     from fel_mj.errors import FelError
     from fel_mj.record.recover import recover
 
     try:
-        report = recover(a.log, a.output)
+        report = recover(a.log, a.output, overwrite=a.overwrite)
     except FelError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2

@@ -8,8 +8,8 @@ Rerun's own MCAP importer reads the log; the replay adds the blueprint and the
 per-trial entities (the run's run.views.rrd, or derived from the log). Bad input
 (missing file, not MCAP, another program's MCAP, a truncated log or a damaged chunk;
 a --save-rrd folder that does not exist, a URL that is no Rerun URL or where no viewer
-listens, a view rate that is not finite and >= 0) prints one line and exits with
-status 2, before any file is written.
+listens, a view rate that is not finite and >= 0, a --save-rrd file that exists without
+--overwrite) prints one line and exits with status 2, before any file is written.
 """
 
 from __future__ import annotations
@@ -31,18 +31,36 @@ def main(argv: list[str] | None = None, prog: str = "fel-mj replay") -> int:
     p.add_argument("--view-rate", type=float, default=None, metavar="HZ",
                    help="rate of the derived time-series plots [Hz], at most the log's (default: the log's "
                         "view rate); derives the views from the log even when the run left them")
+    p.add_argument("--overwrite", action="store_true", help="let --save-rrd replace an existing file")
     deprecated_alias(p, "--save", "--save-rrd", dest="save_rrd", metavar="OUT.rrd")
     a = p.parse_args(argv)
+
+    import os
 
     from fel_mj.errors import FelError
     from fel_mj.record.replay import replay
 
+    save, tmp = a.save_rrd, None
     try:
-        line = replay(a.log, save=a.save_rrd, connect=a.connect, spawn=True if a.spawn else None,
+        if save is not None:
+            from fel_mj.outfiles import check_output_file
+
+            target = check_output_file(save, "--save-rrd", overwrite=a.overwrite)  # before the log is read
+        if save and a.overwrite and os.path.lexists(save):
+            # replaced only by a whole new recording: written beside it, renamed over it at the end
+            tmp = str(target.with_name(f".{target.name}.replacing-{os.getpid()}.rrd"))
+            save = tmp
+        line = replay(a.log, save=save, connect=a.connect, spawn=True if a.spawn else None,
                       view_rate_hz=a.view_rate)
+        if tmp is not None:
+            os.replace(tmp, a.save_rrd)
+            line = line.replace(tmp, a.save_rrd)
     except FelError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
+    finally:
+        if tmp is not None and os.path.exists(tmp):
+            os.remove(tmp)
     print(line)
     return 0
 

@@ -16,6 +16,21 @@ from __future__ import annotations
 from fel_mj.cli.common import pair, run_main, run_parser
 
 
+def _per_char_rrd(args, chars: list[str]) -> list[str] | None:
+    """With several characters, one ``--save-rrd`` file per character (``out.rrd`` -> ``out-8.rrd``), each
+    checked now (never replaced without --overwrite); None for one character or no --save-rrd."""
+    from fel_mj.arm.api import _per_char
+    from fel_mj.outfiles import check_output_file
+
+    if not getattr(args, "save_rrd", None) or len(chars) < 2:
+        return None
+    names = [_per_char(args.save_rrd, c, ".rrd") for c in chars]
+    for n in names:
+        check_output_file(n, "--save-rrd", overwrite=args.overwrite)
+    args.save_rrd = None  # each run is given its own name (the recording options' check skips the common one)
+    return names
+
+
 def main(argv=None, prog: str = "fel-mj write") -> int:
     import fel_mj.arm.references as refs
     from fel_mj.arm.api import character_task, write_character
@@ -36,8 +51,19 @@ def main(argv=None, prog: str = "fel-mj write") -> int:
         tasks = [character_task(c, height=args.height, center=args.center, duration=args.duration,
                                 elbow=args.elbow, config=config) for c in chars]
 
+        rrds = _per_char_rrd(args, chars)
+
         def runner(config, listeners, progress):
-            # write_character names one parameter / summary file per character (p.npz -> p-8.npz)
+            # write_character names one parameter / summary file per character (p.npz -> p-8.npz), and so
+            # does --save-rrd here (out.rrd -> out-8.rrd): every name was checked above, before any run
+            if rrds is not None:
+                names = iter(rrds)
+                own = listeners
+
+                def listeners(run_dir):
+                    return own(run_dir, save_rrd=next(names))
+
+                listeners.writes_log = own.writes_log
             return write_character(chars, height=args.height, center=args.center, duration=args.duration,
                                    elbow=args.elbow, config=config, listeners=listeners, progress=progress)
 

@@ -83,6 +83,7 @@ import mujoco
 import numpy as np
 from gymnasium import spaces
 
+from fel_mj.arm.budget import Budget
 from fel_mj.arm.loop import SensorOptions
 from fel_mj.arm.model import DEFAULT_MODEL, ArmModel
 from fel_mj.arm.references import character_reference, ellipse_reference
@@ -152,6 +153,9 @@ class TwoLinkWriteEnv(gymnasium.Env):
     camera : str or None, optional
         Camera name of the model (the shipped models have ``"top"``); None or a
         name the model lacks uses MuJoCo's default free camera.
+    budget : Budget, optional
+        The memory bound (:class:`fel_mj.arm.budget.Budget`, 4096 MB by default): the task's
+        duration and the preview (H, s) are checked against it before anything is allocated.
 
     Attributes
     ----------
@@ -179,9 +183,16 @@ class TwoLinkWriteEnv(gymnasium.Env):
                  preview_stride: int = 1, frame_skip: int = 1, noise_std: float = 0.0,
                  noise_std_qd: float | None = None, torque_cost: float = 0.0, normalize_action: bool = False,
                  render_mode: str | None = None, width: int = 480, height: int = 360,
-                 camera: str | None = "top") -> None:
+                 camera: str | None = "top", budget: Budget | None = None) -> None:
         self.preview = _positive_int(preview, "preview")
         self.preview_stride = _positive_int(preview_stride, "preview_stride")
+        budget = Budget() if budget is None else budget
+        if not isinstance(budget, Budget):
+            raise ConfigError(f"budget must be a fel_mj.arm.budget.Budget, got {type(budget).__name__}")
+        # the preview's padding (q_d, qd_d: 32 B per sample) and the observation, before any of it exists
+        budget.check_bytes(self.preview * self.preview_stride * 32.0 + (4 + 4 * self.preview) * 8.0 * 4,
+                           f"a preview of {self.preview} samples every {self.preview_stride} steps",
+                           "lower preview or preview_stride")
         self.frame_skip = _positive_int(frame_skip, "frame_skip")
         self.torque_cost = finite_number(torque_cost, "torque_cost", strict=False,
                                          must="must be a number >= 0 [m / (N m)^2]", refuse_bool=True)
@@ -209,6 +220,7 @@ class TwoLinkWriteEnv(gymnasium.Env):
             raise ConfigError(f"width x height must fit the model's offscreen buffer {vis.offwidth} x "
                               f"{vis.offheight} pixels (<visual><global offwidth offheight>), "
                               f"got {self._width} x {self._height}")
+        self._check_task_size(task, task_options, budget)
         self.reference = self._build_reference(task, task_options)
         self.torque_limits = np.array(self.arm.torque_limits, dtype=float)
         # the modes this instance can render here: "human" only with a display (check_env tries every one)
@@ -248,6 +260,30 @@ class TwoLinkWriteEnv(gymnasium.Env):
         self._trace: list[tuple[float, float]] = []
 
     # ------------------------------------------------------------ building
+    def _check_task_size(self, task: Any, options: Any, budget: Budget) -> None:
+        """The memory budget of the task (its duration) and of the padded preview, before the reference is built."""
+        from fel_mj.arm import references as refs
+
+        if isinstance(task, Reference):
+            n = task.n_steps
+        else:
+            kw = dict(options) if isinstance(options, Mapping) else {}
+            try:
+                if task == "ellipse":
+                    duration = refs.ellipse_duration(float(kw.get("period", refs.ELLIPSE_PERIOD)),
+                                                     int(kw.get("loops", 1)),
+                                                     None if kw.get("ramp") is None else float(kw["ramp"]))
+                else:
+                    duration = float(kw.get("duration", refs.CHAR_DURATION))
+            except (TypeError, ValueError, OverflowError):
+                return  # a bad value: the reference builder refuses it with its own message
+            if not (math.isfinite(duration) and duration > 0):
+                return
+            n = budget.check_segment(duration, self.physics_dt, "the task")
+        budget.check_bytes((n + self.preview * self.preview_stride) * 32.0,
+                           f"the task's {n} samples with a preview of {self.preview} x {self.preview_stride} steps",
+                           "a shorter task or a smaller preview")
+
     def _build_reference(self, task: Any, options: Mapping[str, Any] | None) -> Reference:
         if isinstance(task, Reference):
             if options:
@@ -315,8 +351,11 @@ class TwoLinkWriteEnv(gymnasium.Env):
         info : dict
         """
         super().reset(seed=seed)
+        if options is not None and not isinstance(options, Mapping):
+            raise ConfigError(f"reset options must be None or a dict; accepted keys: none (this env has no reset "
+                              f"options yet), got {type(options).__name__} {options!r:.60}")
         if options:
-            raise ConfigError(f"reset takes no options, got {sorted(options)}")
+            raise ConfigError(f"reset takes no options (accepted keys: none), got keys {sorted(map(str, options))}")
         ref = self.reference
         self.arm.reset(ref.q[0], ref.qd[0])
         o = self.sensor_options
@@ -348,11 +387,19 @@ class TwoLinkWriteEnv(gymnasium.Env):
         """
         if self._done:
             raise gymnasium.error.ResetNeeded("the trial is over (or never started): call reset() first")
-        a = np.asarray(action, dtype=float)
-        if a.shape != (2,):
+        try:
+            a = np.asarray(action)
+            bad = a.dtype.kind not in "biuf"  # strings, objects, complex (its imaginary part would be dropped)
+            if not bad:
+                a = a.astype(float, copy=False)
+        except (TypeError, ValueError):  # ragged sequences
+            bad = True
+        if bad or a.shape != (2,):
             what = "2 torques as fractions of the limits" if self.normalize_action else \
                 "2 joint torques (shoulder, elbow) [N m]"
-            raise ConfigError(f"action must be {what}, shape (2,) instead of {a.shape}")
+            got = str(a.shape) if not bad else f"{type(action).__name__} {action!r:.60}"
+            raise ConfigError(f"action must be {what}, real numbers in the action space {self.action_space}: "
+                              f"shape (2,) instead of {got}")
         lim = self.torque_limits
         if self.normalize_action:  # the fraction, clipped to [-1, 1], times the limit (NaN passes to apply)
             t0 = float(lim[0]) * min(max(float(a[0]), -1.0), 1.0)

@@ -148,6 +148,9 @@ class TwoLinkWriteVectorEnv(VectorEnv):
         obs : (N, 4 + 4 H) ndarray
         info : dict of str to (N,) ndarray, with ``_key`` masks
         """
+        if options is not None and not isinstance(options, Mapping):
+            raise ConfigError(f"reset options must be None or a dict; accepted keys: reset_mask, got "
+                              f"{type(options).__name__} {options!r:.60}")
         options = dict(options or {})
         mask = options.pop("reset_mask", None)
         if options:
@@ -187,10 +190,18 @@ class TwoLinkWriteVectorEnv(VectorEnv):
         -------
         obs (N, 4 + 4 H), rewards (N,), terminations (N,), truncations (N,), infos
         """
-        a = np.asarray(actions, dtype=float)
         n_env = self.num_envs
-        if a.shape != (n_env, 2):
-            raise ConfigError(f"actions must be ({n_env}, 2): two per copy, instead of {a.shape}")
+        try:
+            a = np.asarray(actions)
+            bad = a.dtype.kind not in "biuf"  # strings, objects, complex
+            if not bad:
+                a = a.astype(float, copy=False)
+        except (TypeError, ValueError):  # ragged sequences
+            bad = True
+        if bad or a.shape != (n_env, 2):
+            got = f"{type(actions).__name__} {actions!r:.60}" if bad else str(a.shape)
+            raise ConfigError(f"actions must be real numbers of shape ({n_env}, 2): two per copy, in the action "
+                              f"space {self.action_space}, instead of {got}")
         if not self._all_started:
             if not self._started.all():
                 raise gymnasium.error.ResetNeeded("call reset() before step()")

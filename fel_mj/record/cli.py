@@ -27,7 +27,7 @@ from typing import TYPE_CHECKING, Any
 
 from fel_mj._argparse import deprecated_alias
 from fel_mj.errors import ConfigError
-from fel_mj.record.checks import (DEFAULT_VIEWER_URL, DEFAULT_VIEW_RATE_HZ, check_new_file_path, check_view_rate,
+from fel_mj.record.checks import (DEFAULT_VIEWER_URL, DEFAULT_VIEW_RATE_HZ, check_view_rate,
                                   check_viewer_url)
 
 if TYPE_CHECKING:
@@ -65,8 +65,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     r.add_argument("--serve", action="store_true",
                    help="host a gRPC server and a web viewer for the live run (kept up after it until Ctrl-C)")
     r.add_argument("--save-rrd", default=None, metavar="OUT.rrd",
-                   help="save the live recording to this .rrd file; if it exists (e.g. the second character of "
-                        "a run), OUT-<run folder>.rrd is written instead")
+                   help="save the live recording to this .rrd file (never replaced without --overwrite; with "
+                        "several characters OUT-<char>.rrd each)")
     r.add_argument("--stdout", action="store_true", help="write the live recording to standard output (pipe it "
                                                          "into `rerun -`)")
     deprecated_alias(r, "--save", "--save-rrd", dest="save_rrd", metavar="OUT.rrd")
@@ -95,14 +95,16 @@ def check_args(args: argparse.Namespace) -> None:
     ------
     ConfigError
         A view rate that is not finite and >= 0, a ``--save-rrd`` whose folder is
-        missing or not writable (or that is a folder), a ``--connect`` URL that is no
+        missing or not writable, that is a folder, or that exists (without ``--overwrite``), a ``--connect`` URL that is no
         Rerun URL, ``--spawn`` without a display.
     """
     _view_rate(args)
     if live_requested(args):
         save = getattr(args, "save_rrd", None)
         if save:
-            check_new_file_path(save, "--save-rrd", may_exist=True)  # an existing one gets another name
+            from fel_mj.outfiles import check_output_file
+
+            check_output_file(save, "--save-rrd", overwrite=bool(getattr(args, "overwrite", False)))
         if getattr(args, "connect", None) is not None:
             check_viewer_url(args.connect, "--connect")
         if getattr(args, "spawn", False) and not (os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY")):
@@ -144,12 +146,6 @@ def make_listeners(args: argparse.Namespace, run_dir: str | os.PathLike[str]) ->
     if live_requested(args):
         from fel_mj.record.rerun_live import RerunLive
 
-        save = getattr(args, "save_rrd", None)
-        if save and os.path.exists(save):
-            stem = save[:-4] if save.endswith(".rrd") else save
-            new = f"{stem}-{os.path.basename(os.path.normpath(os.fspath(run_dir)))}.rrd"
-            print(f"fel_mj: {save} exists; saving this run's live recording to {new}", file=sys.stderr)
-            args = argparse.Namespace(**{**vars(args), "save_rrd": new})
         live = RerunLive.from_args(args, view_rate_hz=rate)
     listeners: list[Any] = []
     if not getattr(args, "no_mcap", False):

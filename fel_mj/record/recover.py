@@ -71,7 +71,8 @@ def recovered_path(path: str) -> str:
     return out
 
 
-def recover(path: str | os.PathLike[str], output: str | os.PathLike[str] | None = None) -> RecoveryReport:
+def recover(path: str | os.PathLike[str], output: str | os.PathLike[str] | None = None, *,
+            overwrite: bool = False) -> RecoveryReport:
     """Write every complete chunk of a (possibly truncated) MCAP file to a new file.
 
     Parameters
@@ -79,7 +80,10 @@ def recover(path: str | os.PathLike[str], output: str | os.PathLike[str] | None 
     path : path
         The damaged file.
     output : path, optional
-        Where to write (must not exist); default :func:`recovered_path`.
+        Where to write (must not exist unless ``overwrite``; never the damaged file itself);
+        default :func:`recovered_path`.
+    overwrite : bool
+        Replace an existing output (atomically, once the recovered file is complete).
 
     Returns
     -------
@@ -107,8 +111,14 @@ def recover(path: str | os.PathLike[str], output: str | os.PathLike[str] | None 
             raise LogFormatError(f"{src} is not an MCAP file (no MCAP magic bytes); nothing to recover")
     out = os.fspath(output) if output is not None else recovered_path(src)
     check_new_file_path(out, "the output", may_exist=True)  # not a folder, its folder writable: before reading
-    if os.path.exists(out):
-        raise LogFormatError(f"{out} already exists; recovery never overwrites a file")
+    if os.path.lexists(out):
+        if os.path.exists(out) and os.path.samefile(out, src):
+            raise LogFormatError(f"{out} is the damaged log itself; recovery writes a new file beside it")
+        if not overwrite:
+            raise LogFormatError(f"{out} already exists; recovery never overwrites a file without --overwrite")
+        from fel_mj.outfiles import check_output_file
+
+        check_output_file(out, "the output", overwrite=True)  # a regular file (never a device or a FIFO)
 
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}

@@ -43,7 +43,7 @@ class RerunLive:
     Parameters
     ----------
     save : str, optional
-        Write the live recording to this ``.rrd`` file (must not exist; its folder must).
+        Write the live recording to this ``.rrd`` file (must not exist unless ``overwrite``; its folder must).
         It is written as ``save + ".part"`` and renamed when the run ends.
     connect : str, optional
         URL of a running viewer ("" = the default ``rerun+http://127.0.0.1:9876/proxy``).
@@ -65,14 +65,17 @@ class RerunLive:
     """
 
     def __init__(self, *, save: str | None = None, connect: str | None = None, serve: bool = False,
-                 stdout: bool = False, spawn: bool = False, view_rate_hz: float = DEFAULT_VIEW_RATE_HZ) -> None:
+                 stdout: bool = False, spawn: bool = False, view_rate_hz: float = DEFAULT_VIEW_RATE_HZ,
+                 overwrite: bool = False) -> None:
         # every option is checked here, before the run (and its folder's files) start
         rate = check_view_rate(view_rate_hz, "view_rate_hz")
         if spawn and not _has_display():
             raise ConfigError("--spawn needs a display and there is none; use --save-rrd out.rrd "
                               "or --connect to a viewer running elsewhere")
         if save is not None:
-            save = check_new_file_path(save, "--save-rrd")
+            from fel_mj.outfiles import check_output_file
+
+            save = str(check_output_file(save, "--save-rrd", overwrite=bool(overwrite)))
         if connect is not None:
             connect = check_viewer_url(connect)
         if not (save is not None or connect is not None or serve or stdout or spawn):
@@ -90,7 +93,8 @@ class RerunLive:
         """From the options of :func:`fel_mj.record.cli.add_arguments`."""
         return cls(save=getattr(args, "save_rrd", None), connect=getattr(args, "connect", None),
                    serve=bool(getattr(args, "serve", False)), stdout=bool(getattr(args, "stdout", False)),
-                   spawn=bool(getattr(args, "spawn", False)), view_rate_hz=view_rate_hz)
+                   spawn=bool(getattr(args, "spawn", False)), view_rate_hz=view_rate_hz,
+                   overwrite=bool(getattr(args, "overwrite", False)))
 
     # -- RunListener -------------------------------------------------------------------------
     def on_run_start(self, info: RunInfo) -> None:
