@@ -46,6 +46,8 @@ def check_writable_dir(path: str | os.PathLike[str], what: str = "out-dir") -> p
     ConfigError
         ``"<what> <path>: <reason>"``.
     """
+    if not os.fspath(path):  # pathlib reads "" as ".": the current folder would be used silently
+        raise ConfigError(f"{what} needs a folder path, got an empty string")
     p = pathlib.Path(path).expanduser()
     if p.exists() and not p.is_dir():
         raise ConfigError(f"{what} {p} exists and is not a folder")

@@ -281,8 +281,12 @@ def _output_files(config: RunConfig) -> None:
     save = config.save_params
     if save is not None and not save.endswith(ext):
         save += ext  # what save_params will write
-    _check_out_file(save, "save-params", config.overwrite)
-    _check_out_file(config.summary, "summary", config.overwrite)
+    _check_out_file(save, "--save-params", config.overwrite)
+    _check_out_file(config.summary, "--save-summary", config.overwrite)
+    if save is not None and config.summary is not None and \
+            os.path.abspath(os.path.expanduser(save)) == os.path.abspath(os.path.expanduser(config.summary)):
+        raise ConfigError(f"--save-params and --save-summary name the same file {save}: one would replace the "
+                          f"other; give two paths")
 
 
 def hardware_profile(config: RunConfig):

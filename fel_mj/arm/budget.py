@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from fel_mj._check import finite_number
 from fel_mj.errors import ConfigError
 
-__all__ = ["Budget", "MEMORY_PER_STEP", "LOG_PER_STEP", "MEMORY_PER_TRIAL"]
+__all__ = ["Budget", "MEMORY_PER_STEP", "LOG_PER_STEP", "MEMORY_PER_TRIAL", "MEMORY_PER_ARM_STEP"]
 
 #: Bytes of memory per control step of one segment (measured peak 1.4-2.8 KB, see the module docstring).
 MEMORY_PER_STEP = 3072
@@ -29,6 +29,9 @@ LOG_PER_STEP = 200
 #: the figure and the supervisor's history; measured with tracemalloc as the growth of the peak between
 #: 10 and 60 trials of the default 8: pd 0.27 KB, mimo-fel 0.69 KB, ilc 0.82 KB per trial), with a margin.
 MEMORY_PER_TRIAL = 4096
+#: Bytes of memory per arm and control step of a batched trial (:func:`fel_mj.arm.batch.run_batch`; measured
+#: with tracemalloc as the growth of the peak from 16 to 64 MIMO-FEL arms on the 8: 137 B, ideal and desktop).
+MEMORY_PER_ARM_STEP = 512
 
 
 @dataclass(frozen=True)

@@ -415,10 +415,26 @@ class ArmIdentification:
         return self.estimate.freqresp(self.warped(w))
 
 
+#: The largest sinusoid amplitude [rad] of an identification run (a quarter turn; 0.02 by default).
+MAX_AMPLITUDE = 1.5
+
+
+def _check_memory(durations, h: float, budget=None, record_every: int = 10) -> None:
+    """The memory budget of the identification's runs, before the first: every run keeps its record
+    (24 B per ``record_every`` steps), the running one also its reference (8 B per step)."""
+    from fel_mj.arm.budget import Budget
+
+    budget = Budget() if budget is None else budget
+    steps = [d / h for d in durations]
+    need = sum(2 * 24.0 * n / record_every for n in steps) + 8.0 * max(steps) + 4096
+    budget.check_bytes(need, f"the identification's {2 * len(steps)} runs (the longest {max(durations):g} s)",
+                       "fewer --periods, higher --frequencies, or fewer of them")
+
+
 def identify_arm(arm=None, *, posture=DEFAULT_POSTURE, frequencies=DEFAULT_FREQUENCIES, amplitude: float = 0.02,
                  duration: float | None = None, periods: int = 40, min_duration: float = 10.0, kp=None, kd=None,
                  rate: float = 3.0, filter_omega: float | None = None,
-                 xi2_weight: float = 0.1) -> ArmIdentification:
+                 xi2_weight: float = 0.1, budget=None) -> ArmIdentification:
     """The 6-step algorithm of 001 Section IV on the arm, around ``posture``.
 
     Parameters
@@ -444,6 +460,9 @@ def identify_arm(arm=None, *, posture=DEFAULT_POSTURE, frequencies=DEFAULT_FREQU
     if w.size < 2:
         raise ConfigError(f"frequencies must hold at least 2 frequencies (16 unknowns, 8 equations each), got {w.size}")
     amplitude = _check_positive("amplitude", amplitude)
+    if amplitude > MAX_AMPLITUDE:  # far outside the linear regime (1e308 overflowed the gain)
+        raise ConfigError(f"amplitude must be at most {MAX_AMPLITUDE:g} rad (a small sinusoid: the linear regime), "
+                          f"got {amplitude:g}")
     rate = _check_positive("rate", rate)
     kp = _gain_matrix(DEFAULT_KP if kp is None else kp, "kp")
     kd = _gain_matrix(DEFAULT_KD if kd is None else kd, "kd")
@@ -453,8 +472,10 @@ def identify_arm(arm=None, *, posture=DEFAULT_POSTURE, frequencies=DEFAULT_FREQU
     filt = _DiscreteFilter(poly, h)
     G = np.eye(2)
     runs, pts, P_pts = [], [], []
-    for wi in w:
-        T = max(min_duration, periods * 2 * np.pi / wi) if duration is None else _check_positive("duration", duration)
+    durations = [max(min_duration, periods * 2 * np.pi / wi) if duration is None else
+                 _check_positive("duration", duration) for wi in w]
+    _check_memory(durations, h, budget)
+    for wi, T in zip(w, durations):
         xis = []
         for k in range(2):
             run = fel_frequency_run(arm, q0, wi, G[:, k], amplitude=amplitude, duration=T, kp=kp, kd=kd,

@@ -518,7 +518,7 @@ def main(argv=None, prog: str = "fel-mj bench") -> int:
     from fel_mj.errors import ConfigError
 
     try:
-        from fel_mj.arm.budget import MEMORY_PER_STEP, Budget
+        from fel_mj.arm.budget import MEMORY_PER_ARM_STEP, Budget
         from fel_mj.outfiles import check_output_file
 
         if args.figure is not None:  # the figure's path, before anything is measured
@@ -526,11 +526,11 @@ def main(argv=None, prog: str = "fel-mj bench") -> int:
                                                 default_name="batch_speed.png", figure=True))
         budget = Budget()
         budget.check_trials(args.trials, "a learner row's run (--trials)")
-        if not args.no_batch:  # every arm of a batch holds its trial's arrays
+        if not (args.no_batch or args.paths):  # every arm of a batch holds its trial's arrays
             from fel_mj.arm.references import CHAR_DURATION, DT
 
             steps = int(CHAR_DURATION / DT) + 1
-            budget.check_bytes(max(args.batch_n) * steps * MEMORY_PER_STEP,
+            budget.check_bytes(max(args.batch_n) * steps * MEMORY_PER_ARM_STEP,
                                f"a batch of {max(args.batch_n)} arms (--batch-n)", "fewer arms per batch")
     except ConfigError as exc:
         p.error(str(exc))

@@ -53,41 +53,41 @@ def main(argv=None, prog: str = "fel-mj identify-arm") -> int:
                    help="parent folder of the run folder (without --figure)")
     p.add_argument("--overwrite", action="store_true", help="let --figure replace an existing file")
     args = p.parse_args(argv)
-    from fel_mj.errors import FelError
+    from fel_mj.cli.common import EXIT_DISK_FULL, guarded
+    from fel_mj.errors import ConfigError
     from fel_mj.outfiles import check_output_file, save_figure
     from fel_mj.runs import check_writable_dir, make_run_dir, write_text_atomic
 
-    try:
+    def body() -> int:
         if args.periods < 1:
-            raise ValueError(f"--periods must be a positive integer, got {args.periods}")
+            raise ConfigError(f"--periods must be a positive integer, got {args.periods}")
         # every output before the computation: a bad path fails now, not after the runs
         figure = None if args.figure is None else check_output_file(args.figure, "--figure",
                                                                      overwrite=args.overwrite,
                                                                      default_name=FIGURE, figure=True)
         if figure is None:
             check_writable_dir(args.out_dir, what="--out-dir")
-        res = ai.arm_study(posture=args.posture, frequencies=args.frequencies, amplitude=args.amplitude,
-                           periods=args.periods, rate=args.rate)
-    except (FelError, ValueError) as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
-        return 2
-    text = ai.format_study(res)
-    print(text)
-    try:
+        try:
+            res = ai.arm_study(posture=args.posture, frequencies=args.frequencies, amplitude=args.amplitude,
+                               periods=args.periods, rate=args.rate)
+        except ValueError as exc:  # numpy's own (a singular fit): bad input, one line
+            raise ConfigError(str(exc)) from None
+        text = ai.format_study(res)
+        print(text)
         fig = ai.bode_figure_object(res["ident"], res["lin"])
-        if figure is None:
-            run_dir = make_run_dir("identify-arm", args.out_dir)
-            write_text_atomic(run_dir / "identification.txt", text + "\n")
-            figure = run_dir / FIGURE
-            print(f"run folder: {run_dir}")
-        save_figure(fig, figure, dpi=70)
-    except FelError as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
-        return 2
-    except OSError as exc:
-        from fel_mj.arm.outputs import is_disk_full
+        try:
+            if figure is None:
+                run_dir = make_run_dir("identify-arm", args.out_dir)
+                write_text_atomic(run_dir / "identification.txt", text + "\n")
+                figure = run_dir / FIGURE
+                print(f"run folder: {run_dir}")
+            save_figure(fig, figure, dpi=70)
+        except OSError as exc:
+            from fel_mj.arm.outputs import is_disk_full
 
-        print(f"{prog}: error: {figure}: {exc.strerror or exc}", file=sys.stderr)
-        return 4 if is_disk_full(exc) else 2
-    print(f"figure: {figure}")
-    return 0
+            print(f"{prog}: error: {figure}: {exc.strerror or exc}", file=sys.stderr)
+            return EXIT_DISK_FULL if is_disk_full(exc) else 2
+        print(f"figure: {figure}")
+        return 0
+
+    return guarded(prog, body)

@@ -99,6 +99,8 @@ def check_args(args: argparse.Namespace) -> None:
         Rerun URL, ``--spawn`` without a display.
     """
     _view_rate(args)
+    if getattr(args, "save_rrd", None) == "":  # an empty path would silently mean no recording at all
+        raise ConfigError("--save-rrd needs a file path, got an empty string")
     if live_requested(args):
         save = getattr(args, "save_rrd", None)
         if save:
