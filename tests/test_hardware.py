@@ -211,7 +211,7 @@ def test_a_toml_file_with_a_base_and_overrides(tmp_path):
 
 @pytest.mark.parametrize("text, match", [
     ("delay = 2\n", "unknown option delay \\(accepted: base, name, encoder_counts"),
-    ("delay_ms = -2\n", "hardware delay_ms must be a finite number >= 0 \\[ms\\], got -2"),
+    ("delay_ms = -2\n", "hardware delay_ms must be a finite number >= 0 and <= 60000 \\[ms\\], got -2"),
     ("encoder_counts = 4096\n", "velocity_filter_hz is needed with an encoder"),
     ('base = "best"\n', "base must be one of ideal, desktop, harsh"),
     ("coulomb_nm = [0.1, 0.1, 0.1]\n", "coulomb_nm must be one number or two"),

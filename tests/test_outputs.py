@@ -192,11 +192,32 @@ def test_recover_never_writes_onto_the_damaged_log(tmp_path, run_log):
     assert log.read_bytes() == before
 
 
+def test_replay_never_writes_onto_the_log_it_replays(tmp_path, run_log):
+    log = tmp_path / "run.mcap"
+    shutil.copyfile(run_log, log)
+    before = log.read_bytes()
+    one_line_error(run(["replay", log, "--save-rrd", log, "--overwrite"], tmp_path), "replay",
+                   "is the log being replayed")
+    assert log.read_bytes() == before
+
+
 def test_overwrite_never_replaces_a_device(tmp_path, run_log):
     os.mkfifo(tmp_path / "fifo.rrd")
     one_line_error(run(["replay", run_log, "--save-rrd", tmp_path / "fifo.rrd", "--overwrite"], tmp_path),
                    "replay", "not a regular file")
     assert (tmp_path / "fifo.rrd").is_fifo()
+
+
+@pytest.mark.parametrize("argv, needle", [
+    (["--save-params", "x.npz", "--save-summary", "x.npz"], "name the same file"),
+    (["--save-rrd", ""], "--save-rrd needs a file path"),
+    (["--out-dir", ""], "needs a folder path"),
+])
+def test_output_paths_that_would_lose_or_drop_data_are_refused(argv, needle, tmp_path):
+    out = run(["write", "8", "--trials", "1", "--controller", "mimo-fel", "--no-baselines", "--quiet", *argv],
+              tmp_path)
+    one_line_error(out, "write", needle)
+    assert not list(tmp_path.iterdir())
 
 
 def test_compare_refuses_live_options_it_would_ignore(tmp_path):
@@ -222,6 +243,19 @@ def test_unbounded_trials_are_refused_by_the_memory_budget(argv, tmp_path):
     out = run([*argv, "--out-dir", tmp_path], tmp_path, timeout=60)
     one_line_error(out, argv[0], "memory budget", "at most 1000000")
     assert time.monotonic() - t0 < 30 and not list(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("argv", [
+    ["write", "8", "--duration", "1e308"],
+    ["write", "8", "--return-duration", "1e308"],
+    ["ellipse", "--period", "1e307"],
+    ["generalize", "--duration", "1e308"],
+])
+def test_durations_past_float_range_are_refused_by_the_budget(argv, tmp_path):
+    """1e308 s is inf steps: one line from the budget, not an OverflowError traceback (as on main)."""
+    one_line_error(run([*argv, "--out-dir", tmp_path], tmp_path, timeout=60), argv[0], "inf control steps",
+                   "memory budget" if argv[0] != "generalize" else "budget")
+    assert not list(tmp_path.iterdir())
 
 
 def test_no_log_budget_when_nothing_is_logged(tmp_path):
@@ -331,7 +365,7 @@ def test_gym_vector_reset_options_and_actions_are_named():
     with pytest.raises(ConfigError, match="accepted keys: reset_mask"):
         venv.reset(options="x")
     venv.reset()
-    with pytest.raises(ValueError, match=r"actions must be real numbers of shape \(2, 2\)"):
+    with pytest.raises(ValueError, match=r"actions must be \(2, 2\): two real numbers per copy, in the action space"):
         venv.step([["a", "b"], ["c", "d"]])
 
 

@@ -64,12 +64,13 @@ class Budget:
         what : str
             What the segment is, for the message (``"the task"``, ``"the return path"``).
         """
-        n = int(duration_s / dt) + 1
-        need = n * MEMORY_PER_STEP / 1e6
-        if need > self.memory_mb:
-            raise ConfigError(f"{what} of {duration_s:g} s is {n} control steps, about {need:,.0f} MB of memory, "
+        steps = float(duration_s) / float(dt) + 1  # a float first: 1e308 s is inf steps, not an OverflowError
+        need = steps * MEMORY_PER_STEP / 1e6
+        if not need <= self.memory_mb:
+            shown = f"{steps:.3g}" if steps >= 1e15 or steps != steps else f"{int(steps)}"
+            raise ConfigError(f"{what} of {duration_s:g} s is {shown} control steps, about {need:,.0f} MB of memory, "
                               f"over the {self.memory_mb:g} MB budget: shorten {what} or raise --memory-budget")
-        return n
+        return int(duration_s / dt) + 1
 
     def check_trials(self, trials: int, what: str = "the run", per_trial: int = MEMORY_PER_TRIAL) -> None:
         """ConfigError if ``trials`` would keep more than the memory budget (``per_trial`` bytes each) until the end."""

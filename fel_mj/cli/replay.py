@@ -37,7 +37,7 @@ def main(argv: list[str] | None = None, prog: str = "fel-mj replay") -> int:
 
     import os
 
-    from fel_mj.errors import FelError
+    from fel_mj.errors import ConfigError, FelError
     from fel_mj.record.replay import replay
 
     save, tmp = a.save_rrd, None
@@ -46,6 +46,8 @@ def main(argv: list[str] | None = None, prog: str = "fel-mj replay") -> int:
             from fel_mj.outfiles import check_output_file
 
             target = check_output_file(save, "--save-rrd", overwrite=a.overwrite)  # before the log is read
+            if os.path.exists(target) and os.path.exists(a.log) and os.path.samefile(target, a.log):
+                raise ConfigError(f"--save-rrd {save} is the log being replayed: give another file")
         if save and a.overwrite and os.path.lexists(save):
             # replaced only by a whole new recording: written beside it, renamed over it at the end
             tmp = str(target.with_name(f".{target.name}.replacing-{os.getpid()}.rrd"))

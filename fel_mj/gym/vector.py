@@ -200,8 +200,8 @@ class TwoLinkWriteVectorEnv(VectorEnv):
             bad = True
         if bad or a.shape != (n_env, 2):
             got = f"{type(actions).__name__} {actions!r:.60}" if bad else str(a.shape)
-            raise ConfigError(f"actions must be real numbers of shape ({n_env}, 2): two per copy, in the action "
-                              f"space {self.action_space}, instead of {got}")
+            raise ConfigError(f"actions must be ({n_env}, 2): two real numbers per copy, in the action space "
+                              f"{self.action_space}, instead of {got}")
         if not self._all_started:
             if not self._started.all():
                 raise gymnasium.error.ResetNeeded("call reset() before step()")
