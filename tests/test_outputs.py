@@ -201,6 +201,23 @@ def test_replay_never_writes_onto_the_log_it_replays(tmp_path, run_log):
     assert log.read_bytes() == before
 
 
+def test_recover_never_inflates_a_chunk_past_its_bound(tmp_path, run_log):
+    """A chunk declaring 3 GB uncompressed (a decompression bomb's header) is left out as damaged; the rest
+    is recovered."""
+    import struct
+
+    b = bytearray(run_log.read_bytes())
+    off = 8
+    while b[off] != 0x06:  # the first chunk record
+        off += 9 + struct.unpack_from("<Q", b, off + 1)[0]
+    struct.pack_into("<Q", b, off + 1 + 8 + 16, 3 * 10 ** 9)  # its uncompressed_size
+    bomb = tmp_path / "bomb.mcap"
+    bomb.write_bytes(bytes(b))
+    out = run(["recover", bomb], tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert "1 damaged chunk left out" in out.stdout and (tmp_path / "bomb.recovered.mcap").is_file()
+
+
 def test_overwrite_never_replaces_a_device(tmp_path, run_log):
     os.mkfifo(tmp_path / "fifo.rrd")
     one_line_error(run(["replay", run_log, "--save-rrd", tmp_path / "fifo.rrd", "--overwrite"], tmp_path),
@@ -254,7 +271,7 @@ def test_unbounded_trials_are_refused_by_the_memory_budget(argv, tmp_path):
 def test_durations_past_float_range_are_refused_by_the_budget(argv, tmp_path):
     """1e308 s is inf steps: one line from the budget, not an OverflowError traceback (as on main)."""
     one_line_error(run([*argv, "--out-dir", tmp_path], tmp_path, timeout=60), argv[0], "inf control steps",
-                   "memory budget" if argv[0] != "generalize" else "budget")
+                   "over the 4096 MB budget", "--memory-budget")
     assert not list(tmp_path.iterdir())
 
 

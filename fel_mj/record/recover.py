@@ -71,8 +71,35 @@ def recovered_path(path: str) -> str:
     return out
 
 
+#: The largest record (a chunk compressed or inflated, an attachment) recovery reads: fel_mj's own
+#: chunks are 128 KiB (:data:`fel_mj.record.mcap_writer.CHUNK_SIZE`); a larger one is skipped as damaged.
+MAX_RECORD_BYTES = 256 * 2 ** 20
+
+
+class _OverBudget(Exception):
+    pass
+
+
+def _bounded_chunk(chunk):
+    """The chunk, refused (ValueError: skipped as damaged) when it declares more than :data:`MAX_RECORD_BYTES`;
+    an LZ4 chunk is inflated here to at most what it declares (mcap's own reader does not bound LZ4)."""
+    import dataclasses
+
+    if chunk.uncompressed_size > MAX_RECORD_BYTES:
+        raise ValueError(f"a chunk declares {chunk.uncompressed_size} bytes")
+    if chunk.compression == "lz4":
+        import lz4.frame
+
+        d = lz4.frame.LZ4FrameDecompressor()
+        data = d.decompress(chunk.data, max_length=chunk.uncompressed_size)
+        if not d.eof or len(data) != chunk.uncompressed_size:
+            raise ValueError("an LZ4 chunk inflates past what it declares")
+        return dataclasses.replace(chunk, compression="", data=data)
+    return chunk
+
+
 def recover(path: str | os.PathLike[str], output: str | os.PathLike[str] | None = None, *,
-            overwrite: bool = False) -> RecoveryReport:
+            overwrite: bool = False, budget=None) -> RecoveryReport:
     """Write every complete chunk of a (possibly truncated) MCAP file to a new file.
 
     Parameters
@@ -84,6 +111,8 @@ def recover(path: str | os.PathLike[str], output: str | os.PathLike[str] | None 
         default :func:`recovered_path`.
     overwrite : bool
         Replace an existing output (atomically, once the recovered file is complete).
+    budget : Budget, optional
+        The memory bound of the messages kept until they are written (4096 MB by default).
 
     Returns
     -------
@@ -131,13 +160,27 @@ def recover(path: str | os.PathLike[str], output: str | os.PathLike[str] | None 
     n_skipped = 0
     truncated = True
     reason = "end of file"
+    from fel_mj.arm.budget import Budget
+
+    budget = Budget() if budget is None else budget
+    held = 0  # bytes of message and attachment data kept in memory until the new file is written
+
+    def keep(n: int) -> None:
+        nonlocal held
+        held += n
+        if held > budget.memory_mb * 1e6:
+            raise _OverBudget(f"{src}: recovery keeps the log's messages in memory and they pass the "
+                              f"{budget.memory_mb:g} MB budget; recover a smaller log or raise the budget")
+
     with open(src, "rb") as f:
-        reader = StreamReader(f, emit_chunks=True, record_size_limit=2 ** 31)
+        # no record (a chunk, an attachment) larger than MAX_RECORD_BYTES is read, and no chunk is
+        # inflated past what it declares (a decompression bomb): both end or skip, never exhaust memory
+        reader = StreamReader(f, emit_chunks=True, record_size_limit=MAX_RECORD_BYTES)
         try:
             for rec in reader.records:
                 if isinstance(rec, Chunk):
                     try:
-                        inner = breakup_chunk(rec, validate_crc=True)
+                        inner = breakup_chunk(_bounded_chunk(rec), validate_crc=True)
                     except Exception:  # a damaged chunk whose framing is intact: skip it, read on
                         n_skipped += 1
                         continue
@@ -148,22 +191,27 @@ def recover(path: str | os.PathLike[str], output: str | os.PathLike[str] | None 
                         elif isinstance(r, Channel):
                             channels[r.id] = r
                         elif isinstance(r, Message):
+                            keep(len(r.data))
                             messages.append(r)
                 elif isinstance(rec, Schema):
                     schemas[rec.id] = rec
                 elif isinstance(rec, Channel):
                     channels[rec.id] = rec
                 elif isinstance(rec, Message):
+                    keep(len(rec.data))
                     messages.append(rec)
                 elif isinstance(rec, Metadata):
                     metadata.append(rec)
                 elif isinstance(rec, Attachment):
+                    keep(len(rec.data))
                     attachments.append(rec)
                 elif isinstance(rec, Footer):
                     truncated = False
                 elif type(rec).__name__ == "Header":
                     profile = rec.profile
                     header_library = f"{rec.library} (recovered by fel_mj)"
+        except _OverBudget as exc:
+            raise LogFormatError(str(exc)) from None
         except Exception as exc:  # the first incomplete or damaged record ends the data
             from mcap.exceptions import EndOfFile
 
