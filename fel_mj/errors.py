@@ -15,6 +15,7 @@ __all__ = [
     "ReferenceError_",
     "ReachError",
     "ConfigError",
+    "LearnerError",
     "PhysicsError",
     "DivergedError",
     "LogFormatError",
@@ -52,6 +53,16 @@ class ReachError(ReferenceError_):
 
 class ConfigError(FelValueError):
     """A bad option of a run (gains, trials, delay, paths, ...)."""
+
+
+class LearnerError(FelError):
+    """A learner broke the contract of :class:`fel_mj.arm.learners.Learner`: a hook returned the wrong
+    type, shape or dtype, or raised ``SystemExit`` inside a run.
+
+    The message names the learner, the hook and what was expected, on one line; the command line
+    exits with its own status (``EXIT_LEARNER`` = 5 in :mod:`fel_mj.cli.common`). Not a ValueError
+    or a TypeError, so that no handler of bad options mistakes it for one.
+    """
 
 
 class PhysicsError(FelError, RuntimeError):
@@ -98,5 +109,5 @@ class DiskFullError(FelError):
     """The disk (or the file-size limit) filled while a log was written.
 
     The log stops at its last complete chunk (every segment written before is
-    recoverable with ``scripts/recover_mcap.py``); the run cannot go on logging.
+    recoverable with ``fel-mj recover``); the run cannot go on logging.
     """

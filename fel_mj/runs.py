@@ -20,7 +20,7 @@ from typing import Any
 from fel_mj._io import write_text_atomic
 from fel_mj.errors import ConfigError
 
-__all__ = ["make_run_dir", "task_slug", "git_commit", "write_json_atomic", "Terminated",
+__all__ = ["make_run_dir", "task_slug", "git_commit", "write_json_atomic", "json_finite", "Terminated",
            "sigterm_as_exception", "check_writable_dir"]
 
 _SLUG = re.compile(r"[^A-Za-z0-9._-]+")
@@ -115,10 +115,41 @@ def git_commit(path: str | os.PathLike[str] | None = None) -> str | None:
 
 
 def write_json_atomic(path: str | os.PathLike[str], obj: Any) -> pathlib.Path:
-    """Write ``obj`` as indented JSON: a temporary file in the same folder, then ``os.replace``."""
+    """Write ``obj`` as indented JSON: a temporary file in the same folder, then ``os.replace``.
+
+    JSON has no NaN or infinity: a non-finite number is written as ``null``, and a mapping at the top
+    gets the key ``"non_finite"`` listing where (``"trials[1].pen_error_rms_mm"``), so that the file is
+    always written and says what it could not hold.
+    """
     path = pathlib.Path(path)
-    text = json.dumps(obj, indent=2, sort_keys=False, allow_nan=False, default=_json_default) + "\n"
+    where: list[str] = []
+    clean = json_finite(obj, where)
+    if where and isinstance(clean, dict):
+        clean["non_finite"] = sorted(set(where) | set(clean.get("non_finite") or []))
+    text = json.dumps(clean, indent=2, sort_keys=False, allow_nan=False, default=_json_default) + "\n"
     return write_text_atomic(path, text)
+
+
+def json_finite(obj: Any, where: list[str] | None = None, at: str = "") -> Any:
+    """A copy of ``obj`` for JSON: every non-finite float (numpy's too) ``None``, its place added to ``where``."""
+    import math
+
+    if isinstance(obj, dict):
+        return {k: json_finite(v, where, f"{at}.{k}" if at else str(k)) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_finite(v, where, f"{at}[{i}]") for i, v in enumerate(obj)]
+    if type(obj).__module__ == "numpy":
+        try:
+            obj = _json_default(obj)
+        except TypeError:  # not an array or a scalar: json.dumps says so
+            return obj
+        if isinstance(obj, list):
+            return json_finite(obj, where, at)
+    if isinstance(obj, float) and not math.isfinite(obj):
+        if where is not None:
+            where.append(at or "(top)")
+        return None
+    return obj
 
 
 def _json_default(x):

@@ -529,6 +529,10 @@ def run_task(reference: Reference, *, task: str, config: RunConfig = RunConfig()
         if is_disk_full(exc) and not isinstance(exc, DiskFullError):
             raise DiskFullError(f"the disk is full (or a file-size limit was reached) in {run_dir}: "
                                 f"{getattr(exc, 'strerror', exc)}; the log keeps every finished trial") from None
+        try:  # what the command line may say was kept (a summary that could not be written was reported)
+            exc.fel_mj_summary_written = summary_out.written is not None
+        except AttributeError:
+            pass
         raise
     for out in (params_out, summary_out):
         if out.error is not None:

@@ -33,6 +33,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from fel_mj.arm.learners.base import Learner, TrialSignals
+from fel_mj.arm.learners.contract import check_ff, check_plan, check_state, check_targets
 from fel_mj.errors import ConfigError, PhysicsError
 
 __all__ = ["Group", "OneArm", "ManyArms", "Engine", "Segment", "Stop"]
@@ -49,6 +50,22 @@ class Group:
     freeze_sat: bool = False             # no learning on a step where a motor's command is at its limit
     masked: np.ndarray | None = None     # rows that must not learn (frozen or stopped arms), None: none
     targets: tuple = ()                  # (target_q, target_qd) of this segment (the feedback tracks them)
+    hook: Callable | None = None         # u_ff of this step: checked on a segment's first, then the learner's
+
+
+def _first_hook(g: Group) -> Callable:
+    """The u_ff of a group's first step in a segment: the learner's, its return checked once; it then puts
+    the learner's own hook in its place (no check, and no extra call, on the other steps)."""
+    L = g.learner
+    hook = L.u_ff
+
+    def first(k: int):
+        ff = hook(k)
+        check_ff(L, ff)
+        g.hook = hook
+        return ff
+
+    return first
 
 
 @dataclass(frozen=True)
@@ -280,7 +297,12 @@ class Engine:
             if m < k1 or (watch is not None and watch(seg, k, m)):  # every arm stopped, or the watch ends it
                 break
             k = k1
+        where = f"after the {phase} segment"
+        for g in self.groups:
+            check_state(g.learner, where)
         self._end_trial(seg, reference, phase)
+        for g in self.groups:
+            check_state(g.learner, f"after its end_trial() of the {phase} segment")
         return seg
 
     def _plan(self, reference, phase: str, learn: bool) -> Segment:
@@ -295,7 +317,8 @@ class Engine:
                       NORM=np.empty(((n + stride - 1) // stride, n_arms)) if stride else None)
         for g in self.groups:
             L = g.learner  # a return path is learned only by a learner that learns_returns
-            g.targets = L.prepare(reference, learn=learn and (phase == "write" or L.learns_returns))
+            g.targets = check_targets(L, L.prepare(reference, learn=learn and (phase == "write" or L.learns_returns)),
+                                      n)
             j = g.arms.start
             while j < g.arms.stop:  # one broadcast per run of arms whose feedback is told the same delay
                 j1 = j + 1
@@ -306,6 +329,8 @@ class Engine:
                 seg.TV[:, j:j1] = wqd[:, None, :]
                 j = j1
             g.plan = L.static_plan()
+            check_plan(L, g.plan, n)
+            g.hook = _first_hook(g)
             self._flags(g)
             seg.online.append(g.online)
         return seg
@@ -345,43 +370,51 @@ class Engine:
         dead = ~self.alive if not self.alive.all() else None
         ph.only(self.alive)
         norms, stride = seg.NORM, self.norm_stride
-        for k in range(k0, k1):
-            QT[k] = qt
-            mq, mqd = st.sense(k, qt, qdt)                     # sensing
-            if QM is not None:
-                QM[k] = mq
-                QDM[k] = mqd
-            e, fb = E[k], FB[k]                                # feedback: u_fb = K_P e + K_D de/dt
-            np.subtract(TW[k], mq, out=e)
-            np.multiply(kp, e, out=fb)
-            np.subtract(TV[k], mqd, out=dqd)
-            np.multiply(kd, dqd, out=dqd)
-            np.add(fb, dqd, out=fb)
-            ff = FF[k]                                         # learner: u_ff(k), the plan's or the hook's
-            for g in groups:
-                ff[g.arms] = g.plan[k] if g.plan is not None else g.learner.u_ff(k)
-            np.add(ff, fb, out=u)
-            if dead is not None:
-                u[dead] = 0.0
-            # one reduction finds a non-finite command (NaN and inf propagate into the sum)
-            if not math.isfinite(np.add.reduce(u, axis=None)):
-                if self._nonfinite(seg, k, u):
-                    return k
-                dead = ~self.alive
-            for g in learning:                                 # the teaching signal u_fb (001 eq. (7))
-                self._learn(g, k, fb, u)
-            if norms is not None and k % stride == 0:
+        k = k0
+        try:  # (no cost per step) the step a learner's error or a broken contract stopped at
+            for k in range(k0, k1):
+                QT[k] = qt
+                mq, mqd = st.sense(k, qt, qdt)                     # sensing
+                if QM is not None:
+                    QM[k] = mq
+                    QDM[k] = mqd
+                e, fb = E[k], FB[k]                                # feedback: u_fb = K_P e + K_D de/dt
+                np.subtract(TW[k], mq, out=e)
+                np.multiply(kp, e, out=fb)
+                np.subtract(TV[k], mqd, out=dqd)
+                np.multiply(kd, dqd, out=dqd)
+                np.add(fb, dqd, out=fb)
+                ff = FF[k]                                         # learner: u_ff(k), the plan's or the hook's
                 for g in groups:
-                    norms[k // stride, g.arms] = g.learner.param_norm()
-            ctrl[:] = st.drive(k, u, qt, TAU[k])               # drive
-            st.friction(qdt, fl)
-            bad = ph.step()                                    # physics
-            if bad and self._stop(seg, k + 1, bad):
-                return k + 1
-            if bad:
-                dead = ~self.alive
-                ph.only(self.alive)
-        return k1
+                    ff[g.arms] = g.plan[k] if g.plan is not None else g.hook(k)
+                np.add(ff, fb, out=u)
+                if dead is not None:
+                    u[dead] = 0.0
+                # one reduction finds a non-finite command (NaN and inf propagate into the sum)
+                if not math.isfinite(np.add.reduce(u, axis=None)):
+                    if self._nonfinite(seg, k, u):
+                        return k
+                    dead = ~self.alive
+                for g in learning:                                 # the teaching signal u_fb (001 eq. (7))
+                    self._learn(g, k, fb, u)
+                if norms is not None and k % stride == 0:
+                    for g in groups:
+                        norms[k // stride, g.arms] = g.learner.param_norm()
+                ctrl[:] = st.drive(k, u, qt, TAU[k])               # drive
+                st.friction(qdt, fl)
+                bad = ph.step()                                    # physics
+                if bad and self._stop(seg, k + 1, bad):
+                    return k + 1
+                if bad:
+                    dead = ~self.alive
+                    ph.only(self.alive)
+            return k1
+        except BaseException as exc:
+            try:
+                exc.fel_mj_step = k
+            except AttributeError:
+                pass
+            raise
 
     def _learn(self, g: Group, k: int, fb: np.ndarray, u: np.ndarray) -> None:
         """learn(k, u_fb) of one group; the rows that must not learn this step keep their parameters."""

@@ -48,11 +48,13 @@ from fel_mj.arm.feedback import PDFeedback
 from fel_mj.arm.hardware import ArmStages, HardwareProfile, load_profile
 from fel_mj.arm.kinematics import forward
 from fel_mj.arm.learners.base import Learner, TrialSignals
+from fel_mj.arm.learners.contract import (annotate, check_plan, check_state, check_targets, first_u_ff,
+                                          first_u_ff_learn)
 from fel_mj.arm.metrics import trial_metrics
 from fel_mj.arm.sensors import SensorOptions, check_delay
 from fel_mj.arm.supervisor import ROW, Supervisor, SupervisorWatch
 from fel_mj.arm.types import Reference, RunInfo, RunListener, RunSummary, TrialData, TrialMetrics
-from fel_mj.errors import ConfigError, DiskFullError, DivergedError, PhysicsError
+from fel_mj.errors import ConfigError, DiskFullError, DivergedError, LearnerError, PhysicsError
 from fel_mj.runs import deferred_signals
 
 __all__ = ["SensorOptions", "run_trials", "run_segment", "Sensors", "check_delay", "resolve_hardware"]
@@ -136,13 +138,14 @@ def run_segment(arm, learner: Learner, feedback: PDFeedback, reference: Referenc
         ``metrics`` is set for ``"write"`` segments (over the steps run). None only
         when the supervisor tripped before the first step.
     """
-    target_q, target_qd = learner.prepare(reference, learn=learn)
+    n = reference.n_steps
+    target_q, target_qd = check_targets(learner, learner.prepare(reference, learn=learn), n)
     wq, wqd = feedback.delayed_targets(target_q, target_qd, reference.dt)
     targets = np.hstack([wq, wqd]).tolist()  # rows (w0, w1, v0, v1): what step k's measurement is compared with
     plan = learner.static_plan()
+    check_plan(learner, plan, n)
     ff_rows = plan[:, 0].tolist() if plan is not None else None
     online = learner.online and learner.learning
-    n = reference.n_steps
     stride = max(1, int(norm_stride))
     norms = np.zeros((n + stride - 1) // stride)
     norm0 = float(learner.param_norm()[0])
@@ -159,6 +162,9 @@ def run_segment(arm, learner: Learner, feedback: PDFeedback, reference: Referenc
         del rows[ROW * (len(rows) // ROW):]
         watch.physics(len(rows) // ROW, exc)
         _act(watch, learner)  # a non-finite physics state always stops the run
+    except BaseException as exc:  # the learner's own error (or a broken contract): say at which step
+        _step_of(exc, len(rows) // ROW)
+        raise
     m = len(rows) // ROW
     if m == n and watch is not None and watch.trip is None and not watch.stop and watch.checks \
             and watch.check(rows, n, learner) is not None:
@@ -169,11 +175,13 @@ def run_segment(arm, learner: Learner, feedback: PDFeedback, reference: Referenc
     else:
         block = np.array(rows, dtype=float).reshape(m, 7, 2)
     Q, QD, QT, E, FB, FF, TAU = (np.ascontiguousarray(block[:, j]) for j in range(7))
+    check_state(learner, f"after the {phase} segment of trial {index + 1}")
     if learner.learning and (phase == "write" or learner.learns_returns) and not learner.online and m == n:
         learner.end_trial(TrialSignals(reference=reference, target_q=target_q, target_qd=target_qd,
                                        q=Q[:, None], qd=QD[:, None], e=E[:, None], u_ff=FF[:, None],
                                        u_fb=FB[:, None], kp=np.asarray(feedback.kp, float)[None],
                                        kd=np.asarray(feedback.kd, float)[None], phase=phase))
+        check_state(learner, f"after its end_trial() of the {phase} segment of trial {index + 1}")
     return _segment_data(arm, learner, reference, watch, index=index, phase=phase, t0=t0, Q=Q, QD=QD, QT=QT, E=E,
                          FB=FB, FF=FF, TAU=TAU, norms=norms if online else None, stride=stride, norm0=norm0)
 
@@ -264,57 +272,93 @@ def _steps_fast(arm, learner, feedback, targets, ff_rows, online, n, rows, norms
     qpos, qvel, ctrl = memoryview(arm.data.qpos), memoryview(arm.data.qvel), memoryview(arm.data.ctrl)
     phys = arm.step
     try:
-        for k in range(n):
-            if k == nxt:  # the supervisor, every check_ms (never per step)
-                if watch.check(rows, k, learner) is not None and _act(watch, learner):
-                    break
-                online = online and learner.learning
-                fused = fused and online
-                nxt = watch.next
-            qt0, qt1, qd0, qd1 = qpos[0], qpos[1], qvel[0], qvel[1]
-            q0, q1 = qt0, qt1
-            if d:  # sensing: the true state into the ring, the controller reads the row d steps old
-                ring[i: i + 4] = q0, q1, qd0, qd1
-                i = i + 4 if i + 4 < size else 0
-                q0, q1, qd0, qd1 = ring[i: i + 4]
-            if noise is not None:
-                z0, z1, z2, z3 = noise[k]
-                q0 += z0
-                q1 += z1
-                qd0 += z2
-                qd1 += z3
-            w0, w1, v0, v1 = targets[k]
-            e0 = w0 - q0
-            e1 = w1 - q1
-            fb0 = kp0 * e0 + kd0 * (v0 - qd0)  # feedback K_fb: u_fb = K_P e + K_D de/dt
-            fb1 = kp1 * e1 + kd1 * (v1 - qd1)
-            if ff_rows is not None:  # learner: u_ff(k), then FEL's update from u_fb(k) (001 eq. (7))
-                ff0, ff1 = ff_rows[k]
-                if fused:  # an online learner whose u_ff is fixed within the segment still learns
-                    u_ff_learn(k, fb0, fb1)
-            elif fused:  # u_fb(k) is known before u_ff(k) is applied, so one call does both
-                ff0, ff1 = u_ff_learn(k, fb0, fb1)
+        # the first step through the checked hooks (the learner contract, once a segment), the rest through
+        # the learner's own: two passes of the same loop, no check per step
+        for ks, u_ff, u_ff_learn in ((range(min(n, 1)), first_u_ff(learner), first_u_ff_learn(learner)),
+                                     (range(1, n), u_ff, u_ff_learn)):
+            for k in ks:
+                if k == nxt:  # the supervisor, every check_ms (never per step)
+                    if watch.check(rows, k, learner) is not None and _act(watch, learner):
+                        break
+                    online = online and learner.learning
+                    fused = fused and online
+                    nxt = watch.next
+                qt0, qt1, qd0, qd1 = qpos[0], qpos[1], qvel[0], qvel[1]
+                q0, q1 = qt0, qt1
+                if d:  # sensing: the true state into the ring, the controller reads the row d steps old
+                    ring[i: i + 4] = q0, q1, qd0, qd1
+                    i = i + 4 if i + 4 < size else 0
+                    q0, q1, qd0, qd1 = ring[i: i + 4]
+                if noise is not None:
+                    z0, z1, z2, z3 = noise[k]
+                    q0 += z0
+                    q1 += z1
+                    qd0 += z2
+                    qd1 += z3
+                w0, w1, v0, v1 = targets[k]
+                e0 = w0 - q0
+                e1 = w1 - q1
+                fb0 = kp0 * e0 + kd0 * (v0 - qd0)  # feedback K_fb: u_fb = K_P e + K_D de/dt
+                fb1 = kp1 * e1 + kd1 * (v1 - qd1)
+                if ff_rows is not None:  # learner: u_ff(k), then FEL's update from u_fb(k) (001 eq. (7))
+                    ff0, ff1 = ff_rows[k]
+                    if fused:  # an online learner whose u_ff is fixed within the segment still learns
+                        u_ff_learn(k, fb0, fb1)
+                elif fused:  # u_fb(k) is known before u_ff(k) is applied, so one call does both
+                    ff0, ff1 = u_ff_learn(k, fb0, fb1)
+                else:
+                    ff = u_ff(k)
+                    ff0, ff1 = ff.item(0), ff.item(1)
+                u0 = ff0 + fb0
+                u1 = ff1 + fb1
+                if u0 - u0 != 0.0 or u1 - u1 != 0.0:  # NaN or inf
+                    raise PhysicsError(f"non-finite torque ({u0}, {u1}) N m at t = {arm.time:.3f} s")
+                if online and freeze_sat and not (abs(u0) >= hi0 or abs(u1) >= hi1):
+                    u_fb[0, 0] = fb0
+                    u_fb[0, 1] = fb1
+                    teach(k, u_fb)  # not while a motor is at its limit
+                if track and k % stride == 0:
+                    norms[k // stride] = norm()[0]
+                c0 = hi0 if u0 > hi0 else (lo0 if u0 < lo0 else u0)  # drive: the motor limits
+                c1 = hi1 if u1 > hi1 else (lo1 if u1 < lo1 else u1)
+                ctrl[0] = c0
+                ctrl[1] = c1
+                rows += (q0, q1, qd0, qd1, qt0, qt1, e0, e1, fb0, fb1, ff0, ff1, c0, c1)
+                phys()  # physics
             else:
-                ff = u_ff(k)
-                ff0, ff1 = ff.item(0), ff.item(1)
-            u0 = ff0 + fb0
-            u1 = ff1 + fb1
-            if u0 - u0 != 0.0 or u1 - u1 != 0.0:  # NaN or inf
-                raise PhysicsError(f"non-finite torque ({u0}, {u1}) N m at t = {arm.time:.3f} s")
-            if online and freeze_sat and not (abs(u0) >= hi0 or abs(u1) >= hi1):
-                u_fb[0, 0] = fb0
-                u_fb[0, 1] = fb1
-                teach(k, u_fb)  # not while a motor is at its limit
-            if track and k % stride == 0:
-                norms[k // stride] = norm()[0]
-            c0 = hi0 if u0 > hi0 else (lo0 if u0 < lo0 else u0)  # drive: the motor limits
-            c1 = hi1 if u1 > hi1 else (lo1 if u1 < lo1 else u1)
-            ctrl[0] = c0
-            ctrl[1] = c1
-            rows += (q0, q1, qd0, qd1, qt0, qt1, e0, e1, fb0, fb1, ff0, ff1, c0, c1)
-            phys()  # physics
+                continue
+            break  # the supervisor ended the segment
     finally:
         sensors._i = i
+
+
+def _step_of(exc: BaseException, step: int) -> None:
+    """Record on ``exc`` the step of the segment it was raised in."""
+    try:
+        exc.fel_mj_step = int(step)
+    except AttributeError:
+        pass
+
+
+def _stopped(exc: BaseException, learner: Learner, index: int, phase: str, t0: float, dt: float) -> BaseException:
+    """``exc``, raised inside a segment, with where the run stopped (for the summary and the traceback).
+
+    A ``SystemExit`` (a learner that called ``sys.exit``, even with status 0) becomes a LearnerError:
+    a learner may not end the process, and a run that did not finish must not exit 0.
+    """
+    step = getattr(exc, "fel_mj_step", None)
+    t = None if step is None else t0 + step * dt
+    annotate(exc, learner, trial=index, phase=phase, step=step, t=t)
+    if isinstance(exc, SystemExit):
+        where = getattr(exc, "fel_mj_stopped_at", None) or {}
+        hook = f"{where['hook']}()" if where.get("hook") else "a hook"
+        at = f" at step {step}" if step is not None else ""
+        err = LearnerError(f"learner {learner.name}: {hook} raised SystemExit({exc.code!r}) in the {phase} segment "
+                           f"of trial {index + 1}{at}; a learner must return or raise an exception, not end the "
+                           f"process")
+        err.fel_mj_stopped_at = where or None
+        return err
+    return exc  # unchanged: the user's own traceback is kept
 
 
 @contextlib.contextmanager
@@ -566,12 +610,20 @@ class _Run:
 
     def _segment(self, ref: Reference, index: int, phase: str, learn: bool) -> TrialData | None:
         """One segment on the fast path or the engine; every listener gets it (or none does)."""
-        with _gc_paused():
-            if self.engine is None:
-                seg = run_segment(self.arm, self.learner, self.feedback, ref, self.sens, index=index, phase=phase,
-                                  t0=self.t_run, learn=learn, watch=self.watch)
-            else:
-                seg = self._engine_segment(ref, index, phase, learn)
+        try:
+            with _gc_paused():
+                if self.engine is None:
+                    seg = run_segment(self.arm, self.learner, self.feedback, ref, self.sens, index=index,
+                                      phase=phase, t0=self.t_run, learn=learn, watch=self.watch)
+                else:
+                    seg = self._engine_segment(ref, index, phase, learn)
+        except (KeyboardInterrupt, DivergedError):
+            raise
+        except BaseException as exc:  # the learner's own error, or a broken contract: where the run stopped
+            err = _stopped(exc, self.learner, index, phase, self.t_run, ref.dt)
+            if err is exc:
+                raise
+            raise err from exc
         if seg is not None:
             self.t_run = float(seg.t[-1] + ref.dt)
             with deferred_signals():  # every listener gets the trial, or none does

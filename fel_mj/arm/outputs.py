@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import errno
 import pathlib
+import sys
 import time
 from typing import Any, Mapping
 
@@ -44,6 +45,17 @@ def run_status(error: BaseException | None) -> str:
     if is_disk_full(error):
         return "stopped: disk full"
     return f"stopped: {type(error).__name__}: {error}"
+
+
+def _stopped_at(error: BaseException | None) -> dict[str, Any] | None:
+    """Where a run that did not complete stopped: learner, hook, trial, phase, step, t (what is known)."""
+    if error is None:
+        return None
+    where = getattr(error, "fel_mj_stopped_at", None)
+    if isinstance(error, DivergedError):
+        where = {**(where or {}), "trial": error.trial + 1, "phase": error.phase,
+                 "t": error.t if error.t == error.t else None}
+    return dict(where) if where else None
 
 
 class ParamsWriter:
@@ -152,6 +164,7 @@ class SummaryWriter:
             "params_file": str(params_file) if params_file else None,
             "wall_time_s": time.perf_counter() - self._wall0, "sim_time_s": self.t_end,
             "config": dict(info.config) if info else {},
+            "stopped_at": _stopped_at(error),
         }
 
     def on_run_end(self, summary: RunSummary | None, error: BaseException | None) -> None:
@@ -164,5 +177,7 @@ class SummaryWriter:
             self.written = write_json_atomic(self.path, doc)
             if self.copy_to:
                 write_json_atomic(pathlib.Path(self.copy_to).expanduser(), doc)
-        except Exception as exc:  # kept, reported by run_task; never masks the run's own error
+        except Exception as exc:  # kept, reported by run_task; never masks the run's own error, never silent
             self.error = exc
+            print(f"fel_mj: error: the summary {self.path} could not be written ({type(exc).__name__}: {exc})",
+                  file=sys.stderr)

@@ -16,12 +16,12 @@ import warnings
 from typing import Any, Callable
 
 from fel_mj._argparse import deprecated_alias
-from fel_mj.errors import ConfigError, DiskFullError, DivergedError, FelError
+from fel_mj.errors import ConfigError, DiskFullError, DivergedError, FelError, LearnerError
 
 # The arm room is imported where a function needs it, not here: commands that only parse options
 # (reproduce, replay, recover) would otherwise pay for mujoco, the learners and scipy.signal.
 
-__all__ = ["EXIT_OK", "EXIT_BAD_INPUT", "EXIT_DIVERGED", "EXIT_DISK_FULL", "EXIT_INTERRUPTED", "EXIT_TERMINATED",
+__all__ = ["EXIT_OK", "EXIT_BAD_INPUT", "EXIT_DIVERGED", "EXIT_DISK_FULL", "EXIT_LEARNER", "EXIT_INTERRUPTED", "EXIT_TERMINATED",
            "Parser", "HelpFormatter", "pair", "controller_option", "run_parser",
            "config_from_args", "run_main", "guarded"]
 
@@ -32,6 +32,9 @@ EXIT_BAD_INPUT = 2
 EXIT_DIVERGED = 3
 #: The disk filled or a file-size limit was reached (summary status "stopped: disk full" where it fit).
 EXIT_DISK_FULL = 4
+#: A learner broke its contract (a hook returned the wrong type, shape or dtype, or ended the process):
+#: one line naming the learner, the hook and what was expected; the summary says where the run stopped.
+EXIT_LEARNER = 5
 EXIT_INTERRUPTED = 130
 EXIT_TERMINATED = 143
 
@@ -96,7 +99,8 @@ def _one_line_warnings(prog: str) -> None:
 
 
 def guarded(prog: str, body: Callable[[], int], *, kept: str = "the logs written so far are complete") -> int:
-    """Run a command's body under the house rules: bad input 2, diverged 3, disk full 4, Ctrl-C 130, SIGTERM 143.
+    """Run a command's body under the house rules: bad input 2, diverged 3, disk full 4, a learner's broken
+    contract 5, Ctrl-C 130, SIGTERM 143.
 
     ``kept`` says, after an interrupt, what was kept (and how to go on).
     """
@@ -107,8 +111,13 @@ def guarded(prog: str, body: Callable[[], int], *, kept: str = "the logs written
     try:
         return body()
     except DivergedError as exc:
-        print(f"{prog}: diverged: {exc}; the log and summary hold everything up to the trip", file=sys.stderr)
+        kept = ("the log and summary hold everything up to the trip" if getattr(exc, "fel_mj_summary_written", True)
+                else "the log holds everything up to the trip (the summary could not be written: see above)")
+        print(f"{prog}: diverged: {exc}; {kept}", file=sys.stderr)
         return EXIT_DIVERGED
+    except LearnerError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return EXIT_LEARNER
     except DiskFullError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return EXIT_DISK_FULL

@@ -50,6 +50,7 @@ from typing import Any, ClassVar, Mapping
 import numpy as np
 
 from fel_mj.arm.feedback import delay_steps
+from fel_mj.arm.learners.contract import check_options, check_param_shapes
 from fel_mj.errors import ConfigError, ParameterError
 
 __all__ = ["Learner", "TrialSignals", "register_learner", "learner_class", "learner_names", "make_learner",
@@ -193,7 +194,8 @@ class Learner:
         self.dt: float | None = None
         self.delay = 0
         self.learning = False
-        self.p: dict[str, np.ndarray] = {k: np.zeros((self.n_arms, *s)) for k, s in self.param_shapes().items()}
+        shapes = check_param_shapes(self.name, self.param_shapes(), self.n_arms)  # a user's learner: checked
+        self.p: dict[str, np.ndarray] = {k: np.zeros((self.n_arms, *s)) for k, s in shapes.items()}
         self._u_fb_one = np.zeros((1, 2))  # the teaching signal of u_ff_learn, reused
 
     # ------------------------------------------------------------------ to implement
@@ -485,6 +487,9 @@ def make_learner(spec, *, n_arms: int = 1, alpha=None, sensor_delay: float = 0.0
     ------
     ConfigError
         Unknown learner or option, or a bad value.
+    LearnerError
+        The learner's ``param_shapes()`` or ``options()`` break the contract
+        (:mod:`fel_mj.arm.learners.contract`).
     """
     cls = learner_class(spec)
     kw = dict(n_arms=n_arms, alpha=alpha, sensor_delay=sensor_delay, loop_delay=loop_delay, **options)
@@ -493,9 +498,11 @@ def make_learner(spec, *, n_arms: int = 1, alpha=None, sensor_delay: float = 0.0
             raise ConfigError(f"{cls.name} reads the model: give model=ArmModel(...)")
         kw["model"] = model
     try:
-        return cls(**kw)
+        learner = cls(**kw)
     except TypeError as exc:
         raise ConfigError(f"bad option for controller {cls.name}: {exc}") from None
+    check_options(learner)  # what the logs and parameter files record: JSON, before any file exists
+    return learner
 
 
 def parse_option_value(text: str):
