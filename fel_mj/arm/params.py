@@ -31,17 +31,18 @@ import datetime as _dt
 import hashlib
 import io
 import json
+import math
 import os
 import pathlib
 import zipfile
-from typing import Any
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
 from fel_mj._io import write_bytes_atomic
 from fel_mj.errors import ParameterError
 
-__all__ = ["FORMAT", "FORMAT_VERSION", "save_params", "read_params", "load_into", "file_sha256",
+__all__ = ["FORMAT", "FORMAT_VERSION", "save_params", "read_params", "read_npz", "load_into", "file_sha256",
            "STRUCTURE_KEYS_FREE"]
 
 FORMAT = "fel_mj.params"
@@ -115,8 +116,132 @@ def save_params(path: str | os.PathLike[str], controller, *, model_path: str | o
     return write_bytes_atomic(path, buf.getvalue())
 
 
-def read_params(path: str | os.PathLike[str]) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
-    """Read a parameter file written by :func:`save_params`.
+#: The most bytes a parameter file's arrays may take when the learner's shapes are not known (a log's
+#: attachment); with them, the file may hold exactly those arrays and no more.
+MAX_PARAMS_BYTES = 64 * 2 ** 20
+#: The most bytes of the ``__meta__`` JSON.
+MAX_META_BYTES = 2 ** 20
+#: The most entries of an archive.
+MAX_ENTRIES = 256
+
+_ACCEPTED = "float or integer arrays"
+
+
+def read_npz(source, *, what: str, expected: Mapping[str, Sequence[int]] | None = None, n_arms: int = 1,
+             max_bytes: int = MAX_PARAMS_BYTES, meta: bool = False) -> dict[str, np.ndarray]:
+    """The arrays of a received ``.npz`` (a file or bytes), every header checked before any array is read.
+
+    The archive's directory and each entry's ``.npy`` header (:func:`numpy.lib.format.read_magic`,
+    ``read_array_header_*``) are read first: an entry must be an array of real numbers (float or
+    integer: no strings, objects, booleans, records, and no complex numbers whose imaginary part
+    would be dropped), of the expected shape (``expected[name]``, or with the arm axis
+    ``(n_arms, *shape)``), and its uncompressed size must be what its header says. Only then are
+    the arrays read, at most ``max_bytes`` in all (with ``expected``: exactly their size), so a
+    small archive that inflates to gigabytes is refused by its headers. Pickles are never loaded.
+
+    Parameters
+    ----------
+    source : path or bytes
+    what : str
+        The file as the messages name it.
+    expected : mapping of str to shape, optional
+        The learner's ``param_shapes()``; entries outside it are refused.
+    meta : bool
+        Expect a ``__meta__`` entry (a 0-d string array of at most :data:`MAX_META_BYTES`).
+
+    Raises
+    ------
+    ParameterError
+        One line: what is wrong and what is accepted.
+    """
+    from numpy.lib import format as npf
+
+    try:
+        zf = zipfile.ZipFile(io.BytesIO(source) if isinstance(source, (bytes, bytearray)) else source)
+    except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, ValueError, EOFError, NotImplementedError) as exc:
+        raise ParameterError(f"{what} is not a parameter file (.npz, a zip of .npy arrays): "
+                             f"{type(exc).__name__}") from None
+    with zf:
+        infos = zf.infolist()
+        if len(infos) > MAX_ENTRIES:
+            raise ParameterError(f"{what} has {len(infos)} entries; a parameter file has at most {MAX_ENTRIES}")
+        plan, seen, total = [], set(), 0
+        for info in infos:
+            name = info.filename
+            key = name[:-4] if name.endswith(".npy") else None
+            if key is None or info.is_dir() or key in seen:
+                raise ParameterError(f"{what}: entry {name!r} is not one .npy array; a parameter file holds "
+                                     f"only NAME.npy arrays")
+            seen.add(key)
+            is_meta = meta and key == "__meta__"
+            if not is_meta and expected is not None and key not in expected:
+                raise ParameterError(f"{what} holds {key!r}, which the learner has no parameter for "
+                                     f"(it has {', '.join(expected) or 'none'})")
+            try:
+                with zf.open(info) as f:
+                    version = npf.read_magic(f)
+                    if version == (1, 0):
+                        shape, fortran, dtype = npf.read_array_header_1_0(f)
+                    elif version in ((2, 0), (3, 0)):
+                        shape, fortran, dtype = npf.read_array_header_2_0(f)
+                    else:
+                        raise ValueError(f"npy format version {version}")
+                    head = f.tell()
+            except (ValueError, OSError, EOFError, SyntaxError, TypeError, zipfile.BadZipFile, NotImplementedError,
+                    RuntimeError) as exc:
+                raise ParameterError(f"{what}: entry {name!r} has no readable .npy header "
+                                     f"({type(exc).__name__})") from None
+            if is_meta:
+                if dtype.kind != "U" or shape != ():
+                    raise ParameterError(f"{what}: '__meta__' must be one string (a 0-d str array), got "
+                                         f"{dtype} {shape}")
+                limit = MAX_META_BYTES
+            else:
+                if dtype.hasobject or dtype.kind not in "fiu" or dtype.fields is not None or dtype.subdtype:
+                    why = {"c": "complex: the imaginary part would be dropped", "U": "strings", "S": "bytes",
+                           "O": "Python objects", "b": "booleans", "V": "records"}.get(dtype.kind, str(dtype))
+                    raise ParameterError(f"{what}: parameter {key!r} holds {why} ({dtype}); parameters are "
+                                         f"{_ACCEPTED}")
+                if expected is not None:
+                    want = tuple(int(d) for d in expected[key])
+                    if tuple(shape) not in (want, (n_arms, *want)):
+                        raise ParameterError(f"{what}: parameter {key!r} has shape {tuple(shape)}, the learner's is "
+                                             f"{want}" + (f" (or {(n_arms, *want)})" if n_arms > 1 else ""))
+                limit = max_bytes if expected is None else math.inf  # with shapes: exactly the learner's size
+            nbytes = math.prod(shape) * dtype.itemsize
+            if info.file_size != head + nbytes:
+                raise ParameterError(f"{what}: entry {name!r} holds {info.file_size} bytes, its header says "
+                                     f"{head + nbytes}: a damaged or crafted file")
+            if not is_meta:
+                total += nbytes
+            if nbytes > limit or (expected is None and total > max_bytes):
+                raise ParameterError(f"{what}: its arrays would take {max(nbytes, total) / 2 ** 20:.1f} MB unpacked, "
+                                     f"more than the {limit / 2 ** 20:g} MB a parameter file may hold")
+            plan.append((key, info))
+        out = {}
+        for key, info in plan:
+            try:
+                with zf.open(info) as f:
+                    out[key] = npf.read_array(f, allow_pickle=False)
+            except (ValueError, OSError, EOFError, zipfile.BadZipFile, RuntimeError) as exc:
+                raise ParameterError(f"{what}: entry {info.filename!r} cannot be read ({type(exc).__name__}: "
+                                     f"{str(exc).splitlines()[0] if str(exc) else ''})") from None
+            except Exception as exc:  # zlib.error and the like: a damaged entry
+                raise ParameterError(f"{what}: entry {info.filename!r} is damaged ({type(exc).__name__})") from None
+    return out
+
+
+def read_params(path: str | os.PathLike[str], *, expected: Mapping[str, Sequence[int]] | None = None,
+                n_arms: int = 1) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Read a parameter file written by :func:`save_params`, bounded (:func:`read_npz`).
+
+    Parameters
+    ----------
+    path : path
+    expected : mapping of str to shape, optional
+        The loading learner's ``param_shapes()``: checked in the headers before any array is read.
+    n_arms : int
+        The loading learner's arms (an array may carry the arm axis).
 
     Returns
     -------
@@ -127,26 +252,30 @@ def read_params(path: str | os.PathLike[str]) -> tuple[dict[str, np.ndarray], di
     Raises
     ------
     ParameterError
-        Missing file, not an npz, no or bad metadata, another format or version.
+        Missing file, not an npz, an entry that is not a real array of the expected shape, or one
+        that would unpack past the bound; no or bad metadata, another format or version.
     """
     path = pathlib.Path(path)
     if not path.is_file():
         raise ParameterError(f"parameter file not found: {path}")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            arrays = {k: np.array(z[k]) for k in z.files}
-    except (zipfile.BadZipFile, ValueError, OSError, EOFError) as exc:
-        raise ParameterError(f"{path} is not a fel_mj parameter file (.npz): {type(exc).__name__}") from None
+    arrays = read_npz(path, what=str(path), expected=expected, n_arms=n_arms, meta=True)
     if "__meta__" not in arrays:
         raise ParameterError(f"{path} has no '__meta__' entry: not a fel_mj parameter file")
     try:
         meta = json.loads(str(arrays.pop("__meta__")))
-    except json.JSONDecodeError:
+    except (json.JSONDecodeError, RecursionError):
         raise ParameterError(f"{path}: '__meta__' is not valid JSON") from None
     if not isinstance(meta, dict) or meta.get("format") != FORMAT:
         raise ParameterError(f"{path}: format must be {FORMAT!r}, got {meta.get('format') if isinstance(meta, dict) else meta!r}")
     if meta.get("format_version") != FORMAT_VERSION:
         raise ParameterError(f"{path}: format_version must be {FORMAT_VERSION}, got {meta.get('format_version')!r}")
+    for key, kind, accepted in (("structure", dict, "a JSON object"), ("controller", str, "a string"),
+                                ("trials_learned", int, "an integer >= 0"), ("model_sha256", str, "a string"),
+                                ("model_file", str, "a string")):
+        v = meta.get(key)
+        if v is not None and (not isinstance(v, kind) or isinstance(v, bool)
+                              or (kind is int and v < 0)):
+            raise ParameterError(f"{path}: '__meta__' entry {key!r} must be {accepted}, got {v!r:.60}")
     return arrays, meta
 
 
@@ -171,7 +300,7 @@ def load_into(controller, path: str | os.PathLike[str], *,
     ParameterError
         Naming the first mismatch.
     """
-    params, meta = read_params(path)
+    params, meta = read_params(path, expected=controller.param_shapes(), n_arms=controller.n_arms)
     if meta.get("controller") != controller.name:
         raise ParameterError(f"{path} holds {meta.get('controller')!r} parameters, the controller is "
                              f"{controller.name!r}: parameters load only into the learner that learned them")

@@ -163,8 +163,7 @@ class RunLog:
         raw = self.attachments.get("params.npz")
         if raw is None:
             return {}
-        with np.load(io.BytesIO(raw), allow_pickle=False) as z:
-            return {k: z[k] for k in z.files}
+        return read_params_attachment(raw, self.config, self.path)
 
     @property
     def model_xml(self) -> bytes | None:
@@ -181,21 +180,33 @@ class RunLog:
         return np.concatenate([s.arrays[name] for s in segs], axis=0)
 
 
-def _decode_meta(raw: Mapping[str, str]) -> dict[str, Any]:
-    m: dict[str, Any] = dict(raw)
-    for key in ("joint_names", "link_lengths", "tf_frames", "tf_static_frames"):
-        if key in m:
-            m[key] = json.loads(m[key])
-    for key in ("dt", "view_rate_hz", "pen_z"):
-        if key in m:
-            m[key] = float(m[key])
-    m["seed"] = int(m["seed"]) if m.get("seed") else None
-    m["git_commit"] = m.get("git_commit") or None
-    if "view_stride" in m:
-        m["view_stride"] = int(m["view_stride"])
-    m["stamp_origin_ns"] = int(m.get("stamp_origin_ns", 0) or 0)
-    m.setdefault("stamps", "sim")
-    return m
+def read_params_attachment(raw: bytes, config: Any, path: str) -> dict[str, np.ndarray]:
+    """A log's ``params.npz`` attachment, bounded (:func:`fel_mj.arm.params.read_npz`): every header checked
+    against the shapes the log's ``controller_structure`` declares before any array is read.
+
+    Raises
+    ------
+    LogFormatError
+        One line: not an npz, an entry that is no real array of the declared shape, or too large.
+    """
+    from fel_mj.arm.params import read_npz
+    from fel_mj.errors import ParameterError
+
+    shapes = (config.get("controller_structure") or {}).get("params") if isinstance(config, dict) else None
+    expected = None
+    if isinstance(shapes, dict) and all(isinstance(v, list) and all(isinstance(d, int) and not isinstance(d, bool)
+                                                                    and 0 <= d for d in v) for v in shapes.values()):
+        expected = {str(k): tuple(v) for k, v in shapes.items()}
+    try:
+        return read_npz(bytes(raw), what=f"{path}: its params.npz attachment", expected=expected)
+    except ParameterError as exc:
+        raise LogFormatError(f"{exc} (a damaged or crafted log)") from None
+
+
+def _decode_meta(raw: Mapping[str, str], path: str = "the log") -> dict[str, Any]:
+    from fel_mj.record._mcapfile import decode_log_metadata
+
+    return decode_log_metadata(raw, path)
 
 
 def _datas(msgs):
@@ -363,7 +374,7 @@ def read_run(path: str | os.PathLike[str], topics: Iterable[str] | None = None) 
             if meta_raw is None or meta_raw.get("log_format") not in READABLE_LOG_FORMATS:
                 raise LogFormatError(f"{p} is an MCAP file but not a fel_mj run log "
                                      f"(no '{LOG_FORMAT}' metadata record)")
-            meta = _decode_meta(meta_raw)
+            meta = _decode_meta(meta_raw, p)
             attachments = {a.name: bytes(a.data) for a in reader.iter_attachments()}
             summary = reader.get_summary()
             texts = {s.name: bytes(s.data).decode(errors="replace") for s in summary.schemas.values()

@@ -78,7 +78,8 @@ def _trial_metrics(log: "RunLog") -> dict[int, dict[str, float]]:
     """Per trial number (from 1): its metrics, from the ``trials.json`` attachment (format 3 counts from 1)."""
     shift = 0 if log.meta["log_format"] == "fel_mj-mcap/3" else 1
     rows = json.loads(log.attachments.get("trials.json", b"[]") or b"[]")
-    return {int(m["trial"]) + shift: {k: float(v) for k, v in m.items() if k != "trial"} for m in rows}
+    return {int(m["trial"]) + shift: {k: float("nan") if v is None else float(v) for k, v in m.items() if k != "trial"}
+            for m in rows}
 
 
 def view_data(log: RunLog, view_rate_hz: float | None = None) -> ViewData:
@@ -251,9 +252,12 @@ def _head(path: str) -> tuple[dict[str, str], set[str]]:
     try:
         with open(p, "rb") as f:
             r = make_reader(f)
-            meta = next((dict(m.metadata) for m in r.iter_metadata() if m.name == "fel_mj"), None)
+            records = {m.name: dict(m.metadata) for m in r.iter_metadata()}
+            meta = records.get("fel_mj")
             summary = r.get_summary()
             names = {a.name for a in summary.attachment_indexes} if summary is not None else set()
+            if meta is not None and meta.get("log_format") in READABLE_LOG_FORMATS:
+                _check_received(p, meta, records.get("config"), r)
         if summary is not None:
             check_chunks(p, summary)  # Rerun's importer checks none: a flipped bit must not reach the viewer
     except LogFormatError:
@@ -266,6 +270,54 @@ def _head(path: str) -> tuple[dict[str, str], set[str]]:
     if meta is None or meta.get("log_format") not in READABLE_LOG_FORMATS:
         raise LogFormatError(f"{p} is an MCAP file but not a fel_mj run log (no '{LOG_FORMAT}' metadata record)")
     return meta, names
+
+
+def _check_received(p: str, meta: dict[str, str], config: dict[str, str] | None, reader) -> None:
+    """What a received log hands this machine, checked before anything runs or is written: its metadata
+    (a zero dt or view stride), its config record, and its attachments (the MJCF, which must read no other
+    file; the parameters, bounded by their headers; the trials' metrics).
+
+    Raises
+    ------
+    LogFormatError
+        One line naming the entry and what is accepted.
+    """
+    from fel_mj.record._mcapfile import check_mjcf_attachment, decode_log_metadata
+
+    decode_log_metadata(meta, p)
+    cfg = {}
+    if config is not None:
+        try:
+            cfg = json.loads(config.get("json", "{}"))
+        except (ValueError, RecursionError):
+            cfg = None
+        if not isinstance(cfg, dict):
+            raise LogFormatError(f"{p}: its config record is not a JSON object (a damaged or crafted log)")
+    model = meta.get("model_file")
+    for att in reader.iter_attachments():
+        if att.name == "params.npz":
+            from fel_mj.record.mcap_reader import read_params_attachment
+
+            read_params_attachment(att.data, cfg, p)
+        elif att.name == "trials.json":
+            _check_trials_json(att.data, p)
+        elif model and att.name == model or att.name.endswith(".xml"):
+            check_mjcf_attachment(bytes(att.data), att.name, p)
+
+
+def _check_trials_json(data: bytes, p: str) -> None:
+    """The ``trials.json`` attachment: a JSON list of objects, each with an integer ``trial`` and numbers."""
+    try:
+        rows = json.loads(bytes(data) or b"[]")
+    except (ValueError, RecursionError):
+        rows = None
+    ok = isinstance(rows, list) and all(
+        isinstance(m, dict) and isinstance(m.get("trial"), int) and not isinstance(m.get("trial"), bool)
+        and all(isinstance(v, (int, float)) and not isinstance(v, bool) or v is None for k, v in m.items())
+        for m in rows)
+    if not ok:
+        raise LogFormatError(f"{p}: its trials.json attachment is not a JSON list of per-trial metrics "
+                             f"({{\"trial\": N, name: number, ...}}) (a damaged or crafted log)")
 
 
 def _refused(what: str, path: str, err: bytes | None) -> LogFormatError:
