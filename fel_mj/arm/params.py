@@ -128,7 +128,8 @@ _ACCEPTED = "float or integer arrays"
 
 
 def read_npz(source, *, what: str, expected: Mapping[str, Sequence[int]] | None = None, n_arms: int = 1,
-             max_bytes: int = MAX_PARAMS_BYTES, meta: bool = False) -> dict[str, np.ndarray]:
+             max_bytes: int = MAX_PARAMS_BYTES, meta: bool = False,
+             only: Sequence[str] | None = None) -> dict[str, np.ndarray]:
     """The arrays of a received ``.npz`` (a file or bytes), every header checked before any array is read.
 
     The archive's directory and each entry's ``.npy`` header (:func:`numpy.lib.format.read_magic`,
@@ -148,6 +149,8 @@ def read_npz(source, *, what: str, expected: Mapping[str, Sequence[int]] | None 
         The learner's ``param_shapes()``; entries outside it are refused.
     meta : bool
         Expect a ``__meta__`` entry (a 0-d string array of at most :data:`MAX_META_BYTES`).
+    only : sequence of str, optional
+        Read only these entries (the others are neither checked nor read).
 
     Raises
     ------
@@ -159,7 +162,7 @@ def read_npz(source, *, what: str, expected: Mapping[str, Sequence[int]] | None 
     try:
         zf = zipfile.ZipFile(io.BytesIO(source) if isinstance(source, (bytes, bytearray)) else source)
     except (zipfile.BadZipFile, zipfile.LargeZipFile, OSError, ValueError, EOFError, NotImplementedError) as exc:
-        raise ParameterError(f"{what} is not a parameter file (.npz, a zip of .npy arrays): "
+        raise ParameterError(f"{what} is not a fel_mj parameter file (.npz, a zip of .npy arrays): "
                              f"{type(exc).__name__}") from None
     with zf:
         infos = zf.infolist()
@@ -173,6 +176,8 @@ def read_npz(source, *, what: str, expected: Mapping[str, Sequence[int]] | None 
                 raise ParameterError(f"{what}: entry {name!r} is not one .npy array; a parameter file holds "
                                      f"only NAME.npy arrays")
             seen.add(key)
+            if only is not None and key not in only:
+                continue
             is_meta = meta and key == "__meta__"
             if not is_meta and expected is not None and key not in expected:
                 raise ParameterError(f"{what} holds {key!r}, which the learner has no parameter for "
@@ -232,7 +237,7 @@ def read_npz(source, *, what: str, expected: Mapping[str, Sequence[int]] | None 
 
 
 def read_params(path: str | os.PathLike[str], *, expected: Mapping[str, Sequence[int]] | None = None,
-                n_arms: int = 1) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+                n_arms: int = 1, meta_only: bool = False) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """Read a parameter file written by :func:`save_params`, bounded (:func:`read_npz`).
 
     Parameters
@@ -242,6 +247,8 @@ def read_params(path: str | os.PathLike[str], *, expected: Mapping[str, Sequence
         The loading learner's ``param_shapes()``: checked in the headers before any array is read.
     n_arms : int
         The loading learner's arms (an array may carry the arm axis).
+    meta_only : bool
+        Read the metadata alone (``params`` is then empty).
 
     Returns
     -------
@@ -258,7 +265,8 @@ def read_params(path: str | os.PathLike[str], *, expected: Mapping[str, Sequence
     path = pathlib.Path(path)
     if not path.is_file():
         raise ParameterError(f"parameter file not found: {path}")
-    arrays = read_npz(path, what=str(path), expected=expected, n_arms=n_arms, meta=True)
+    arrays = read_npz(path, what=str(path), expected=expected, n_arms=n_arms, meta=True,
+                      only=("__meta__",) if meta_only else None)
     if "__meta__" not in arrays:
         raise ParameterError(f"{path} has no '__meta__' entry: not a fel_mj parameter file")
     try:
@@ -300,7 +308,7 @@ def load_into(controller, path: str | os.PathLike[str], *,
     ParameterError
         Naming the first mismatch.
     """
-    params, meta = read_params(path, expected=controller.param_shapes(), n_arms=controller.n_arms)
+    _, meta = read_params(path, meta_only=True)  # whose parameters, before any array is looked at
     if meta.get("controller") != controller.name:
         raise ParameterError(f"{path} holds {meta.get('controller')!r} parameters, the controller is "
                              f"{controller.name!r}: parameters load only into the learner that learned them")
@@ -317,5 +325,6 @@ def load_into(controller, path: str | os.PathLike[str], *,
     if model_path is not None and meta.get("model_sha256") not in (None, file_sha256(model_path)):
         notes.append(f"model: learned on {meta.get('model_file')!r} (sha256 {str(meta.get('model_sha256'))[:12]}), "
                      f"now {pathlib.Path(model_path).name!r}")
+    params, meta = read_params(path, expected=controller.param_shapes(), n_arms=controller.n_arms)
     controller.load_params(params)
     return meta, notes

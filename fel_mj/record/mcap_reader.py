@@ -17,7 +17,6 @@ messages) and 1 (protobuf); trial numbers are from 1 in what it returns for all 
 from __future__ import annotations
 
 import functools
-import io
 import json
 import os
 import struct
