@@ -107,6 +107,25 @@ LEARNERS = textwrap.dedent('''
                 raise ZeroDivisionError("the user's own bug")
             return self.p["theta"]
 
+    class LaterNone(Base):  # right on the first step (the one checked), None from step 3 on
+        name = "later-none"
+        def u_ff(self, k):
+            return self.p["theta"] if k < 3 else None
+
+    class InitExit(Base):
+        name = "init-exit"
+        def __init__(self, **kw):
+            raise SystemExit(0)
+
+    class SummaryBlocked(Base):  # takes summary.json's place in the run folder, then diverges
+        name = "summary-blocked"
+        def learn(self, k, u_fb):
+            if k == 100:
+                import glob, os
+                for d in glob.glob(os.path.join(os.environ["FEL_TEST_OUT"], "*")):
+                    os.makedirs(os.path.join(d, "summary.json"))
+                self.p["theta"][:] = np.nan
+
     class NanTheta(Base):
         name = "nan-theta"
         def learn(self, k, u_fb):
@@ -173,6 +192,24 @@ def test_a_broken_contract_is_one_line_with_its_own_exit_and_the_summary_says_wh
     assert where["trial"] == 1 and where["phase"] == "write" and where["learner"]
     if hook == "u_ff(k)":
         assert where["hook"] == "u_ff" and where["step"] == 0  # checked on the segment's first step
+
+
+def test_a_later_step_that_breaks_the_contract_is_a_learner_error_not_a_traceback(tmp_path, learners):
+    out = tmp_path / "logs"
+    r = _write(learners, "LaterNone", out)
+    assert r.returncode == 5 and len(r.stderr.strip().splitlines()) == 1, r.stderr
+    assert "learner later-none: u_ff(k) must return a float array of shape (1, 2) on every step" in r.stderr
+    assert _summary(out)["stopped_at"]["step"] == 3
+
+
+def test_systemexit_on_import_or_in_the_constructor_is_not_exit_0(tmp_path, learners):
+    r = _write(learners, "InitExit", tmp_path / "logs")
+    assert r.returncode == 5 and "learner init-exit: its constructor or options() raised SystemExit(0)" in r.stderr
+    f = tmp_path / "exits.py"
+    f.write_text("import sys\nsys.exit(0)\n")
+    r = _run(["write", "1", "--controller", f"{f}:X", "--out-dir", tmp_path / "logs"], tmp_path)
+    assert r.returncode == 2 and "called sys.exit(0)" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "logs").exists() or not any((tmp_path / "logs").iterdir())
 
 
 def test_a_learner_returning_one_arms_row_without_its_axis_still_runs(tmp_path, learners):
@@ -247,6 +284,20 @@ def test_a_learner_whose_theta_goes_nan_leaves_a_summary_with_nulls_and_a_note(t
     assert doc["stopped_at"]["trial"] == 1
 
 
+def test_a_summary_that_cannot_be_written_is_said_on_the_command_line(tmp_path, learners):
+    import os
+
+    out = tmp_path / "logs"
+    r = subprocess.run(_fel_mj() + ["write", "1", "--duration", "1", "--trials", "2", "--no-baselines", "--quiet",
+                                    "--out-dir", str(out), "--controller", f"{learners}:SummaryBlocked"],
+                       capture_output=True, text=True, timeout=180, cwd=tmp_path,
+                       env={**os.environ, "FEL_TEST_OUT": str(out)})
+    assert r.returncode == 3, r.stderr
+    assert "could not be written" in r.stderr and "summary.json" in r.stderr
+    assert "the summary could not be written" in r.stderr  # not "the log and summary hold everything"
+    assert "the log and summary hold" not in r.stderr
+
+
 def test_a_profile_with_noise_1e300_leaves_a_summary(tmp_path):
     profile = tmp_path / "huge.toml"
     profile.write_text('name = "huge-noise"\nnoise_std = 1e300\n')
@@ -275,10 +326,14 @@ def test_write_json_atomic_writes_non_finite_values_as_null_with_a_note(tmp_path
 def test_a_summary_that_cannot_be_written_is_reported_on_stderr(tmp_path, capsys):
     from fel_mj.arm.outputs import SummaryWriter
 
+    from fel_mj.errors import DivergedError
+
     w = SummaryWriter(tmp_path / "gone" / "summary.json", baselines={}, seed=None)
-    w.on_run_end(None, None)
+    w.on_run_end(None, None)  # the run went well: run_task raises w.error (one line on the command line)
+    assert w.error is not None and capsys.readouterr().err == ""
+    w.on_run_end(None, DivergedError("pen error", 0))  # the run's own error goes up: this one is said here
     err = capsys.readouterr().err
-    assert w.error is not None and "could not be written" in err and "summary.json" in err
+    assert "could not be written" in err and "summary.json" in err
 
 
 # ---------------------------------------------------------------------- 3. bounded parameter files

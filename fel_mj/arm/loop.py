@@ -340,6 +340,25 @@ def _step_of(exc: BaseException, step: int) -> None:
         pass
 
 
+def _raised_by_the_loop(exc: BaseException) -> bool:
+    """Whether ``exc`` was raised in the stepping code itself (the loop, the engine, the base class's
+    ``u_ff_learn``), not in a learner's own code: then it comes from what a hook returned."""
+    import os
+
+    tb = exc.__traceback__
+    last = None
+    while tb is not None:
+        last = tb.tb_frame.f_code
+        tb = tb.tb_next
+    if last is None:
+        return False
+    here = os.path.dirname(os.path.abspath(__file__))
+    name = os.path.abspath(last.co_filename)
+    return ((name in (os.path.join(here, "loop.py"), os.path.join(here, "engine.py")) and last.co_name in
+             ("_steps_fast", "_steps"))
+            or (name == os.path.join(here, "learners", "base.py") and last.co_name == "u_ff_learn"))
+
+
 def _stopped(exc: BaseException, learner: Learner, index: int, phase: str, t0: float, dt: float) -> BaseException:
     """``exc``, raised inside a segment, with where the run stopped (for the summary and the traceback).
 
@@ -348,6 +367,15 @@ def _stopped(exc: BaseException, learner: Learner, index: int, phase: str, t0: f
     """
     step = getattr(exc, "fel_mj_step", None)
     t = None if step is None else t0 + step * dt
+    if isinstance(exc, (TypeError, AttributeError, ValueError, IndexError)) and _raised_by_the_loop(exc):
+        # the loop's own arithmetic on what u_ff returned on a later step (the first is checked): the contract
+        at = f" at step {step}" if step is not None else ""
+        err = LearnerError(f"learner {learner.name}: u_ff(k) must return a float array of shape "
+                           f"({learner.n_arms}, 2) on every step; in the {phase} segment of trial {index + 1}{at} "
+                           f"it returned one the loop cannot use ({type(exc).__name__}: {exc})")
+        err.hook = "u_ff"
+        annotate(err, learner, trial=index, phase=phase, step=step, t=t)
+        return err
     annotate(exc, learner, trial=index, phase=phase, step=step, t=t)
     if isinstance(exc, SystemExit):
         where = getattr(exc, "fel_mj_stopped_at", None) or {}

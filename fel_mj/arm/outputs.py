@@ -179,5 +179,6 @@ class SummaryWriter:
                 write_json_atomic(pathlib.Path(self.copy_to).expanduser(), doc)
         except Exception as exc:  # kept, reported by run_task; never masks the run's own error, never silent
             self.error = exc
-            print(f"fel_mj: error: the summary {self.path} could not be written ({type(exc).__name__}: {exc})",
-                  file=sys.stderr)
+            if error is not None:  # run_task re-raises the run's own error: say this one here
+                print(f"fel_mj: error: the summary {self.path} could not be written ({type(exc).__name__}: {exc})",
+                      file=sys.stderr)

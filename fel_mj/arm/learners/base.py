@@ -51,7 +51,7 @@ import numpy as np
 
 from fel_mj.arm.feedback import delay_steps
 from fel_mj.arm.learners.contract import check_options, check_param_shapes
-from fel_mj.errors import ConfigError, ParameterError
+from fel_mj.errors import ConfigError, LearnerError, ParameterError
 
 __all__ = ["Learner", "TrialSignals", "register_learner", "learner_class", "learner_names", "make_learner",
            "learner_spec", "DELAY_ALPHA_PRODUCT", "delay_safe_alpha", "parse_option_value", "parse_option",
@@ -446,6 +446,10 @@ def learner_class(spec) -> type[Learner]:
                 sys.modules[key] = module
                 try:
                     s.loader.exec_module(module)
+                except SystemExit as exc:  # a file that ends the process on import: not exit 0, one line
+                    sys.modules.pop(key, None)
+                    raise ConfigError(f"controller {spec!r}: importing {mod_name} called sys.exit({exc.code!r}); "
+                                      f"a learner file must define its class, not end the process") from None
                 except BaseException:
                     sys.modules.pop(key, None)
                     raise
@@ -499,9 +503,12 @@ def make_learner(spec, *, n_arms: int = 1, alpha=None, sensor_delay: float = 0.0
         kw["model"] = model
     try:
         learner = cls(**kw)
+        check_options(learner)  # what the logs and parameter files record: JSON, before any file exists
     except TypeError as exc:
         raise ConfigError(f"bad option for controller {cls.name}: {exc}") from None
-    check_options(learner)  # what the logs and parameter files record: JSON, before any file exists
+    except SystemExit as exc:  # a learner may not end the process (with status 0 least of all)
+        raise LearnerError(f"learner {cls.name}: its constructor or options() raised SystemExit({exc.code!r}); "
+                           f"a learner must return or raise an exception, not end the process") from None
     return learner
 
 
