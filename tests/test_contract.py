@@ -457,6 +457,15 @@ def test_write_load_params_refuses_a_crafted_file_in_one_line(tmp_path, params_f
         assert resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss < 1.5 * 2 ** 20  # [KiB]
 
 
+def test_a_sweeps_load_params_axis_refuses_the_bomb_in_one_line(tmp_path, params_files):
+    files, _shape = params_files
+    r = _run(["sweep", "--grid", "controller=regressor-fel", "--grid", f"load_params={files['bomb']}",
+              "--grid", "trials=1", "--out", tmp_path / "sweep"], tmp_path)
+    lines = r.stderr.strip().splitlines()
+    assert r.returncode == 2 and len(lines) == 1 and "parameter 'theta' has shape (402653184,)" in lines[0], r.stderr
+    assert not (tmp_path / "sweep").exists()
+
+
 def test_a_good_file_still_loads_and_the_bound_reads_nothing_outside_the_headers(params_files):
     from fel_mj.arm.learners import make_learner
     from fel_mj.arm.params import load_into, read_npz

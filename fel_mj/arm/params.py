@@ -220,7 +220,8 @@ def read_npz(source, *, what: str, expected: Mapping[str, Sequence[int]] | None 
             if not is_meta:
                 total += nbytes
             if nbytes > limit or (expected is None and total > max_bytes):
-                raise ParameterError(f"{what}: its arrays would take {max(nbytes, total) / 2 ** 20:.1f} MB unpacked, "
+                raise ParameterError(f"{what}: {'its __meta__' if is_meta else 'its arrays'} would take "
+                                     f"{max(nbytes, total) / 2 ** 20:.1f} MB unpacked, "
                                      f"more than the {limit / 2 ** 20:g} MB a parameter file may hold")
             plan.append((key, info))
         out = {}

@@ -104,11 +104,23 @@ def check_options(learner) -> None:
         raise _fail(name, "options()", "a dict with str keys (JSON-serializable)", opts)
     try:
         json.dumps(learner.structure(), allow_nan=False)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, RecursionError) as exc:
+        bad = next((k for k, v in opts.items() if not _json_ok(v)), None)
+        got = f"{bad!r} = {describe(opts[bad])}" if bad is not None else f"one that is not ({exc})"
+        if bad is not None and isinstance(opts[bad], float):
+            got = f"{bad!r} = {opts[bad]!r}"
         err = LearnerError(f"learner {name}: options() must return JSON-serializable values (str, finite numbers, "
-                           f"bools, None, lists, dicts), got one that is not ({exc})")
+                           f"bools, None, lists, dicts), got {got}")
         err.hook = "options"
         raise err from None
+
+
+def _json_ok(v: Any) -> bool:
+    try:
+        json.dumps(v, allow_nan=False)
+        return True
+    except (TypeError, ValueError, RecursionError):
+        return False
 
 
 def _real_array(v: Any) -> bool:
