@@ -16,6 +16,10 @@ from fel_mj.cli import bench
     (["--nthread", "0"], "--nthread must be from 1 to"),
     (["--trials", "0"], "--trials must be >= 1"),
     (["--figure", "f.png", "--no-batch"], "drop --no-batch"),
+    (["--figure", "f.png", "--paths"], "drop --paths"),  # it would silently write no figure
+    (["--nthread", "100000"], "--nthread must be from 1 to"),
+    (["--batch-n", "100000000"], "a batch of 100000000 arms (--batch-n) needs about"),
+    (["--trials", "100000000"], "memory budget"),
     (["--figure", "/no/such/dir/f.png"], "does not exist"),
     (["--char", "@", "--no-batch"], "@"),
 ])

@@ -503,6 +503,8 @@ def main(argv=None, prog: str = "fel-mj bench") -> int:
                    help="save arm-steps/s against N as a PNG (a folder: FOLDER/batch_speed.png; never replaces a "
                         "file without --overwrite)")
     p.add_argument("--overwrite", action="store_true", help="let --figure replace an existing file")
+    p.add_argument("--memory-budget", type=float, default=None, metavar="MB",
+                   help="refuse rows whose runs or batches would need more memory (default: 4096 MB)")
     p.add_argument("--paths", action="store_true",
                    help="only the single arm's fast path against the engine with one arm (what the fast path saves)")
     args = p.parse_args(argv)
@@ -513,8 +515,8 @@ def main(argv=None, prog: str = "fel-mj bench") -> int:
     if args.nthread is not None and not 1 <= args.nthread <= most:  # before any thread exists
         p.error(f"--nthread must be from 1 to {most} ({MAX_THREADS_PER_CORE} per core of the {os.cpu_count() or 1} "
                 f"here), got {args.nthread}")
-    if args.figure is not None and args.no_batch:
-        p.error("--figure draws the batched rows: drop --no-batch")
+    if args.figure is not None and (args.no_batch or args.paths):
+        p.error(f"--figure draws the batched rows: drop {'--paths' if args.paths else '--no-batch'}")
     from fel_mj.errors import ConfigError
 
     try:
@@ -524,7 +526,7 @@ def main(argv=None, prog: str = "fel-mj bench") -> int:
         if args.figure is not None:  # the figure's path, before anything is measured
             args.figure = str(check_output_file(args.figure, "--figure", overwrite=args.overwrite,
                                                 default_name="batch_speed.png", figure=True))
-        budget = Budget()
+        budget = Budget() if args.memory_budget is None else Budget(memory_mb=args.memory_budget)
         budget.check_trials(args.trials, "a learner row's run (--trials)")
         if not (args.no_batch or args.paths):  # every arm of a batch holds its trial's arrays
             from fel_mj.arm.references import CHAR_DURATION, DT
