@@ -299,8 +299,10 @@ def test_a_summary_that_cannot_be_written_is_said_on_the_command_line(tmp_path, 
 
 
 def test_a_profile_with_noise_1e300_leaves_a_summary(tmp_path):
+    # 1e300 itself is now refused when the profile is validated (tests/test_outputs.py): the largest
+    # noise a profile takes (pi rad) still drives the run to the supervisor, and the summary is whole
     profile = tmp_path / "huge.toml"
-    profile.write_text('name = "huge-noise"\nnoise_std = 1e300\n')
+    profile.write_text('name = "huge-noise"\nnoise_std = 3.14\n')
     out = tmp_path / "logs"
     r = _run(["write", "1", "--duration", "1", "--trials", "2", "--no-baselines", "--quiet", "--out-dir", out,
               "--hardware", profile], tmp_path)

@@ -430,7 +430,7 @@ def test_bench_refuses_an_absurd_thread_count_before_any_thread(tmp_path):
 
 
 def test_bench_answers_sigterm(tmp_path):
-    proc = subprocess.Popen(_fel_mj() + ["bench", "--char", "1", "--reps", "50", "--no-batch"], cwd=tmp_path,
+    proc = subprocess.Popen(_fel_mj() + ["bench", "--reps", "50", "--no-batch", "--no-mcap", "--trials", "1"], cwd=tmp_path,
                             env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     time.sleep(6)
     proc.send_signal(signal.SIGTERM)
