@@ -25,12 +25,14 @@ __all__ = ["Budget", "MEMORY_PER_STEP", "LOG_PER_STEP", "MEMORY_PER_TRIAL", "MEM
 MEMORY_PER_STEP = 3072
 #: Bytes of MCAP log per logged control step (measured 165 B).
 LOG_PER_STEP = 200
-#: Bytes of memory a run keeps per trial until its end (the metrics in the summary, the loop's results,
-#: the figure and the supervisor's history; measured with tracemalloc as the growth of the peak between
-#: 10 and 60 trials of the default 8: pd 0.27 KB, mimo-fel 0.69 KB, ilc 0.82 KB per trial), with a margin.
+#: Bytes of memory a run keeps per trial until its end (the metrics the loop, the summary, the figure and
+#: the supervisor keep; measured with tracemalloc, no listeners, as the growth of the peak between
+#: 10 and 60 trials of the default 8: pd 0.27 KB, mimo-fel 0.69 KB, ilc 0.82 KB per trial; scripts/budget_figures.py),
+#: with a margin.
 MEMORY_PER_TRIAL = 4096
 #: Bytes of memory per arm and control step of a batched trial (:func:`fel_mj.arm.batch.run_batch`; measured
-#: with tracemalloc as the growth of the peak from 16 to 64 MIMO-FEL arms on the 8: 137 B, ideal and desktop).
+#: with tracemalloc as the growth of the peak from 16 to 64 MIMO-FEL arms on the 8: 137 B, ideal and desktop;
+#: scripts/budget_figures.py).
 MEMORY_PER_ARM_STEP = 512
 
 
