@@ -14,6 +14,7 @@ import argparse
 import datetime as _dt
 
 from fel_mj.cli.common import EXIT_OK, Parser, guarded
+from fel_mj.errors import ConfigError
 from fel_mj.sweep.grid import MIN_CHUNK, field_names
 
 __all__ = ["main", "parser"]
@@ -53,8 +54,8 @@ def parser(prog: str = "fel-mj sweep") -> argparse.ArgumentParser:
                    help="run the chunks on Dask distributed: 'local' starts a local cluster, "
                         "tcp://HOST:PORT connects to a running scheduler")
     p.add_argument("--workers", type=int, default=None,
-                   help="local worker processes (default: every core; one with --runner batch, which "
-                        "threads itself)")
+                   help="local worker processes, a positive integer (default: every core; one with --runner "
+                        "batch, which threads itself); 0 and negatives are refused")
     p.add_argument("--runner", default="batch",
                    help="chunk runner: batch (mujoco.batch.Batch, every core), serial (the single-arm loop), "
                         "or package.module:function")
@@ -68,7 +69,8 @@ def parser(prog: str = "fel-mj sweep") -> argparse.ArgumentParser:
 
 
 def main(argv=None, prog: str = "fel-mj sweep") -> int:
-    """Parse, run, print; 0 on success, 2 on bad input, 130 on Ctrl-C, 143 on SIGTERM."""
+    """Parse, run, print; 0 on success, 2 on bad input, 4 on a failed write (full disk, file-size limit,
+    read-only folder: the finished parts kept), 130 on Ctrl-C, 143 on SIGTERM."""
     from fel_mj.sweep.api import run_sweep
     from fel_mj.sweep.grid import load_grid
 
@@ -82,7 +84,10 @@ def main(argv=None, prog: str = "fel-mj sweep") -> int:
         grid, settings = load_grid(args.config, args.grid)
         if args.chunk_size is not None:
             settings["chunk_size"] = args.chunk_size
-        out = args.out or f"logs/sweep-{_dt.datetime.now():%Y%m%d-%H%M%S}"
+        if args.out is not None and not args.out.strip():
+            raise ConfigError("--out is empty: give a sweep folder DIR (or leave --out out for "
+                              "logs/sweep-<YYYYmmdd-HHMMSS>)")
+        out = args.out if args.out is not None else f"logs/sweep-{_dt.datetime.now():%Y%m%d-%H%M%S}"
         r = run_sweep(grid, out, chunk_size=settings.get("chunk_size"), runner=args.runner,
                       cluster=args.cluster, workers=args.workers, resume=args.resume, overwrite=args.overwrite,
                       progress=not args.quiet, maps=not args.no_maps)

@@ -4,11 +4,13 @@
 >>> r = run_sweep({"alpha": [10, 20, 40], "delay_ms": [0, 5, 10], "trials": 5}, "sweeps/a-x-d")  # doctest: +SKIP
 >>> r.table_path, r.maps                                                                      # doctest: +SKIP
 
-Order of work: validate the whole grid; cut it into chunks; check the output
-folder (never overwritten without ``overwrite``; ``resume`` continues it);
-reach the engine (a cluster that cannot be reached fails here, before any file is
-written); write the manifest; run the chunks, each finished chunk written as its
-own Parquet part at once; then the table and the maps.
+Order of work: validate the whole grid (and its memory: the return path, the trials,
+the table); cut it into chunks; ask the runner what it cannot run; check the output
+folder (never overwritten without ``overwrite``; ``resume`` continues it, its manifest
+and parts checked; never one another sweep holds); reach the engine (a cluster that
+cannot be reached, or is not Dask, fails here, before any file is written); create the
+folder and take its lock; write the manifest; run the chunks, each finished chunk
+written as its own Parquet part at once; then the table and the maps; release the lock.
 """
 
 from __future__ import annotations
@@ -21,10 +23,10 @@ from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence, TextIO
 
 from fel_mj.errors import ConfigError
-from fel_mj.sweep.engines import make_engine
-from fel_mj.sweep.grid import MIN_CHUNK, Grid, load_grid, plan_chunks
+from fel_mj.sweep.engines import check_workers, make_engine
+from fel_mj.sweep.grid import MIN_CHUNK, Grid, check_sweep_memory, load_grid, plan_chunks
 from fel_mj.sweep.runner import Runner, get_runner
-from fel_mj.sweep.store import SweepFolder
+from fel_mj.sweep.store import SweepFolder, write_error
 
 __all__ = ["run_sweep", "SweepResult", "SweepProgress"]
 
@@ -144,8 +146,8 @@ def run_sweep(grid: Grid | Mapping[str, Any] | str | pathlib.Path, out: str | pa
         ``"local"`` (a real local Dask cluster) or a Dask scheduler address; None runs
         on local worker processes (all cores, ``workers`` to limit them).
     workers : int, optional
-        Local worker processes (default: every core; one for a runner that fills the cores
-        itself, as ``"batch"`` does).
+        Local worker processes, a positive integer (default None: every core; one for a runner
+        that fills the cores itself, as ``"batch"`` does). 0 and negatives are refused.
     resume, overwrite : bool
         Continue an interrupted sweep of the same grid / start the folder again.
     progress : bool or stream
@@ -165,14 +167,25 @@ def run_sweep(grid: Grid | Mapping[str, Any] | str | pathlib.Path, out: str | pa
     Raises
     ------
     ConfigError
-        Bad grid, chunk size, folder, runner or cluster, before anything is written.
+        Bad grid, chunk size, folder, runner or cluster, before anything is written; a part of
+        another grid or range in a resumed folder; a folder another live sweep holds.
+    DiskFullError
+        A write failed (full disk, file-size limit, read-only folder): the finished parts are kept.
     """
     t0 = time.perf_counter()
+    # ---- every check before the folder exists
+    if out is None or not str(out).strip():
+        raise ConfigError("the sweep folder is an empty path: give --out DIR")
+    workers = check_workers(workers)
     g, settings = _as_grid(grid)
     g.validate()
     size = chunk_size if chunk_size is not None else settings.get("chunk_size", MIN_CHUNK)
     chunks = plan_chunks(g.n_runs, size, min_chunk=min_chunk)
+    check_sweep_memory(g, chunks)
     fn = get_runner(runner)
+    check = getattr(fn, "check", None)
+    if callable(check):
+        check(g)  # what this runner cannot run is refused here, before the manifest and parts/
     folder = SweepFolder(out, g, chunks, columns=getattr(fn, "columns", ()), tags=tags)
     folder.check(resume=resume, overwrite=overwrite)
     runner_name = (runner if isinstance(runner, str)
@@ -185,32 +198,41 @@ def run_sweep(grid: Grid | Mapping[str, Any] | str | pathlib.Path, out: str | pa
     ran = 0
     abort = True  # until every chunk is back: an error or an interrupt stops the workers at once
     try:
-        todo = folder.start(resume=resume, overwrite=overwrite, chunk_size=size, runner=runner_name,
-                            engine=engine.name)
-        skipped = len(chunks) - len(todo)
-        todo_set = set(todo)
-        done_runs = sum(stop - start for i, (start, stop) in enumerate(chunks) if i not in todo_set)
-        if progress:
-            bar = SweepProgress(g.n_runs, done_runs, len(chunks), stream=None if progress is True else progress)
-        for i, rows in engine.run(fn, g, [(i, chunks[i]) for i in todo]):
-            folder.write_part(i, rows)
-            ran += 1
+        try:
+            todo = folder.start(resume=resume, overwrite=overwrite, chunk_size=size, runner=runner_name,
+                                engine=engine.name)  # takes the folder's lock, held to the end
+            skipped = len(chunks) - len(todo)
+            todo_set = set(todo)
+            done_runs = sum(stop - start for i, (start, stop) in enumerate(chunks) if i not in todo_set)
+            if progress:
+                bar = SweepProgress(g.n_runs, done_runs, len(chunks),
+                                    stream=None if progress is True else progress)
+            for i, rows in engine.run(fn, g, [(i, chunks[i]) for i in todo]):
+                folder.write_part(i, rows)
+                ran += 1
+                if bar is not None:
+                    bar.chunk(i, rows)
+            abort = False
+        finally:
+            engine.close(abort=abort)
             if bar is not None:
-                bar.chunk(i, rows)
-        abort = False
+                bar.close()
+        table_path = folder.finish()
+        from fel_mj.sweep.store import read_table
+
+        table = read_table(table_path)
+        pngs: tuple[pathlib.Path, ...] = ()
+        if maps:
+            from fel_mj.sweep.maps import draw_maps
+
+            try:
+                pngs = tuple(draw_maps(table, folder.path, g.axes, pairs))
+            except OSError as exc:
+                raise write_error(exc, getattr(exc, "filename", None) or folder.path,
+                                  kept=f"the table {table_path} is complete; rerun with --resume for the maps") \
+                    from None
     finally:
-        engine.close(abort=abort)
-        if bar is not None:
-            bar.close()
-    table_path = folder.finish()
-    from fel_mj.sweep.store import read_table
-
-    table = read_table(table_path)
-    pngs: tuple[pathlib.Path, ...] = ()
-    if maps:
-        from fel_mj.sweep.maps import draw_maps
-
-        pngs = tuple(draw_maps(table, folder.path, g.axes, pairs))
+        folder.close()
     diverged = int(sum(table.column("diverged").to_pylist()))
     return SweepResult(path=folder.path, table_path=table_path, n_runs=g.n_runs, n_chunks=len(chunks),
                        chunks_run=ran, chunks_skipped=skipped, diverged=diverged, maps=pngs,

@@ -10,17 +10,26 @@ Dask distributed was chosen over Ray (docs/sweep.md has the measured install siz
 and per-task overheads). ``cluster="local"`` starts a real
 ``dask.distributed.LocalCluster`` of worker processes on this machine; any other
 address (``tcp://host:8786``) connects to a running scheduler, whose workers must
-import the same fel_mj.
+import the same fel_mj. A ``tcp://`` address is probed first (:func:`probe_scheduler`):
+a Dask scheduler greets a new connection with its handshake message, so a service
+that sends nothing within :data:`CONNECT_TIMEOUT_S` (an HTTP server) or sends
+something else (an SSH banner) is refused in one line before distributed is handed
+the address (it would wait past its timeout, or read a banner as a frame length
+of exabytes).
 """
 
 from __future__ import annotations
 
 import os
+import socket
+import struct
+import time
 from typing import Any, Iterator, Sequence
 
 from fel_mj.errors import ConfigError
 
-__all__ = ["ClusterError", "InlineEngine", "ProcessEngine", "DaskEngine", "make_engine", "CONNECT_TIMEOUT_S"]
+__all__ = ["ClusterError", "InlineEngine", "ProcessEngine", "DaskEngine", "make_engine", "CONNECT_TIMEOUT_S",
+           "probe_scheduler", "check_workers"]
 
 #: How long to wait for a scheduler before giving up on it [s].
 CONNECT_TIMEOUT_S = 10.0
@@ -28,6 +37,95 @@ CONNECT_TIMEOUT_S = 10.0
 
 class ClusterError(ConfigError):
     """A cluster that cannot be reached or used (one line)."""
+
+
+#: The largest handshake a scheduler sends [bytes] (a few hundred in practice).
+_MAX_HANDSHAKE = 1 << 20
+
+
+def _host_port(address: str) -> tuple[str, int] | None:
+    """(host, port) of a ``tcp://HOST:PORT`` or ``HOST:PORT`` address; None for another scheme."""
+    rest = address
+    if "://" in address:
+        scheme, _, rest = address.partition("://")
+        if scheme != "tcp":
+            return None
+    host, sep, port = rest.rpartition(":")
+    host = host.strip("[]")
+    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise ClusterError(f"bad cluster address {address!r} (expected local or tcp://HOST:PORT)")
+    return host, int(port)
+
+
+def _recv_exact(sock: socket.socket, n: int, deadline: float) -> bytes:
+    buf = b""
+    while len(buf) < n:
+        left = deadline - time.monotonic()
+        if left <= 0:
+            raise TimeoutError
+        sock.settimeout(left)
+        chunk = sock.recv(n - len(buf))
+        if not chunk:
+            break
+        buf += chunk
+    return buf
+
+
+def probe_scheduler(address: str, timeout: float | None = None) -> None:
+    """Refuse (one-line ClusterError, within ``timeout``) a ``tcp://`` address that is not a Dask scheduler.
+
+    It connects with a plain socket and reads the handshake a scheduler sends first: an
+    8-byte length, then that many bytes of frames (a count, then their lengths). Nothing in
+    ``timeout`` seconds, a closed connection or bytes of another shape are refused; the
+    connection is closed after reading. Other schemes (``tls://``, ...) are left to distributed.
+    """
+    timeout = CONNECT_TIMEOUT_S if timeout is None else timeout
+    hp = _host_port(address)
+    if hp is None:
+        return
+    deadline = time.monotonic() + timeout
+    hint = "(start one with `dask scheduler`, or use --cluster local)"
+    try:
+        sock = socket.create_connection(hp, timeout=timeout)
+    except (OSError, TimeoutError) as exc:
+        why = "timed out" if isinstance(exc, TimeoutError) else (getattr(exc, "strerror", None) or str(exc))
+        raise ClusterError(f"cannot reach the Dask scheduler at {address!r}: {why} {hint}") from None
+    try:
+        try:
+            head = _recv_exact(sock, 8, deadline)
+        except (TimeoutError, socket.timeout):
+            raise ClusterError(f"{address!r} is not a Dask scheduler: it sent nothing in {timeout:g} s (a scheduler "
+                               f"greets first; is this an HTTP or other server?) {hint}") from None
+        except OSError as exc:
+            raise ClusterError(f"cannot reach the Dask scheduler at {address!r}: {exc.strerror or exc} {hint}") \
+                from None
+        if len(head) < 8:
+            raise ClusterError(f"{address!r} is not a Dask scheduler: it closed the connection "
+                               f"{'at once' if not head else f'after {head!r}'} {hint}")
+        (n,) = struct.unpack("Q", head)
+        body = b""
+        if 16 <= n <= _MAX_HANDSHAKE:
+            try:
+                body = _recv_exact(sock, min(n, 16), deadline)
+            except (OSError, TimeoutError):
+                body = b""
+        n_frames = struct.unpack("Q", body[:8])[0] if len(body) >= 8 else 0
+        if not (16 <= n <= _MAX_HANDSHAKE and 1 <= n_frames <= 64):
+            shown = (head + body)[:24]
+            raise ClusterError(f"{address!r} is not a Dask scheduler: it answered {shown!r}, not a Dask "
+                               f"handshake {hint}")
+    finally:
+        sock.close()
+
+
+def check_workers(workers) -> int | None:
+    """``workers`` checked: None (every core) or a positive integer; one-line ConfigError otherwise."""
+    if workers is None:
+        return None
+    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
+        raise ConfigError(f"--workers must be a positive integer (local worker processes; leave it out for "
+                          f"every core), got {workers!r}")
+    return workers
 
 
 def _run_chunk(runner, grid, start: int, stop: int) -> list[dict[str, Any]]:
@@ -112,7 +210,11 @@ class DaskEngine:
                                             env={"FEL_MJ_BATCH_THREADS": str(share)})
                 self.client = Client(self.cluster)
             else:
+                probe_scheduler(address)  # not a scheduler: one line within the timeout, never a hang
                 self.client = Client(address, timeout=CONNECT_TIMEOUT_S)
+        except ClusterError:
+            self.close()
+            raise
         except (OSError, TimeoutError) as exc:
             self.close()
             first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
@@ -147,10 +249,10 @@ class DaskEngine:
 
 
 def make_engine(cluster: str | None, workers: int | None, n_chunks: int, *, picklable: bool = True):
-    """The engine of a sweep: Dask for ``cluster``, else local processes (inline for one worker)."""
-    workers = workers or os.cpu_count() or 1
-    if isinstance(workers, bool) or not isinstance(workers, int) or workers < 1:
-        raise ConfigError(f"workers must be a positive integer, got {workers!r}")
+    """The engine of a sweep: Dask for ``cluster``, else local processes (inline for one worker).
+
+    ``workers`` None is every core; otherwise a positive integer (0 and negatives are refused)."""
+    workers = check_workers(workers) or os.cpu_count() or 1
     if cluster is not None:
         if not isinstance(cluster, str) or not cluster.strip():
             raise ClusterError(f"--cluster expects local or a scheduler address tcp://HOST:PORT, got {cluster!r}")

@@ -44,6 +44,7 @@ from dataclasses import dataclass
 from typing import Any, Iterable, Iterator, Mapping, Sequence
 
 from fel_mj.arm.api import RunConfig, build_learner
+from fel_mj.arm.budget import Budget
 from fel_mj.arm.hardware import HardwareProfile, load_profile
 from fel_mj.arm.supervisor import Supervisor
 from fel_mj.arm.variants import VARIANT_FIELDS, ModelVariant
@@ -51,10 +52,21 @@ from fel_mj.errors import ConfigError, FelValueError
 
 __all__ = ["GridError", "Grid", "ArmRun", "TaskSpec", "MIN_CHUNK", "plan_chunks", "parse_grid_arg",
            "RUN_FIELDS", "TASK_FIELDS", "HARDWARE_FIELDS", "SUPERVISOR_FIELDS", "field_names", "load_grid",
-           "build_controller", "derived_seed"]
+           "build_controller", "derived_seed", "MAX_CHECKS", "check_sweep_memory"]
 
 #: Fewest arm-runs in a chunk (one task of a distributed engine): scheduling stays small beside it.
 MIN_CHUNK = 100
+#: Most checks :meth:`Grid.validate` runs (RunConfigs, variants, tasks; about 0.2 ms each): a larger grid is
+#: refused in one line before any check, so that validation stays within seconds.
+MAX_CHECKS = 50_000
+#: Bytes a run keeps per trial until the end of its chunk (its per-trial metrics, the row's per-trial
+#: errors), with a margin (docs/sweep.md).
+MEMORY_PER_TRIAL = 4096
+#: Bytes of one row of the table in memory (0.66-0.73 KB measured on 70 columns, docs/sweep.md), with a
+#: margin; plus 8 per trial.
+MEMORY_PER_ROW = 2048
+#: RunConfig fields RunConfig checks each on its own (not against another field): validated one value at a time.
+_ALONE = ("seed", "trials", "return_duration", "baselines")
 
 #: RunConfig fields the sweep does not take: it writes no per-run file.
 _NOT_SWEPT = {"save_params": "the sweep writes no per-run parameter file",
@@ -354,27 +366,54 @@ class Grid:
         """Refuse the grid (one line) if any arm-run of it would be refused; nothing runs before this.
 
         Each part of a run is checked over the product of only the axes it depends on:
-        RunConfig over the RunConfig axes, the model variant over the model axes, the
-        task (reference, reach) with the model, the delay against the task, and the
-        controller (options, alpha, parameter file) once per distinct combination.
+        the RunConfig fields that RunConfig checks together (controller, alpha, delay, noise,
+        model, hardware and its fields, options, ...) over their product, the gains over
+        theirs, the supervisor's fields over theirs, and ``seed``, ``trials``,
+        ``return_duration`` and ``baselines`` one value at a time (each is checked on its
+        own), the model variant over the model axes, the task (reference, reach) with the
+        model, the delay against the task, and the controller (options, alpha, parameter
+        file) once per distinct combination. The memory a run keeps (its return path, its
+        trials) is checked against :class:`~fel_mj.arm.budget.Budget`; a grid whose checks
+        would pass :data:`MAX_CHECKS` is refused before any of them runs.
         """
         if self._validated:
             return self
         run_axes = [k for k in self.axes if k in RUN_FIELDS or k.startswith((_OPTION, _HW, _SUP))]
         var_axes = [k for k in self.axes if k in VARIANT_FIELDS]
         task_axes = [k for k in self.axes if k in TASK_FIELDS]
+        alone = [[k] for k in run_axes if k in _ALONE]
+        gains = [k for k in run_axes if k in ("kp", "kd")]
+        sup = [k for k in run_axes if k.startswith(_SUP)]
+        coupled = [k for k in run_axes if k not in _ALONE and k not in gains and k not in sup]
+        groups = [g for g in (coupled, gains, sup, *alone) if g]
+        sizes = [math.prod(len(self.axes[f]) for f in g) for g in groups]
+        n_checks = sum(sizes) + math.prod(len(self.axes[f]) for f in var_axes) \
+            + math.prod(len(self.axes[f]) for f in task_axes)
+        if n_checks > MAX_CHECKS:
+            big = max(range(len(groups)), key=lambda i: sizes[i])
+            raise GridError(f"the grid's {self.n_runs:,} arm-runs need {n_checks:,} checks, over the bound of "
+                            f"{MAX_CHECKS:,} (validation stays within seconds): the axes "
+                            f"{' x '.join(groups[big])} alone give {sizes[big]:,} combinations; split the sweep "
+                            f"into several, or give fewer values")
+        first = {k: self.axes[k][0] for k in run_axes}
         configs: list[RunConfig] = []
-        for combo in self._product(run_axes):
-            configs.append(_config(combo))
+        for g in groups:
+            for combo in self._product(g):
+                configs.append(_config({**first, **combo}))
         variants = [_variant(c) for c in self._product(var_axes)]
         tasks = [_task(c) for c in self._product(task_axes)]
         models = sorted({c.model for c in configs}, key=str)
         _check_models(models, variants)
         refs = _check_tasks(models, tasks)
+        _check_budget(self, refs)
         _check_delays(configs, refs)
         _check_controllers(configs)
         self._validated = True
         return self
+
+    def values(self, field: str, default: Any = None) -> tuple[Any, ...]:
+        """The values of ``field`` in this grid (``(default,)`` when it is not an axis)."""
+        return self.axes.get(field, (default,))
 
     def _product(self, fields: Sequence[str]) -> Iterator[dict[str, Any]]:
         for vals in itertools.product(*(self.axes[f] for f in fields)):
@@ -487,6 +526,45 @@ def _check_tasks(models, tasks) -> dict:
                 raise GridError(f"grid task {t.character!r} (duration {t.duration}, height {t.height}): {exc}") \
                     from None
     return refs
+
+
+def _check_budget(grid: "Grid", refs) -> None:
+    """The memory of a run against the default :class:`~fel_mj.arm.budget.Budget`: the return path's
+    segment (each return_duration on each task's control period, where a run has more than one trial)
+    and the trials a run keeps."""
+    budget = Budget()
+    trials = max(int(t) for t in grid.values("trials", RunConfig.__dataclass_fields__["trials"].default))
+    try:
+        if trials > 1:
+            for rd in grid.values("return_duration", RunConfig.__dataclass_fields__["return_duration"].default):
+                for dt in sorted({ref.dt for ref in refs.values()}):
+                    budget.check_segment(float(rd), dt, "the return path")
+        need = trials * MEMORY_PER_TRIAL / 1e6
+        if need > budget.memory_mb:
+            raise ConfigError(f"a run of {trials:,} trials keeps about {need:,.0f} MB of per-trial results, over "
+                              f"the {budget.memory_mb:g} MB memory budget: give at most "
+                              f"{int(budget.memory_mb * 1e6 // MEMORY_PER_TRIAL):,} trials")
+    except ConfigError as exc:
+        raise GridError(f"grid field {'return_duration' if 'return path' in str(exc) else 'trials'}: {exc}") \
+            from None
+
+
+def check_sweep_memory(grid: "Grid", chunks: Sequence[tuple[int, int]], budget=None) -> None:
+    """The memory of the table and of one chunk's results against the budget (one-line GridError)."""
+    budget = budget or Budget()
+    trials = max(int(t) for t in grid.values("trials", RunConfig.__dataclass_fields__["trials"].default))
+    table = grid.n_runs * (MEMORY_PER_ROW + 8 * trials) / 1e6
+    if table > budget.memory_mb:
+        raise GridError(f"the grid has {grid.n_runs:,} arm-runs of up to {trials:,} trials: its table needs about "
+                        f"{table:,.0f} MB of memory, over the {budget.memory_mb:g} MB budget (at most "
+                        f"{int(budget.memory_mb * 1e6 // (MEMORY_PER_ROW + 8 * trials)):,} arm-runs): split the "
+                        f"sweep into several")
+    longest = max(stop - start for start, stop in chunks)
+    chunk = longest * trials * MEMORY_PER_TRIAL / 1e6
+    if chunk > budget.memory_mb:
+        raise GridError(f"a chunk of {longest:,} arm-runs of {trials:,} trials keeps about {chunk:,.0f} MB of "
+                        f"per-trial results, over the {budget.memory_mb:g} MB memory budget: fewer trials "
+                        f"(a chunk holds at least {MIN_CHUNK} arm-runs)")
 
 
 def _check_delays(configs, refs) -> None:

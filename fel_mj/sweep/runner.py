@@ -4,7 +4,10 @@ A runner is any callable ``runner(runs: Sequence[ArmRun]) -> list[dict]`` that
 returns, in the order of ``runs``, one row per arm-run: :func:`input_row` of the
 run merged with :func:`metric_row` of what it achieved. The sweep calls it once
 per chunk, in a worker process or a task of the distributed engine, so it must
-be importable by name (a module-level function). :data:`RUNNERS` names them;
+be importable by name (a module-level function). A runner may carry a
+``check(grid)`` attribute: :func:`fel_mj.sweep.run_sweep` calls it at validation,
+before the sweep folder exists, so that a field it cannot apply is refused in one
+line there, never after the manifest. :data:`RUNNERS` names them;
 ``"serial"`` (:func:`run_chunk`) runs each arm-run after the other in memory with
 the single-arm loop (:func:`fel_mj.arm.loop.run_trials`): no files, no MCAP. The
 batched engine (``mujoco.batch.Batch``) registers itself beside it with
@@ -27,11 +30,9 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from fel_mj.arm.api import (RunConfig, _random, build_feedback, build_learner, character_task, hardware_profile,
+from fel_mj.arm.api import (RunConfig, _random, build_learner, character_task, hardware_profile, run_config_trials,
                             supervisor_of)
 from fel_mj.arm.hardware import HardwareProfile
-from fel_mj.arm.loop import run_trials
-from fel_mj.arm.sensors import SensorOptions
 from fel_mj.arm.types import Reference, RunInfo, TrialMetrics
 from fel_mj.errors import ConfigError, PhysicsError
 from fel_mj.sweep.columns import METRIC_COLUMNS, PAIR_FIELDS
@@ -252,11 +253,10 @@ def _pd_config(c: RunConfig) -> RunConfig:
 
 
 def _single(arm, c: RunConfig, ref: Reference, learner, listeners=()):
-    """One run of the single-arm loop with every field of its config (as run_task runs it)."""
-    return run_trials(arm, learner, ref, trials=c.trials, feedback=build_feedback(c), listeners=listeners,
-                      info=_info(arm, c, ref), sensors=SensorOptions(delay_ms=c.delay_ms, noise_std=c.noise_std),
-                      rng=c.seed, learn=not c.freeze, return_duration=c.return_duration,
-                      hardware=hardware_profile(c), supervisor=supervisor_of(c))
+    """One run of the single-arm loop with every field of its config: through
+    :func:`~fel_mj.arm.api.run_config_trials`, the one place a RunConfig meets the loop (as ``fel-mj write``
+    runs it: gains, sensors, the whole hardware profile, the supervisor, seed, return path, freeze)."""
+    return run_config_trials(arm, learner, ref, c, listeners=listeners, info=_info(arm, c, ref))
 
 
 class _Cache:
@@ -370,13 +370,11 @@ def run_chunk_batched(runs: Sequence[ArmRun], *, nthread: int | None = None) -> 
     nthread : int, optional
         Threads of each batch (0: every core); default ``$FEL_MJ_BATCH_THREADS`` or 0.
     """
-    import os
-
     from fel_mj.arm.api import resolve_seed
     from fel_mj.arm.batch import run_batch
 
     if nthread is None:
-        nthread = int(os.environ.get("FEL_MJ_BATCH_THREADS", "0") or 0)
+        nthread = batch_threads()
     cache = _Cache()
     rows: list[dict[str, Any] | None] = [None] * len(runs)
     resolved = [r if resolve_seed(r.config) is r.config else dataclasses.replace(r, config=resolve_seed(r.config))
@@ -423,5 +421,31 @@ def run_chunk_batched(runs: Sequence[ArmRun], *, nthread: int | None = None) -> 
     return rows  # type: ignore[return-value]
 
 
+def batch_threads() -> int:
+    """``$FEL_MJ_BATCH_THREADS``: threads of each batch (0 or unset: every core); one-line ConfigError if it is
+    not a non-negative integer."""
+    import os
+
+    text = os.environ.get("FEL_MJ_BATCH_THREADS", "").strip()
+    if not text:
+        return 0
+    try:
+        n = int(text)
+    except ValueError:
+        n = -1
+    if n < 0 or n > 4096:
+        raise ConfigError(f"FEL_MJ_BATCH_THREADS must be an integer from 0 (every core) to 4096 (threads of each "
+                          f"batch), got {text[:40]!r}")
+    return n
+
+
+def _check_batched(grid) -> None:
+    """What the batched runner cannot do, refused at validation (before the sweep folder exists): today only a
+    bad ``$FEL_MJ_BATCH_THREADS`` (it applies every RunConfig field; tests/test_sweep_fields.py)."""
+    batch_threads()
+
+
 #: The batched runner fills the cores itself (C threads): one local worker process is enough.
 run_chunk_batched.uses_all_cores = True  # type: ignore[attr-defined]
+#: A runner's ``check(grid)`` refuses, at validation, what it cannot run (run_sweep calls it before any file).
+run_chunk_batched.check = _check_batched  # type: ignore[attr-defined]
