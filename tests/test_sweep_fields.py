@@ -19,10 +19,31 @@ from fel_mj.arm.model import HEAVY_MODEL
 from fel_mj.errors import DivergedError
 from fel_mj.sweep import Grid, GridError, read_table, run_sweep
 from fel_mj.sweep.columns import table_columns
+from fel_mj.sweep.runner import RUNNERS as REGISTERED
 from fel_mj.sweep.runner import run_chunk, run_chunk_batched
 
 BASE = {"trials": 2, "duration": 1.0, "return_duration": 0.3, "controller": "mimo-fel"}  # a learner with alpha
+#: Every registered runner (a new one must be added here, or the test below fails).
 RUNNERS = {"serial": run_chunk, "batch": lambda runs: run_chunk_batched(runs, nthread=2)}
+
+
+def test_every_registered_runner_is_asked_for_every_field():
+    assert set(REGISTERED) == set(RUNNERS)
+
+
+def test_every_runconfig_field_is_asked_or_refused_at_validation():
+    """Each RunConfig field is in the per-field test below (applied by every runner), or the grid refuses it in
+    one line (a per-run file the sweep does not write)."""
+    from fel_mj.arm.api import RunConfig
+    from fel_mj.sweep.grid import _NOT_SWEPT
+
+    asked = {k.split(".")[0] for grid in _fields("p.npz").values() for k in grid}
+    for f in dataclasses.fields(RunConfig):
+        if f.name in _NOT_SWEPT:
+            with pytest.raises(GridError, match=f"grid field {f.name} is not accepted"):
+                Grid({f.name: [None]})
+        else:
+            assert f.name in asked, f"RunConfig.{f.name} is not asked of the runners"
 
 
 @pytest.fixture(scope="module")
@@ -56,6 +77,8 @@ def _fields(params_file):
         "hardware": {"hardware": "desktop"},
         "hardware.current_tau_ms": {"hardware": "desktop", "hardware.current_tau_ms": 0.6},
         "hardware.coulomb_nm": {"hardware.coulomb_nm": 0.03},
+        # timing jitter and lost frames draw random numbers: the seed's draws, the same in every runner
+        "hardware.jitter_ms": {"hardware.jitter_ms": 0.5, "hardware.drop_rate": 0.01, "seed": 3},
         # PD and the oracle stay below a 30 % share of steps at the torque limit, alpha = 1e4 does not: stopped, or frozen
         "supervisor.saturation_fraction": {"alpha": 1e4, "supervisor.saturation_fraction": 0.3},
         "supervisor.action": {"alpha": 1e4, "supervisor.saturation_fraction": 0.3, "supervisor.action": "freeze"},

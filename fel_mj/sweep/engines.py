@@ -57,14 +57,22 @@ def _host_port(address: str) -> tuple[str, int] | None:
     return host, int(port)
 
 
-def _recv_exact(sock: socket.socket, n: int, deadline: float) -> bytes:
+def _recv_exact(sock: socket.socket, n: int, deadline: float, partial: bool = False) -> bytes:
+    """``n`` bytes (fewer if the peer closes); TimeoutError at ``deadline`` (or what came, with ``partial``)."""
     buf = b""
     while len(buf) < n:
         left = deadline - time.monotonic()
         if left <= 0:
+            if partial:
+                return buf
             raise TimeoutError
         sock.settimeout(left)
-        chunk = sock.recv(n - len(buf))
+        try:
+            chunk = sock.recv(n - len(buf))
+        except (TimeoutError, socket.timeout):
+            if partial:
+                return buf
+            raise
         if not chunk:
             break
         buf += chunk
@@ -104,13 +112,14 @@ def probe_scheduler(address: str, timeout: float | None = None) -> None:
                                f"{'at once' if not head else f'after {head!r}'} {hint}")
         (n,) = struct.unpack("Q", head)
         body = b""
-        if 16 <= n <= _MAX_HANDSHAKE:
-            try:
-                body = _recv_exact(sock, min(n, 16), deadline)
-            except (OSError, TimeoutError):
-                body = b""
+        plausible = 16 <= n <= _MAX_HANDSHAKE
+        try:  # a handshake's frame count; else a little more of what it sent, for the message
+            body = _recv_exact(sock, 16, deadline if plausible else min(deadline, time.monotonic() + 0.2),
+                               partial=True)
+        except (OSError, TimeoutError):
+            pass
         n_frames = struct.unpack("Q", body[:8])[0] if len(body) >= 8 else 0
-        if not (16 <= n <= _MAX_HANDSHAKE and 1 <= n_frames <= 64):
+        if not (plausible and 1 <= n_frames <= 64):
             shown = (head + body)[:24]
             raise ClusterError(f"{address!r} is not a Dask scheduler: it answered {shown!r}, not a Dask "
                                f"handshake {hint}")
