@@ -270,7 +270,8 @@ def test_a_read_only_folder_is_one_line_exit_4_before_anything(finished, tmp_pat
 # ----------------------------------------------------- 5. validation before anything exists
 @pytest.mark.parametrize("grid, says", [
     (["--grid", "trials=2", "--grid", "return_duration=1e9"], "grid field return_duration: the return path of 1e+09 s"),
-    (["--grid", "trials=1e20"], "grid field trials: a run of 100,000,000,000,000,000,000 trials"),
+    (["--grid", "trials=1e12"], "grid field trials: a run of 1,000,000,000,000 trials"),
+    (["--grid", "trials=2000000"], "grid field trials: a run of 2,000,000 trials"),
     (["--grid", "trials=1", "--grid", "duration=1e9"], "the task of 1e+09 s"),
 ])
 def test_budgets_refuse_in_one_line_before_the_folder(tmp_path, capsys, grid, says):
@@ -279,6 +280,17 @@ def test_budgets_refuse_in_one_line_before_the_folder(tmp_path, capsys, grid, sa
     line = _one_line(capsys.readouterr().err)
     assert rc == 2 and says in line and "budget" in line, line
     assert time.monotonic() - t0 < 30 and not (tmp_path / "sw").exists()
+
+
+@pytest.mark.parametrize("grid, says", [
+    ("trials=1e20", "grid field trials: expected an integer below 2**63"),
+    ("seed=99999999999999999999", "grid field seed: expected an integer below 2**63"),
+])
+def test_integers_past_the_tables_64_bits_are_refused_before_the_folder(tmp_path, capsys, grid, says):
+    fixed = [] if grid.startswith("trials") else ["--grid", "trials=1"]
+    rc = main(["--grid", "controller=pd", *fixed, "--grid", grid, "--out", str(tmp_path / "sw"), "--quiet"])
+    assert rc == 2 and says in _one_line(capsys.readouterr().err)
+    assert not (tmp_path / "sw").exists()
 
 
 def test_bad_batch_threads_is_refused_at_validation(tmp_path, capsys, monkeypatch):

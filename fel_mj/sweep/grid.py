@@ -184,8 +184,12 @@ def _coerce(field: str, v: Any) -> Any:
     if kind == "int":
         if isinstance(v, bool) or not isinstance(v, int):
             if isinstance(v, float) and v.is_integer():
-                return int(v)
-            raise GridError(bad)
+                v = int(v)
+            else:
+                raise GridError(bad)
+        if not -2 ** 63 <= v < 2 ** 63:
+            raise GridError(f"grid field {field}: expected an integer below 2**63 (a 64-bit column of the table), "
+                            f"got {v}")
         return v
     if kind == "float":
         if isinstance(v, bool) or not isinstance(v, (int, float)):
