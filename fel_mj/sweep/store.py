@@ -226,6 +226,8 @@ class SweepFolder:
                 raise ConfigError(f"cannot resume {p}: it was cut into {len(old['chunks'])} chunks of other "
                                   f"sizes; resume with the chunk size it was started with "
                                   f"({old.get('chunk_size')})")
+            if self.parts.exists() and not self.parts.is_dir():
+                raise ConfigError(f"cannot resume {p}: {self.parts} is not a folder")
             self.scan()  # a foreign or misplaced part is refused here, before anything is written
             return
         if not empty:
@@ -237,6 +239,8 @@ class SweepFolder:
         where = self.path / MANIFEST
         try:
             doc = json.loads(where.read_bytes().decode("utf-8"))
+        except UnicodeDecodeError:
+            raise ConfigError(f"cannot read {where}: it is not UTF-8 text (not a fel_mj sweep manifest)") from None
         except (OSError, ValueError) as exc:
             raise ConfigError(f"cannot read {where}: {str(exc).splitlines()[0] if str(exc) else exc!r}") from None
         if not isinstance(doc, dict) or doc.get("format") != _FORMAT:
