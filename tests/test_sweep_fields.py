@@ -28,7 +28,33 @@ RUNNERS = {"serial": run_chunk, "batch": lambda runs: run_chunk_batched(runs, nt
 
 
 def test_every_registered_runner_is_asked_for_every_field():
-    assert set(REGISTERED) == set(RUNNERS)
+    import fel_mj.sweep.atlas  # noqa: F401  (registers the zero-shot runner: the registry is complete here)
+
+    assert set(REGISTERED) == set(RUNNERS) | {"zero-shot"}  # zero-shot: test_zero_shot_runner_... below
+
+
+@pytest.mark.xfail(strict=True, reason="issue 18: the atlas's zero-shot runner (fel_mj/sweep/atlas.py, not this "
+                                       "helper's file) passes load_params, freeze and baselines=false to run_batch, "
+                                       "which ignores them; it needs run_zero_shot.check = refusing them")
+@pytest.mark.parametrize("field", ["load_params", "freeze", "baselines"])
+def test_zero_shot_runner_applies_or_refuses_the_fields_run_batch_does_not_take(field, params_file, tmp_path):
+    from fel_mj.errors import ConfigError
+    from fel_mj.sweep.runner import get_runner
+
+    import fel_mj.sweep.atlas  # noqa: F401
+
+    grid = Grid({**BASE, **_fields(params_file)[field]}).validate()
+    check = getattr(get_runner("zero-shot"), "check", None)
+    if callable(check):
+        try:
+            check(grid)
+        except ConfigError:
+            return  # refused at validation: fine
+    (run,) = grid.runs()
+    (row,) = get_runner("zero-shot")([run])
+    rms, pd, _ = _reference(run.config, tmp_path)
+    np.testing.assert_allclose(row["rms_per_trial_mm"], rms, rtol=1e-9, atol=0)
+    assert (row["pd_rms_mm"] is None) == (not run.config.baselines)
 
 
 def test_every_runconfig_field_is_asked_or_refused_at_validation():

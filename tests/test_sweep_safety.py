@@ -198,6 +198,21 @@ def test_cluster_at_a_service_that_is_not_dask_is_one_line_within_the_timeout(tm
     assert not (tmp_path / "sw").exists()
 
 
+def test_cluster_on_a_scheme_distributed_cannot_use_there_is_one_line(tmp_path, capsys, monkeypatch):
+    """ws:// at an HTTP service (distributed's WebSocketError) and tls:// without a TLS context (its TypeError)."""
+    monkeypatch.setattr(engines, "CONNECT_TIMEOUT_S", 2.0)
+    server = _Server(b"HTTP/1.1 400 Bad Request\r\nContent-Length: 0\r\n\r\n")
+    server.start()
+    try:
+        for scheme in ("ws", "tls"):
+            rc, err = _sweep(tmp_path / "sw", "--cluster", f"{scheme}://127.0.0.1:{server.port}", capsys=capsys)
+            line = _one_line(err)
+            assert rc == 2 and f"'{scheme}://127.0.0.1:{server.port}'" in line, line
+            assert not (tmp_path / "sw").exists()
+    finally:
+        server.stop = True
+
+
 # ------------------------------------------------------------ 4. disk errors
 @pytest.mark.parametrize("code, says", [(errno.ENOSPC, "the disk is full"),
                                         (errno.EROFS, "the file system is read-only"),

@@ -233,6 +233,12 @@ class DaskEngine:
             self.close()
             raise ClusterError(f"bad cluster address {address!r}: {str(exc).splitlines()[0]} "
                                f"(expected local or tcp://HOST:PORT)") from None
+        except Exception as exc:  # distributed's own errors for a scheme it cannot use (tls without a context, ws)
+            self.close()
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
+            raise ClusterError(f"cannot use the Dask scheduler at {address!r}: {type(exc).__name__}"
+                               f"{': ' + first if first else ''} (expected local or tcp://HOST:PORT, or a "
+                               f"configured tls:// or ws:// scheduler)") from None
 
     def run(self, runner, grid, chunks):
         from dask.distributed import as_completed

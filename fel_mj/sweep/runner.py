@@ -39,7 +39,7 @@ from fel_mj.sweep.columns import METRIC_COLUMNS, PAIR_FIELDS
 from fel_mj.sweep.grid import HARDWARE_FIELDS, SUPERVISOR_FIELDS, ArmRun, TaskSpec, build_controller
 
 __all__ = ["Runner", "RUNNERS", "register_runner", "get_runner", "run_chunk", "build_controller",
-           "input_row", "metric_row", "METRIC_COLUMNS"]
+           "input_row", "metric_row", "METRIC_COLUMNS", "batch_threads", "refuse_fields"]
 
 Runner = Callable[[Sequence[ArmRun]], list]
 
@@ -437,6 +437,21 @@ def batch_threads() -> int:
         raise ConfigError(f"FEL_MJ_BATCH_THREADS must be an integer from 0 (every core) to 4096 (threads of each "
                           f"batch), got {text[:40]!r}")
     return n
+
+
+def refuse_fields(grid, fields: Sequence[str], runner: str) -> None:
+    """For a runner's ``check(grid)``: one-line GridError if the grid gives any of ``fields`` a value other than
+    the sweep's default (``baselines`` true, the others RunConfig's), e.g.
+    ``run_x.check = lambda g: refuse_fields(g, ("load_params", "freeze"), "x")``."""
+    from fel_mj.sweep.grid import GridError
+
+    defaults = {f.name: f.default for f in dataclasses.fields(RunConfig)}
+    defaults["baselines"] = True
+    for f in fields:
+        bad = [v for v in grid.axes.get(f, ()) if v != defaults.get(f)]
+        if bad:
+            raise GridError(f"the {runner} runner cannot apply grid field {f} (got {bad[0]!r}): leave it out, or "
+                            f"use --runner serial or batch")
 
 
 def _check_batched(grid) -> None:
