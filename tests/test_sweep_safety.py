@@ -380,6 +380,8 @@ def test_a_grid_past_the_bounds_is_refused_in_one_line_naming_count_and_bound(tm
     (["--workers", "0"], "--workers must be a positive integer (local worker processes; leave it out for every "
                          "core), got 0"),
     (["--workers", "-1"], "--workers must be a positive integer"),
+    (["--workers", "100000"], "--workers 100000 would start 100000 local processes"),
+    (["--workers", "100000", "--cluster", "local"], "--workers 100000 would start 100000 local processes"),
     (["--out", ""], "--out is empty"),
     (["--out", "  "], "--out is empty"),
 ])

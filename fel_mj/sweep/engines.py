@@ -268,6 +268,10 @@ def make_engine(cluster: str | None, workers: int | None, n_chunks: int, *, pick
 
     ``workers`` None is every core; otherwise a positive integer (0 and negatives are refused)."""
     workers = check_workers(workers) or os.cpu_count() or 1
+    most = 8 * (os.cpu_count() or 1)
+    if (cluster is None or (isinstance(cluster, str) and cluster.strip() == "local")) and workers > most:
+        raise ConfigError(f"--workers {workers} would start {workers} local processes on {os.cpu_count()} cores: "
+                          f"give at most {most} (8 per core)")
     if cluster is not None:
         if not isinstance(cluster, str) or not cluster.strip():
             raise ClusterError(f"--cluster expects local or a scheduler address tcp://HOST:PORT, got {cluster!r}")
