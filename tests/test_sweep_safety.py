@@ -106,6 +106,18 @@ def test_assembly_checks_every_part_against_the_grid(finished, tmp_path):
         (out / "results.parquet").read_bytes()  # the old table, never a mixed one
 
 
+def test_a_part_without_this_sweeps_columns_is_refused_not_filled_with_nulls(finished, tmp_path, capsys):
+    done, _ = finished
+    out = tmp_path / "sw"
+    shutil.copytree(done, out)
+    part = pq.read_table(out / "parts" / "chunk-000001.parquet")
+    pq.write_table(part.drop(["rms_last_mm"]).replace_schema_metadata(part.schema.metadata),
+                   out / "parts" / "chunk-000001.parquet")
+    rc, err = _sweep(out, "--resume", capsys=capsys)
+    assert rc == 2 and "does not have this sweep's columns (missing ['rms_last_mm']" in _one_line(err)
+    assert (out / "results.parquet").read_bytes() == (done / "results.parquet").read_bytes()  # the old table stays
+
+
 _HOLDER = textwrap.dedent("""
     import pathlib, sys, time
     from fel_mj.sweep import run_sweep

@@ -292,6 +292,12 @@ class SweepFolder:
             raise ConfigError(f"{where} holds chunk {chunk or '?'} (grid_index {rng or '?'}, {n} rows), expected "
                               f"chunk {i} (grid_index {start},{stop}): it is not assembled; remove it and rerun "
                               f"with --resume")
+        names = f.schema_arrow.names
+        if names != self.schema.names:
+            missing = [c for c in self.schema.names if c not in names]
+            extra = [c for c in names if c not in self.schema.names]
+            raise ConfigError(f"{where} does not have this sweep's columns (missing {missing[:3]}, extra {extra[:3]}): "
+                              f"it is not assembled; remove it and rerun with --resume")
         if full:
             idx = pq.read_table(p, columns=["grid_index"]).column("grid_index").to_pylist()
             if idx != list(range(start, stop)):
@@ -372,9 +378,15 @@ class SweepFolder:
         missing = self.scan(full=True)
         if missing:
             raise ConfigError(f"chunks {missing[:5]} have no part file: the sweep is not complete")
-        table = pa.concat_tables([pq.read_table(self.part_path(i), schema=self.schema)
-                                  for i in range(len(self.chunks))])
-        table = table.sort_by("grid_index")
+        tables = []
+        for i in range(len(self.chunks)):
+            try:
+                tables.append(pq.read_table(self.part_path(i), schema=self.schema))
+            except (pa.ArrowException, OSError, ValueError) as exc:
+                raise ConfigError(f"part {self.part_path(i).name} in {self.path} does not have this sweep's columns "
+                                  f"({str(exc).splitlines()[0][:120] if str(exc) else type(exc).__name__}): it is not "
+                                  f"assembled; remove it and rerun with --resume") from None
+        table = pa.concat_tables(tables).sort_by("grid_index")
         if table.column("grid_index").to_pylist() != list(range(self.grid.n_runs)):  # pragma: no cover - scan holds it
             raise ConfigError(f"the parts of {self.path} do not hold grid_index 0..{self.grid.n_runs - 1} once each")
         try:
