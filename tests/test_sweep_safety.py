@@ -277,7 +277,21 @@ def test_a_file_size_limit_is_one_line_exit_4_and_keeps_the_finished_parts(finis
     assert not (out / "parts" / "chunk-000001.parquet").exists() and not (out / "results.parquet").exists()
 
 
-@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into a read-only folder (the EROFS case is above)")
+def test_a_folder_that_cannot_take_a_file_is_found_before_anything(tmp_path, capsys, monkeypatch):
+    """The probe (a folder made and removed) on a read-only file system: exit 4, one line, nothing written."""
+    import tempfile
+
+    def read_only(*a, **kw):
+        raise OSError(errno.EROFS, os.strerror(errno.EROFS))
+
+    monkeypatch.setattr(tempfile, "mkdtemp", read_only)
+    rc, err = _sweep(tmp_path / "sw", capsys=capsys)
+    line = _one_line(err)
+    assert rc == 4 and "the file system is read-only" in line and "nothing was written" in line
+    assert not (tmp_path / "sw").exists()
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes into a read-only folder (the EROFS cases are above)")
 def test_a_read_only_folder_is_one_line_exit_4_before_anything(finished, tmp_path, capsys):
     done, _ = finished
     out = tmp_path / "sw"
