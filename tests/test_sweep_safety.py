@@ -156,10 +156,12 @@ def test_a_live_sweep_holds_its_folder_against_resume_overwrite_and_a_second_swe
             holder.kill()
     assert holder.returncode == 0 and "done" in stdout, stderr
     assert _grid_index(out) == [0, 1]
-    # once it has ended, the folder is free: --overwrite starts it again
+    # once it has ended, the folder is free: --overwrite starts it again, a user's notes kept
+    (out / "notes.md").write_text("mine")
     rc, err = _sweep(out, "--overwrite", capsys=capsys)
     assert rc == 0, err
-    assert _grid_index(out) == list(range(200))
+    assert _grid_index(out) == list(range(200)) and (out / "notes.md").read_text() == "mine"
+    assert sorted(p.name for p in (out / "parts").iterdir()) == ["chunk-000000.parquet", "chunk-000001.parquet"]
 
 
 # ---------------------------------------------------- 3. --cluster at a non-Dask service

@@ -22,7 +22,9 @@ A resumed sweep (``resume=True``) reads the manifest (its fields checked for typ
 refuses a different grid or chunk plan, and runs only the chunks without a part
 file (an unreadable part, e.g. cut short by a crash of the disk, is run again).
 A folder is never overwritten unless ``overwrite=True``, and then only a sweep
-folder (one with a manifest) or an empty one, and never one another sweep holds.
+folder (one with a manifest) or an empty one, and never one another sweep holds;
+the overwrite removes the sweep's own files (manifest, parts, table, maps) and keeps
+any other file in the folder.
 
 A write that fails (a full disk, a file-size limit, a read-only folder) is one
 :class:`~fel_mj.errors.DiskFullError` line (exit 4 on the command line); the
@@ -336,9 +338,14 @@ class SweepFolder:
         self.lock()
         self.check(resume=resume, overwrite=overwrite)  # again, under the lock: what another sweep did meanwhile
         try:
-            if overwrite:
-                for q in self._entries():  # everything but the lock (held: no other sweep can come in now)
-                    shutil.rmtree(q) if q.is_dir() and not q.is_symlink() else q.unlink()
+            if overwrite:  # the sweep's own files only (a user's notes in the folder stay); the lock stays held
+                for q in self._entries():
+                    if q.name in (MANIFEST, TABLE) or (q.name.startswith(("stability_", "accuracy_")) and
+                                                       q.suffix == ".png") or (q.name.startswith(".") and
+                                                                               q.name.endswith(".tmp")):
+                        q.unlink()
+                    elif q == self.parts:
+                        shutil.rmtree(q) if q.is_dir() and not q.is_symlink() else q.unlink()
             self.parts.mkdir(exist_ok=True)
             if not (resume and (self.path / MANIFEST).is_file()):
                 doc = {"format": _FORMAT, "format_version": FORMAT_VERSION, "grid": self.grid.canonical(),
