@@ -227,6 +227,19 @@ def test_cluster_on_a_scheme_distributed_cannot_use_there_is_one_line(tmp_path, 
         server.stop = True
 
 
+def test_a_scheduler_without_workers_is_one_line_not_a_silent_wait(tmp_path, capsys, monkeypatch):
+    import dask.distributed as distributed
+
+    monkeypatch.setattr(engines, "CONNECT_TIMEOUT_S", 2.0)
+    with distributed.LocalCluster(n_workers=0, processes=True, dashboard_address=None, silence_logs=40) as cluster:
+        t0 = time.monotonic()
+        rc, err = _sweep(tmp_path / "sw", "--cluster", cluster.scheduler_address, capsys=capsys)
+        took = time.monotonic() - t0
+    line = _one_line(err)
+    assert rc == 2 and "has no workers (none came in 2 s)" in line and took < 60
+    assert not (tmp_path / "sw").exists()
+
+
 # ------------------------------------------------------------ 4. disk errors
 @pytest.mark.parametrize("code, says", [(errno.ENOSPC, "the disk is full"),
                                         (errno.EROFS, "the file system is read-only"),

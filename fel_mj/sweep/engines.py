@@ -221,6 +221,12 @@ class DaskEngine:
             else:
                 probe_scheduler(address)  # not a scheduler: one line within the timeout, never a hang
                 self.client = Client(address, timeout=CONNECT_TIMEOUT_S)
+                try:  # a scheduler without workers would take the chunks and never run them: a silent hang
+                    self.client.wait_for_workers(1, timeout=CONNECT_TIMEOUT_S)
+                except TimeoutError:
+                    raise ClusterError(f"the Dask scheduler at {address!r} has no workers (none came in "
+                                       f"{CONNECT_TIMEOUT_S:g} s): start them first (`dask worker {address} "
+                                       f"--nworkers 1 --nthreads 1`), or use --cluster local") from None
         except ClusterError:
             self.close()
             raise
