@@ -50,7 +50,8 @@ from typing import Any, ClassVar, Mapping
 import numpy as np
 
 from fel_mj.arm.feedback import delay_steps
-from fel_mj.errors import ConfigError, ParameterError
+from fel_mj.arm.learners.contract import check_options, check_param_shapes
+from fel_mj.errors import ConfigError, LearnerError, ParameterError
 
 __all__ = ["Learner", "TrialSignals", "register_learner", "learner_class", "learner_names", "make_learner",
            "learner_spec", "DELAY_ALPHA_PRODUCT", "delay_safe_alpha", "parse_option_value", "parse_option",
@@ -193,7 +194,8 @@ class Learner:
         self.dt: float | None = None
         self.delay = 0
         self.learning = False
-        self.p: dict[str, np.ndarray] = {k: np.zeros((self.n_arms, *s)) for k, s in self.param_shapes().items()}
+        shapes = check_param_shapes(self.name, self.param_shapes(), self.n_arms)  # a user's learner: checked
+        self.p: dict[str, np.ndarray] = {k: np.zeros((self.n_arms, *s)) for k, s in shapes.items()}
         self._u_fb_one = np.zeros((1, 2))  # the teaching signal of u_ff_learn, reused
 
     # ------------------------------------------------------------------ to implement
@@ -444,6 +446,10 @@ def learner_class(spec) -> type[Learner]:
                 sys.modules[key] = module
                 try:
                     s.loader.exec_module(module)
+                except SystemExit as exc:  # a file that ends the process on import: not exit 0, one line
+                    sys.modules.pop(key, None)
+                    raise ConfigError(f"controller {spec!r}: importing {mod_name} called sys.exit({exc.code!r}); "
+                                      f"a learner file must define its class, not end the process") from None
                 except BaseException:
                     sys.modules.pop(key, None)
                     raise
@@ -485,6 +491,9 @@ def make_learner(spec, *, n_arms: int = 1, alpha=None, sensor_delay: float = 0.0
     ------
     ConfigError
         Unknown learner or option, or a bad value.
+    LearnerError
+        The learner's ``param_shapes()`` or ``options()`` break the contract
+        (:mod:`fel_mj.arm.learners.contract`).
     """
     cls = learner_class(spec)
     kw = dict(n_arms=n_arms, alpha=alpha, sensor_delay=sensor_delay, loop_delay=loop_delay, **options)
@@ -493,9 +502,14 @@ def make_learner(spec, *, n_arms: int = 1, alpha=None, sensor_delay: float = 0.0
             raise ConfigError(f"{cls.name} reads the model: give model=ArmModel(...)")
         kw["model"] = model
     try:
-        return cls(**kw)
+        learner = cls(**kw)
+        check_options(learner)  # what the logs and parameter files record: JSON, before any file exists
     except TypeError as exc:
         raise ConfigError(f"bad option for controller {cls.name}: {exc}") from None
+    except SystemExit as exc:  # a learner may not end the process (with status 0 least of all)
+        raise LearnerError(f"learner {cls.name}: its constructor or options() raised SystemExit({exc.code!r}); "
+                           f"a learner must return or raise an exception, not end the process") from None
+    return learner
 
 
 def parse_option_value(text: str):
