@@ -511,3 +511,16 @@ def test_the_load_params_axis_reads_through_the_project_loader(tmp_path, monkeyp
                   tmp_path / "sw2", min_chunk=1, chunk_size=1, workers=1)
     assert isinstance(info.value, ValueError) and "\n" not in str(info.value)
     assert not (tmp_path / "sw2").exists()
+
+
+@pytest.mark.parametrize("rows, says", [
+    (lambda runs: [1] * len(runs), "the runner returned a int as a row, expected a dict"),
+    (lambda runs: None, "chunk 0: the runner returned a NoneType, expected a list of rows"),
+    (lambda runs: [{"grid_index": 5}], "chunk 0 returned rows of grid_index [5]"),
+])
+def test_a_runner_that_breaks_the_row_contract_is_one_line(tmp_path, rows, says):
+    with pytest.raises(store_mod.ConfigError) as info:
+        run_sweep({"controller": "pd", "trials": 1}, tmp_path / "sw", runner=rows, min_chunk=1, chunk_size=1,
+                  workers=1, maps=False)
+    assert says in str(info.value) and "\n" not in str(info.value)
+    assert list((tmp_path / "sw" / "parts").iterdir()) == []  # no part of wrong rows

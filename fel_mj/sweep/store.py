@@ -80,6 +80,9 @@ def row_schema(grid: Grid, extra=()) -> pa.Schema:
 def rows_to_table(rows: Sequence[Mapping[str, Any]], schema: pa.Schema) -> pa.Table:
     """Rows (dicts) -> an Arrow table of ``schema`` (missing columns are null; strings stringified)."""
     names = schema.names
+    bad = next((r for r in rows if not isinstance(r, Mapping)), None)
+    if bad is not None:
+        raise ConfigError(f"the runner returned a {type(bad).__name__} as a row, expected a dict of column -> value")
     extra = sorted(set().union(*(r.keys() for r in rows)) - set(names)) if rows else []
     if extra:
         raise ConfigError(f"the runner returned columns the table does not have: {', '.join(extra)}")
@@ -362,6 +365,8 @@ class SweepFolder:
     def write_part(self, i: int, rows: Sequence[Mapping[str, Any]]) -> pa.Table:
         """The rows of finished chunk ``i``, atomically, as its part file (with its grid's hash and range)."""
         start, stop = self.chunks[i]
+        if not isinstance(rows, Sequence) or isinstance(rows, (str, bytes)):
+            raise ConfigError(f"chunk {i}: the runner returned a {type(rows).__name__}, expected a list of rows")
         if len(rows) != stop - start:
             raise ConfigError(f"chunk {i} returned {len(rows)} rows for {stop - start} arm-runs")
         table = rows_to_table(rows, self.schema)
