@@ -51,8 +51,10 @@ def _host_port(address: str) -> tuple[str, int] | None:
         if scheme != "tcp":
             return None
     host, sep, port = rest.rpartition(":")
+    if not sep or (rest.startswith("[") and rest.endswith("]")):  # no port: Dask's default
+        host, port = rest, "8786"
     host = host.strip("[]")
-    if not sep or not host or not port.isdigit() or not 0 < int(port) < 65536:
+    if not host or not port.isdigit() or not 0 < int(port) < 65536:
         raise ClusterError(f"bad cluster address {address!r} (expected local or tcp://HOST:PORT)")
     return host, int(port)
 
