@@ -201,9 +201,11 @@ def test_run_folders_never_reuse_a_name(tmp_path):
     f = tmp_path / "x.json"
     write_json_atomic(f, {"a": np.float64(1.5), "b": np.arange(2)})
     assert json.loads(f.read_text()) == {"a": 1.5, "b": [0, 1]}
-    with pytest.raises(ValueError):
-        write_json_atomic(f, {"a": float("nan")})  # allow_nan=False: never a half-valid file
+    with pytest.raises(TypeError):  # a value JSON cannot hold: the old file stays whole
+        write_json_atomic(f, {"a": object()})
     assert json.loads(f.read_text()) == {"a": 1.5, "b": [0, 1]}
+    write_json_atomic(f, {"a": float("nan"), "b": [1.0, float("inf")]})  # strict JSON, the places named
+    assert json.loads(f.read_text()) == {"a": None, "b": [1.0, None], "non_finite": ["a", "b[1]"]}
     assert sorted(p.name for p in tmp_path.iterdir() if p.is_file()) == ["x.json"]
     commit = git_commit(REPO)
     assert commit is None or len(commit.split("+")[0]) == 40
