@@ -6,9 +6,12 @@
     python scripts/atlas.py encoder-noise --size small --learners mimo-fel,ilc --out logs/atlas-small
     python scripts/atlas.py all --out logs/atlas                   # every map, one after the other
     python scripts/atlas.py envelope logs/atlas                    # where each learner stays <= 5 % of PD
+    python scripts/atlas.py figure logs/atlas                      # (re)draw each map's figure
 
 Each map writes ``<out>/<map>/<learner>/`` (a sweep folder: manifest, Parquet table, maps); a map
-that was interrupted goes on with ``--resume``. ``--cluster local`` (the default) starts a real
+that was interrupted goes on with ``--resume`` (the rate printed counts only the arm-runs run then).
+Each map also writes ``<out>/<map>/atlas_<map>.png`` (a panel per learner, the envelope outlined)
+and ``<out>/<map>/timing-<UTC time>.json`` (arm-runs, wall time, load average). ``--cluster local`` (the default) starts a real
 ``dask.distributed.LocalCluster``; ``--cluster tcp://HOST:8786`` uses a running scheduler;
 ``--cluster none`` runs in this process.
 """
@@ -24,8 +27,8 @@ def parser() -> argparse.ArgumentParser:
 
     p = Parser(prog="atlas.py", description=__doc__.splitlines()[0],
                epilog="maps: " + ", ".join(MAPS) + "; 'all' runs every map", formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("map", help="a map (see 'list'), 'all', 'list' or 'envelope'")
-    p.add_argument("folders", nargs="*", help="with 'envelope': atlas folders to read (default: --out)")
+    p.add_argument("map", help="a map (see 'list'), 'all', 'list', 'envelope' or 'figure'")
+    p.add_argument("folders", nargs="*", help="with 'envelope' or 'figure': atlas folders to read (default: --out)")
     p.add_argument("--out", default="logs/atlas", help="the atlas folder (default logs/atlas)")
     p.add_argument("--size", default="full", choices=SIZES, help="the map's size: small proves the command")
     p.add_argument("--learners", default=",".join(DEFAULT_LEARNERS),
@@ -44,7 +47,7 @@ def parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     import pathlib
 
-    from fel_mj.sweep.atlas import MAPS, atlas_grid, envelope, envelope_markdown, run_atlas_map
+    from fel_mj.sweep.atlas import MAPS, atlas_figure, atlas_grid, envelope, envelope_markdown, run_atlas_map
 
     p = parser()
     args = p.parse_args(argv)
@@ -67,6 +70,15 @@ def main(argv=None) -> int:
                 raise FileNotFoundError(f"no sweep folder under {', '.join(map(str, roots))}")
             print(envelope_markdown(envelope(found, args.bound), args.bound))
             return EXIT_OK
+        if args.map == "figure":
+            roots = [pathlib.Path(f) for f in (args.folders or [args.out])]
+            found = sorted({m.parent.parent for r in roots for m in r.rglob("manifest.json")})
+            drawn = [p for p in (atlas_figure(d, args.bound) for d in found) if p is not None]
+            if not drawn:
+                raise FileNotFoundError(f"no finished atlas map under {', '.join(map(str, roots))}")
+            for p_ in drawn:
+                print(p_)
+            return EXIT_OK
         names = list(MAPS) if args.map == "all" else [args.map]
         for name in names:  # an unknown map or learner fails here, before anything runs
             for L in learners:
@@ -76,12 +88,19 @@ def main(argv=None) -> int:
             r = run_atlas_map(name, pathlib.Path(args.out) / name, learners=learners, size=args.size,
                               trials=args.trials, cluster=cluster, workers=args.workers, resume=args.resume,
                               progress=not args.quiet)
-            print(f"{name}: {r['runs']} arm-runs in {r['wall_time_s']:.1f} s ({r['per_run_s'] * 1e3:.0f} ms per "
-                  f"arm-run; 10,000 would take {r['per_run_s'] * 1e4 / 60:.1f} min at this rate)")
+            done = r["runs_total"] - r["runs"]
+            rate = ("nothing left to run" if not r["runs"] else
+                    f"{r['per_run_s'] * 1e3:.0f} ms per arm-run; 10,000 would take "
+                    f"{r['per_run_s'] * 1e4 / 60:.1f} min at this rate")
+            print(f"{name}: {r['runs']} arm-runs in {r['wall_time_s']:.1f} s ({rate})"
+                  + (f"; {done} more were done before" if done else ""))
             for L, res in r["results"].items():
-                print(f"  {L}: {res.n_runs} runs, {res.diverged} diverged, table {res.table_path}")
+                t = r["learners"][L]
+                print(f"  {L}: {t['runs']} runs now ({res.n_runs} in all) in {t['wall_time_s']:.1f} s, "
+                      f"{res.diverged} diverged, table {res.table_path}")
                 for m in res.maps:
                     print(f"    map: {m}")
+            print(f"  figure: {r['figure']}")
         return EXIT_OK
 
     try:

@@ -139,3 +139,107 @@ def test_bad_input_is_one_line_and_exit_2(argv, match, capsys, tmp_path):
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and match in err
     assert not (tmp_path / "a").exists()
+
+
+def _single(c, ref, learner, trials, learn, arm=None):
+    """The single-arm run of config ``c`` on ``ref`` (what a batch row must equal)."""
+    return run_trials(arm or ArmModel(), learner, ref, trials=trials, feedback=build_feedback(c), rng=c.seed,
+                      learn=learn, sensors=SensorOptions(delay_ms=c.delay_ms, noise_std=c.noise_std),
+                      return_duration=c.return_duration, hardware=hardware_profile(c), supervisor=supervisor_of(c))
+
+
+def test_ilc_parameters_are_loaded_per_arm_in_a_batch():
+    """(a) A batch of ILC arms started from each arm's own trained sequence (as the zero-shot runner and
+    a resumed training hand them) equals the single-arm runs started from that sequence, to 1e-9."""
+    from fel_mj.arm.batch import run_batch
+
+    configs = [RunConfig(controller="ilc", trials=1, noise_std=1e-4, seed=s) for s in (1, 2)]
+    ref = character_task("8", config=configs[0])
+    trained = run_batch(ref, configs, nthread=1)
+    assert not np.allclose(trained[0].params["u"], trained[1].params["u"])  # two different sequences
+    again = run_batch(ref, configs, nthread=1, params=[t.params for t in trained])  # failed to broadcast before
+    for c, t, b in zip(configs, trained, again):
+        L = make_learner("ilc")
+        L.load_params(t.params)
+        single = _single(c, ref, L, 1, True)
+        assert b.trials[0].pen_error_rms_mm == pytest.approx(single.trials[0].pen_error_rms_mm, rel=1e-9)
+        np.testing.assert_allclose(b.params["u"], single.params["u"], rtol=1e-9, atol=1e-12)
+    # off its path ILC applies nothing: its zero-shot error is the PD's on every digit
+    grid, _ = atlas_grid("zero-shot-tool-alpha", "ilc", "small", trials=1)
+    rows = run_zero_shot(grid.runs(), nthread=1)
+    assert all(r["zero_shot_pct"] == pytest.approx([100.0] * len(TEST_CHARACTERS), rel=1e-9) for r in rows)
+
+
+def test_a_hardware_profile_gives_its_delay_and_noise_unless_each_is_given():
+    """(b) The profile's sensor delay and noise, each replaced only when given (0 given is 0)."""
+    desktop = hardware_profile(RunConfig(hardware="desktop"))
+    assert desktop.delay_ms == 2.0 and RunConfig(hardware="desktop").delay_ms == 2.0
+    c = RunConfig(hardware="desktop", noise_std=1e-5)  # a noise given kept the delay at 0 before
+    assert (c.delay_ms, c.noise_std, hardware_profile(c).delay_ms) == (2.0, 1e-5, 2.0)
+    assert RunConfig(hardware="desktop", delay_ms=0.0).delay_ms == 0.0
+    h = RunConfig(hardware="harsh", delay_ms=1.0)
+    assert (h.delay_ms, h.noise_std) == (1.0, 2e-4)
+    assert (RunConfig().delay_ms, RunConfig().noise_std) == (0.0, 0.0)
+    # every cell of the encoder x noise map runs on the desktop's 2 ms, whatever its noise
+    grid, _ = atlas_grid("encoder-noise", "mimo-fel", "full")
+    runs = list(grid.runs())
+    assert {r.config.delay_ms for r in runs} == {2.0}
+    assert {r.config.noise_std for r in runs} == set(MAPS["encoder-noise"].axes["full"]["noise_std"])
+    # and on the command line: --noise-std alone keeps the profile's delay
+    from fel_mj.cli.common import config_from_args, run_parser
+
+    args = run_parser("x", prog="x").parse_args(["--hardware", "desktop", "--noise-std", "1e-5"])
+    cli = config_from_args(args)
+    assert (cli.delay_ms, cli.noise_std) == (2.0, 1e-5)
+
+
+def test_a_resumed_map_counts_only_the_runs_it_ran_and_draws_one_figure(tmp_path):
+    """(c) The rate of a resumed map counts the arm-runs run then, not those found done; (d) one figure."""
+    out = tmp_path / "tool-alpha"
+    first = run_atlas_map("tool-alpha", out, learners=["ilc"], size="small", trials=1, cluster=None, workers=1)
+    assert (first["runs"], first["runs_total"]) == (2, 2)
+    parts = sorted((out / "ilc" / "parts").glob("chunk-*.parquet"))
+    assert len(parts) == 2
+    parts[1].unlink()  # as if interrupted in its second chunk
+    (out / "ilc" / "results.parquet").unlink()
+    again = run_atlas_map("tool-alpha", out, learners=["ilc"], size="small", trials=1, cluster=None, workers=1,
+                          resume=True)
+    assert (again["runs"], again["runs_total"]) == (1, 2) and again["learners"]["ilc"]["runs"] == 1
+    assert again["per_run_s"] == pytest.approx(again["wall_time_s"] / 1)
+    records = [json.loads(p.read_text()) for p in sorted(out.glob("timing-*.json"))]
+    assert records and records[-1]["runs"] == 1 and records[-1]["map"] == "tool-alpha"
+    assert [p.name for p in out.glob("atlas_*.png")] == ["atlas_tool-alpha.png"] == [again["figure"].name]
+    assert again["figure"].stat().st_size > 1000
+
+
+def test_the_map_figure_outlines_exactly_the_holding_cells():
+    """(d) The outline is the border of the cells the envelope counts: each outer edge once (white, then black)."""
+    from fel_mj.sweep.atlas import _outline
+
+    class Ax:
+        def __init__(self):
+            self.lines = []
+
+        def plot(self, xs, ys, **kw):
+            self.lines.append((tuple(xs), tuple(ys), kw["color"]))
+
+    ax = Ax()
+    _outline(ax, np.array([[True, True], [False, True]]))  # an L of three cells: 8 outer edges
+    black = {(x, y) for x, y, c in ax.lines if c == "black"}
+    assert len(ax.lines) == 16 and len(black) == 8
+    assert ((-0.5, 0.5), (0.5, 0.5)) in black      # (xs, ys): the top of cell (0, 0), under the empty cell (1, 0)
+    assert ((0.5, 0.5), (-0.5, 0.5)) not in black  # between the holding cells (0, 0) and (0, 1): no line
+    assert ((0.5, 1.5), (0.5, 0.5)) not in black   # between (0, 1) and (1, 1): no line
+
+
+def test_zero_shot_maps_hold_on_the_worst_unseen_digit(tmp_path):
+    """(e) A zero-shot map's envelope and figure read the worst unseen digit (% of that digit's PD)."""
+    r = run_atlas_map("zero-shot-tool-alpha", tmp_path / "zs", learners=["ilc"], size="small", trials=1,
+                      cluster=None, workers=1)
+    rows = envelope([tmp_path / "zs" / "ilc"], bound=150.0)
+    assert rows[0]["metric"] == "zero_shot_max_pct"
+    table = read_table(r["results"]["ilc"].path).to_pylist()
+    assert all(x["zero_shot_max_pct"] == pytest.approx(max(x["zero_shot_pct"]), rel=1e-12) for x in table)
+    assert rows[0]["holding"] == 2  # ILC gives the PD alone off its path: 100 % <= 150 %
+    assert envelope([tmp_path / "zs" / "ilc"], bound=99.0)[0]["holding"] == 0
+    assert r["figure"].name == "atlas_zero-shot-tool-alpha.png"

@@ -71,17 +71,20 @@ class RunConfig:
         Adaptation gain of the learning controller (None: its default, lowered
         for a sensor delay by :func:`~fel_mj.arm.learners.delay_safe_alpha`);
         an error for a learner that takes none (pd, oracle).
-    delay_ms : float [ms]
+    delay_ms : float [ms] or None
         Sensor delay in the feedback path: 0 <= delay < the trial, a whole number
         of control steps (checked against the task before any file is written).
+        None (default): the hardware profile's, or 0 without one; a number given
+        (0 too) replaces the profile's. Always a float once the config is built.
     delay_compensation : bool
         Tell the controllers the sensor delay (default True): they compare the
         measurement with the reference of the same instant, and the learners
         pair u_fb with the regressor of that instant. Without it a learner
         converges to a biased fixed point (u_fb = K (r(t) - r(t - d)) != 0 at
         perfect tracking) or diverges. The default alpha is lowered for a delay.
-    noise_std : float [rad]
+    noise_std : float [rad] or None
         Sensor noise on the angles (velocities get ten times that per second).
+        None (default): the hardware profile's, or 0; a number given replaces it.
     seed : int or None
         Seed of the sensor noise.
     model : str
@@ -106,7 +109,8 @@ class RunConfig:
     hardware : str, path, mapping or HardwareProfile, optional
         What stands between the physics and the learner (:mod:`fel_mj.arm.hardware`): a preset
         (``"ideal"``, ``"desktop"``, ``"harsh"``) or a TOML file. Its sensor delay and noise
-        become the run's ``delay_ms`` and ``noise_std`` unless those are given (non-zero).
+        become the run's ``delay_ms`` and ``noise_std`` unless those are given, each on
+        its own (a noise given keeps the profile's delay, and the other way round).
     supervisor : mapping or Supervisor, optional
         Divergence thresholds and action (:class:`~fel_mj.arm.supervisor.Supervisor`; None:
         its defaults).
@@ -121,9 +125,9 @@ class RunConfig:
     kp: tuple[float, float] = DEFAULT_KP
     kd: tuple[float, float] = DEFAULT_KD
     alpha: float | None = None
-    delay_ms: float = 0.0
+    delay_ms: float | None = None
     delay_compensation: bool = True
-    noise_std: float = 0.0
+    noise_std: float | None = None
     seed: int | None = None
     model: str | None = None
     freeze: bool = False
@@ -148,8 +152,15 @@ class RunConfig:
         object.__setattr__(self, "kd", tuple(kd.tolist()))
         if self.alpha is not None:
             _number("alpha", self.alpha, strict=True)
-        _nonneg("delay_ms", self.delay_ms)
-        _nonneg("noise_std", self.noise_std)
+        profile = None
+        if self.hardware is not None:
+            from fel_mj.arm.hardware import load_profile
+
+            profile = load_profile(self.hardware)  # one-line ConfigError for a bad name, file or value
+        for name in ("delay_ms", "noise_std"):  # each the profile's unless given here (0 given is 0)
+            if getattr(self, name) is None:
+                object.__setattr__(self, name, float(getattr(profile, name)) if profile is not None else 0.0)
+            object.__setattr__(self, name, float(_nonneg(name, getattr(self, name))))
         rd = _nonneg("return_duration", self.return_duration)
         if rd < 0.05:
             raise ConfigError(f"return_duration must be at least 0.05 s, got {self.return_duration!r}")
@@ -166,13 +177,6 @@ class RunConfig:
             raise ConfigError(f"overwrite must be true or false, got {self.overwrite!r}")
         if not isinstance(self.budget, Budget):
             raise ConfigError(f"budget must be a fel_mj.arm.budget.Budget, got {type(self.budget).__name__}")
-        if self.hardware is not None:
-            from fel_mj.arm.hardware import load_profile
-
-            profile = load_profile(self.hardware)  # one-line ConfigError for a bad name, file or value
-            if self.delay_ms == 0 and self.noise_std == 0:  # the profile's sensors, unless given here
-                object.__setattr__(self, "delay_ms", float(profile.delay_ms))
-                object.__setattr__(self, "noise_std", float(profile.noise_std))
         if self.supervisor is not None:
             from fel_mj.arm.supervisor import Supervisor
 

@@ -211,13 +211,23 @@ def _load(groups: list[Group], params: Sequence) -> None:
         if all(p is None for p in rows):
             continue
         full = L.params()
-        for r, p in enumerate(rows):
-            if p is None:
-                continue
-            for name in full:
+        given = [p for p in rows if p is not None]
+        for name in full:
+            for p in given:
                 if name not in p:
                     raise ParameterError(f"{L.name} parameters need the key {name!r}, got {sorted(p)}")
-                full[name][r] = np.asarray(p[name], dtype=float)
+            shapes = {np.shape(p[name]) for p in given}
+            if len(shapes) > 1:
+                raise ParameterError(f"{L.name} parameter {name!r}: the arms of one batch group need one shape, "
+                                     f"got {sorted(shapes)}")
+            shape = shapes.pop()
+            if full[name].shape[1:] != shape:
+                # a learner whose parameter shapes follow what it learned (ILC: the trained task's length):
+                # every arm's rows in the given shape, an arm given none starting from zeros
+                full[name] = np.zeros((L.n_arms, *shape))
+            for r, p in enumerate(rows):
+                if p is not None:
+                    full[name][r] = np.asarray(p[name], dtype=float)
         L.load_params(full)
 
 

@@ -150,11 +150,13 @@ def run_parser(description: str, prog: str | None = None) -> argparse.ArgumentPa
                         "mimo-fel, and is the same as --controller-option variant=...")
     g.add_argument("--controller-option", type=controller_option, action="append", default=None, metavar="KEY=VALUE",
                    help="a keyword argument of the controller (repeatable), e.g. u_filter=true, time_scale=0.05")
-    g.add_argument("--delay-ms", type=float, default=0.0,
-                   help="sensor delay in the feedback path [ms]: whole control steps, shorter than a trial")
+    g.add_argument("--delay-ms", type=float, default=None,
+                   help="sensor delay in the feedback path [ms]: whole control steps, shorter than a trial "
+                        "(default: the --hardware profile's, else 0)")
     g.add_argument("--no-delay-compensation", action="store_true",
                    help="do not tell the controllers the sensor delay (shows what it costs)")
-    g.add_argument("--noise-std", type=float, default=0.0, help="sensor noise on the angles [rad]")
+    g.add_argument("--noise-std", type=float, default=None,
+                   help="sensor noise on the angles [rad] (default: the --hardware profile's, else 0)")
     g.add_argument("--seed", type=int, default=None,
                    help="seed of the sensor noise (drawn and recorded when noise is on and none is given)")
     g.add_argument("--model", default=None, help="MJCF file (models/twolink.xml by default)")

@@ -75,8 +75,10 @@ def main(argv=None, prog: str = "fel-mj generalize") -> int:
     p.add_argument("--figure-char", default=None, help="zero-shot character to plot (default: the first test "
                                                        "character not trained on)")
     p.add_argument("--duration", type=float, default=None, help="writing time of every character [s]")
-    p.add_argument("--delay-ms", type=float, default=0.0, help="sensor delay [ms] (told to the learners)")
-    p.add_argument("--noise-std", type=float, default=0.0, help="sensor noise on the angles [rad]")
+    p.add_argument("--delay-ms", type=float, default=None,
+                   help="sensor delay [ms] (told to the learners; default: the --hardware profile's, else 0)")
+    p.add_argument("--noise-std", type=float, default=None,
+                   help="sensor noise on the angles [rad] (default: the --hardware profile's, else 0)")
     p.add_argument("--seed", type=int, default=None, help="seed of every random draw (noise, jitter, drops)")
     p.add_argument("--hardware", default=None, help="hardware profile: ideal, desktop, harsh or a .toml file "
                                                     "(default: the ideal arm)")

@@ -35,7 +35,7 @@ from fel_mj.sweep.runner import _batch_key, _Cache, _pd_config, _pd_key, _task_r
     register_runner
 
 __all__ = ["AtlasMap", "MAPS", "SIZES", "DEFAULT_LEARNERS", "atlas_grid", "run_atlas_map", "run_zero_shot",
-           "envelope", "envelope_markdown", "ENVELOPE_PCT", "ZERO_SHOT_COLUMNS", "TEST_CHARACTERS"]
+           "envelope", "envelope_markdown", "atlas_figure", "ENVELOPE_PCT", "ZERO_SHOT_COLUMNS", "TEST_CHARACTERS"]
 
 #: The learners of an atlas unless told otherwise (each gets its own sweep per map): every learning one.
 DEFAULT_LEARNERS: tuple[str, ...] = ("nl-mimo-fel", "mimo-fel", "regressor-fel", "nl-mimo-fel-online", "ilc",
@@ -144,21 +144,35 @@ def run_atlas_map(name: str, out: str | pathlib.Path, *, learners: Sequence[str]
     batch threading over its share of the cores); an address uses a running scheduler; None runs
     in this process. Chunks hold at most 100 arm-runs, and at least two chunks keep two workers busy.
 
+    The rate counts only the arm-runs run now: a resumed map's finished chunks are not in it.
+    At the end the map's figure (:func:`atlas_figure`) and a timing record
+    ``timing-<UTC time>.json`` (runs, wall time, the load average) are written into ``out``.
+
     Returns
     -------
     dict
-        ``results``: learner -> SweepResult; ``runs``: arm-runs in all; ``wall_time_s``; ``per_run_s``.
+        ``results``: learner -> SweepResult; ``runs``: arm-runs run now; ``runs_total``: the map's
+        arm-runs (with those a resumed map found done); ``wall_time_s`` (cluster start and figures
+        included); ``per_run_s`` (None when nothing was left to run); ``learners``: learner -> runs
+        and wall time; ``figure``: the map's PNG.
     """
+    import json
     import os
 
+    from fel_mj._io import write_text_atomic
     from fel_mj.sweep.api import run_sweep
     from fel_mj.sweep.engines import ClusterError
+    from fel_mj.sweep.grid import plan_chunks
+    from fel_mj.sweep.store import SweepFolder
 
     grids = {L: atlas_grid(name, L, size, trials=trials) for L in learners}  # every grid before any runs
     runner = "zero-shot" if name.startswith("zero-shot-") else "batch"
     out = pathlib.Path(out)
     local = None
+    load0 = os.getloadavg()
+    started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     t0 = time.perf_counter()
+    per: dict[str, dict[str, Any]] = {}
     try:
         if cluster == "local":
             try:
@@ -173,15 +187,29 @@ def run_atlas_map(name: str, out: str | pathlib.Path, *, learners: Sequence[str]
         results = {}
         for L, (grid, pairs) in grids.items():
             size_ = chunk_size or max(1, min(100, math.ceil(grid.n_runs / 2)))
+            chunks = plan_chunks(grid.n_runs, size_, min_chunk=1)
+            pending = SweepFolder(out / L, grid, chunks).pending(resume=resume)  # reads only
+            t1 = time.perf_counter()
             results[L] = run_sweep(grid, out / L, chunk_size=size_, min_chunk=1, runner=runner, cluster=cluster,
                                    workers=workers, resume=resume, progress=progress, pairs=pairs,
                                    tags={"atlas_map": name, "atlas_size": size})
+            per[L] = {"runs": sum(chunks[i][1] - chunks[i][0] for i in pending), "runs_total": grid.n_runs,
+                      "wall_time_s": time.perf_counter() - t1}
     finally:
         if local is not None:
             local.close()
+    figure = atlas_figure(out)
     wall = time.perf_counter() - t0
-    runs = sum(r.n_runs for r in results.values())
-    return {"results": results, "runs": runs, "wall_time_s": wall, "per_run_s": wall / runs}
+    runs = sum(v["runs"] for v in per.values())
+    record = {"map": name, "size": size, "trials": trials, "runner": runner, "learners": per, "runs": runs,
+              "runs_total": sum(v["runs_total"] for v in per.values()), "wall_time_s": wall,
+              "per_run_s": wall / runs if runs else None, "started_utc": started, "cpu_count": os.cpu_count(),
+              "loadavg_start": list(load0), "loadavg_end": list(os.getloadavg()), "workers": workers,
+              "cluster": "local" if local is not None else (cluster or "in-process")}
+    stamp = started.replace(":", "").replace("-", "")
+    write_text_atomic(out / f"timing-{stamp}.json", json.dumps(record, indent=2) + "\n")
+    return {"results": results, "runs": runs, "runs_total": record["runs_total"], "wall_time_s": wall,
+            "per_run_s": record["per_run_s"], "learners": per, "figure": figure}
 
 
 # ---------------------------------------------------------------- the zero-shot runner
@@ -360,3 +388,119 @@ def envelope_markdown(rows: Sequence[Mapping[str, Any]], bound: float = ENVELOPE
         xm = "none" if r["x_max"] is None else f"{r['x']} = {r['x_max']:g}"
         lines.append(f"| {r['learner']} | {r['map']} | {panel} | {r['holding']} / {r['cells']} | {xm} | {there} |")
     return "\n".join(lines)
+
+
+# ---------------------------------------------------------------- one figure per map
+_METRIC_LABEL = {"pct_of_pd_last": "last trial, % of PD", "zero_shot_max_pct": "worst unseen digit, % of its PD"}
+
+
+def _map_folders(map_dir: pathlib.Path) -> list[pathlib.Path]:
+    """The finished sweep folders (one per learner) of a map folder, in the default learners' order."""
+    found = [p.parent for p in sorted(map_dir.glob("*/manifest.json")) if (p.parent / "results.parquet").is_file()]
+    rank = {L: i for i, L in enumerate(DEFAULT_LEARNERS)}
+    return sorted(found, key=lambda p: (rank.get(p.name, len(rank)), p.name))
+
+
+def _outline(ax, hold: np.ndarray) -> None:
+    """Draw the border of the holding cells (True) of an imshow grid: white under black, cell edges only."""
+    segs = []
+    nj, ni = hold.shape
+    for j in range(nj):
+        for i in range(ni):
+            if not hold[j, i]:
+                continue
+            for dj, di, seg in ((-1, 0, ((i - .5, i + .5), (j - .5, j - .5))), (1, 0, ((i - .5, i + .5), (j + .5, j + .5))),
+                                (0, -1, ((i - .5, i - .5), (j - .5, j + .5))), (0, 1, ((i + .5, i + .5), (j - .5, j + .5)))):
+                jj, ii = j + dj, i + di
+                if not (0 <= jj < nj and 0 <= ii < ni and hold[jj, ii]):
+                    segs.append(seg)
+    for xs_, ys_ in segs:
+        ax.plot(xs_, ys_, color="white", lw=3.2, solid_capstyle="round")
+    for xs_, ys_ in segs:
+        ax.plot(xs_, ys_, color="black", lw=1.6, solid_capstyle="round")
+
+
+def atlas_figure(map_dir: str | pathlib.Path, bound: float = ENVELOPE_PCT) -> pathlib.Path | None:
+    """One figure of an atlas map: a panel per learner (and per split, e.g. the delay told or untold), the
+    cells' median error (the envelope's metric) on one colour scale, the envelope outlined.
+
+    The outlined cells are those :func:`envelope` counts as holding: median at most ``bound`` % of PD,
+    every run stable. Written as ``<map_dir>/atlas_<map>.png``; None when no learner's sweep has finished.
+    """
+    import io
+    import json
+
+    import matplotlib
+    from matplotlib.colors import LogNorm
+    from matplotlib.figure import Figure
+
+    from fel_mj._io import write_bytes_atomic
+    from fel_mj.sweep.maps import _label, _short
+    from fel_mj.sweep.store import read_table
+
+    map_dir = pathlib.Path(map_dir)
+    rows = []
+    name = None
+    for folder in _map_folders(map_dir):
+        manifest = json.loads((folder / "manifest.json").read_text())
+        name = (manifest.get("tags") or {}).get("atlas_map")
+        m = MAPS.get(name)
+        if m is None:
+            continue
+        grid = Grid(manifest["grid"])
+        table = read_table(folder)
+        y = m.y if m.y in grid.axes else None
+        metric = "zero_shot_max_pct" if name.startswith("zero-shot-") else "pct_of_pd_last"
+        panels, xs, ys = _cells(table, grid, m.x, y, metric)
+        for key, (M, S) in panels.items():
+            rows.append((grid.axes["controller"][0], dict(key), M, S, xs, ys, y, table, metric, m))
+    if not rows:
+        return None
+    m, metric = rows[0][9], rows[0][8]
+    learners = list(dict.fromkeys(r[0] for r in rows))
+    ncol = max(sum(1 for r in rows if r[0] == L) for L in learners)
+    finite = np.concatenate([r[2][np.isfinite(r[2]) & (r[2] > 0)] for r in rows])
+    lo = float(finite.min()) if finite.size else 1.0
+    hi = float(finite.max()) if finite.size else 10.0
+    # the scale spans the bound; below 0.05 % of PD (an exact fit on the ideal arm) cells share one colour
+    lo = max(min(lo, bound / 2), 0.05)
+    hi = max(hi, bound * 2, lo * 10)
+    norm = LogNorm(vmin=lo, vmax=hi)
+    cmap = matplotlib.colormaps["viridis_r"].with_extremes(bad="0.75")
+    heights = [max(1.4, 0.28 * max(len(r[5]) for r in rows if r[0] == L) + 1.0) for L in learners]
+    fig = Figure(figsize=(5.2 * ncol + 1.2, sum(heights) + 0.8), dpi=90, layout="constrained")
+    gs = fig.add_gridspec(len(learners), ncol, height_ratios=heights)
+    axes, im = [], None
+    for li, L in enumerate(learners):
+        for k, (_, panel, M, S, xs, ys, y, table, _, _) in enumerate(r for r in rows if r[0] == L):
+            ax = fig.add_subplot(gs[li, k])
+            axes.append(ax)
+            im = ax.imshow(np.ma.masked_invalid(M), origin="lower", aspect="auto", cmap=cmap, norm=norm,
+                           interpolation="nearest")
+            for j in range(M.shape[0]):
+                for i in range(M.shape[1]):
+                    dark = np.isfinite(M[j, i]) and norm(M[j, i]) > 0.6
+                    ax.text(i, j, _short(M[j, i]), ha="center", va="center", fontsize=5.5,
+                            color="white" if dark else "black")
+            _outline(ax, (M <= bound) & (S == 1.0))
+            ax.set_xticks(range(len(xs)), [f"{v:g}" for v in xs], fontsize=6)
+            ax.set_xlabel(_label(table, m.x), fontsize=7)
+            if y is not None:
+                ax.set_yticks(range(len(ys)), [f"{v:g}" for v in ys], fontsize=6)
+                ax.set_ylabel(_label(table, y), fontsize=7)
+            else:
+                ax.set_yticks([])
+            extra = ", ".join(f"{pk} {pv}" for pk, pv in panel.items())
+            ax.set_title(L + (f" ({extra})" if extra else ""), fontsize=8)
+    cbar = fig.colorbar(im, ax=axes, label=f"median, {_METRIC_LABEL[metric]}", shrink=0.8)
+    from matplotlib.ticker import FuncFormatter
+
+    from matplotlib.ticker import NullFormatter
+
+    cbar.ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:.3g}"))
+    cbar.ax.yaxis.set_minor_formatter(NullFormatter())
+    fig.suptitle(f"{m.title}\noutlined: the envelope (median <= {bound:g} % of PD, every run stable); "
+                 f"grey: no run stayed finite", fontsize=9)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    return write_bytes_atomic(map_dir / f"atlas_{name}.png", buf.getvalue())
