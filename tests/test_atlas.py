@@ -42,10 +42,19 @@ def test_the_full_atlas_has_its_axes():
     assert total == 8680
 
 
+def test_the_medium_size_is_the_full_axes_with_three_seeds():
+    for name, m in MAPS.items():
+        full, med = m.axes["full"], m.axes["medium"]
+        assert set(full) == set(med)
+        for k in full:
+            assert med[k] == (full[k][:3] if k == "seed" else full[k])
+    assert atlas_grid("encoder-noise", "nl-mimo-fel", "medium")[0].n_runs == 8 * 6 * 3
+
+
 def test_unknown_maps_and_sizes_are_one_line_errors():
     with pytest.raises(ConfigError, match="unknown atlas map 'friction'; the maps: encoder-noise"):
         atlas_grid("friction", "mimo-fel")
-    with pytest.raises(ConfigError, match="atlas size must be one of small, full"):
+    with pytest.raises(ConfigError, match="atlas size must be one of small, medium, full"):
         atlas_grid("tool-alpha", "mimo-fel", "huge")
 
 
@@ -116,7 +125,7 @@ def test_the_command_lists_runs_and_reads_the_envelope(tmp_path, capsys):
     atlas = _script()
     assert atlas.main(["list", "--learners", "mimo-fel"]) == 0
     out = capsys.readouterr().out
-    assert "coulomb-alpha: Coulomb friction x alpha" in out and "small 4, full 72" in out
+    assert "coulomb-alpha: Coulomb friction x alpha" in out and "small 4, medium 72, full 72" in out
     assert atlas.main(["tool-alpha", "--size", "small", "--learners", "ilc", "--trials", "1", "--cluster", "none",
                        "--out", str(tmp_path), "--quiet"]) == 0
     out = capsys.readouterr().out

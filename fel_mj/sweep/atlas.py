@@ -40,8 +40,11 @@ __all__ = ["AtlasMap", "MAPS", "SIZES", "DEFAULT_LEARNERS", "atlas_grid", "run_a
 #: The learners of an atlas unless told otherwise (each gets its own sweep per map): every learning one.
 DEFAULT_LEARNERS: tuple[str, ...] = ("nl-mimo-fel", "mimo-fel", "regressor-fel", "nl-mimo-fel-online", "ilc",
                                      "direct-inverse")
-#: The sizes of a map: ``small`` proves the command, ``full`` is the atlas.
-SIZES: tuple[str, ...] = ("small", "full")
+#: The sizes of a map: ``small`` proves the command, ``full`` is the atlas (10 seeds a noisy cell),
+#: ``medium`` the full axes with 3 seeds a noisy cell (what a loaded 2-core machine finishes in an hour).
+SIZES: tuple[str, ...] = ("small", "medium", "full")
+#: Seeds of a noisy map's cell at the ``medium`` size.
+MEDIUM_SEEDS: int = 3
 #: The envelope's bound: the region where a learner's error stays at most this [% of PD].
 ENVELOPE_PCT = 5.0
 #: The digits a zero-shot map writes after training on the 8.
@@ -99,6 +102,9 @@ MAPS: dict[str, AtlasMap] = {m.name: m for m in (
                        "hardware.jitter_ms": [0.0, 0.02, 0.05, 0.1, 0.2, 0.5, 0.9], "seed": _SEEDS_FULL}},
              {"hardware": "desktop"}),
 )}
+for _m in list(MAPS.values()):  # medium: the full axes, fewer seeds
+    _med = {k: (list(v)[:MEDIUM_SEEDS] if k == "seed" else v) for k, v in _m.axes["full"].items()}
+    MAPS[_m.name] = dataclasses.replace(_m, axes={"small": _m.axes["small"], "medium": _med, "full": _m.axes["full"]})
 for _m in list(MAPS.values()):  # the zero-shot error of the 8-trained learners over the same axes
     MAPS[f"zero-shot-{_m.name}"] = dataclasses.replace(_m, name=f"zero-shot-{_m.name}",
                                                        title=f"zero-shot after the 8: {_m.title}")
