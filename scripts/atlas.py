@@ -34,6 +34,8 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--learners", default=",".join(DEFAULT_LEARNERS),
                    help=f"comma-separated learners (default {','.join(DEFAULT_LEARNERS)})")
     p.add_argument("--trials", type=int, default=10, help="trials of every arm-run (default 10)")
+    p.add_argument("--seeds", type=int, default=None,
+                   help="the first N seeds of a noisy map's cells (default: the size's: 10 full, 3 medium)")
     p.add_argument("--cluster", default="local",
                    help="local (a LocalCluster, default), tcp://HOST:PORT (a running scheduler) or none")
     p.add_argument("--workers", type=int, default=None, help="worker processes of a local cluster (default: 1, "
@@ -53,12 +55,14 @@ def main(argv=None) -> int:
     args = p.parse_args(argv)
     if args.trials < 1:
         p.error(f"--trials must be >= 1, got {args.trials}")
+    if args.seeds is not None and args.seeds < 1:
+        p.error(f"--seeds must be >= 1, got {args.seeds}")
     learners = [s.strip() for s in args.learners.split(",") if s.strip()]
 
     def body() -> int:
         if args.map == "list":
             for name, m in MAPS.items():
-                counts = {s: sum(atlas_grid(name, L, s, trials=args.trials)[0].n_runs for L in learners)
+                counts = {s: sum(atlas_grid(name, L, s, trials=args.trials, seeds=args.seeds)[0].n_runs for L in learners)
                           for s in m.axes}
                 print(f"{name:>26}: {m.title}; y = {m.y}, x = {m.x}; arm-runs for {','.join(learners)}: "
                       + ", ".join(f"{s} {n}" for s, n in counts.items()))
@@ -82,12 +86,12 @@ def main(argv=None) -> int:
         names = list(MAPS) if args.map == "all" else [args.map]
         for name in names:  # an unknown map or learner fails here, before anything runs
             for L in learners:
-                atlas_grid(name, L, args.size, trials=args.trials)
+                atlas_grid(name, L, args.size, trials=args.trials, seeds=args.seeds)
         cluster = None if args.cluster == "none" else args.cluster
         for name in names:
             r = run_atlas_map(name, pathlib.Path(args.out) / name, learners=learners, size=args.size,
                               trials=args.trials, cluster=cluster, workers=args.workers, resume=args.resume,
-                              progress=not args.quiet)
+                              progress=not args.quiet, seeds=args.seeds)
             done = r["runs_total"] - r["runs"]
             rate = ("nothing left to run" if not r["runs"] else
                     f"{r['per_run_s'] * 1e3:.0f} ms per arm-run; 10,000 would take "

@@ -118,13 +118,16 @@ def _takes_alpha(learner: str) -> bool:
     return make_learner(learner, model=ArmModel()).alpha is not None
 
 
-def atlas_grid(name: str, learner: str, size: str = "full", *, trials: int = 10) -> tuple[Grid, list]:
+def atlas_grid(name: str, learner: str, size: str = "full", *, trials: int = 10,
+               seeds: int | None = None) -> tuple[Grid, list]:
     """The grid of one map for one learner, and the map's (x, y) pair (y None: a learner without alpha).
+
+    ``seeds`` keeps the first that many seeds of a noisy map's cells (None: the size's own).
 
     Raises
     ------
     ConfigError
-        An unknown map or size (one line).
+        An unknown map or size, or a bad ``seeds`` (one line).
     """
     if name not in MAPS:
         raise ConfigError(f"unknown atlas map {name!r}; the maps: {', '.join(MAPS)}")
@@ -132,6 +135,11 @@ def atlas_grid(name: str, learner: str, size: str = "full", *, trials: int = 10)
         raise ConfigError(f"atlas size must be one of {', '.join(SIZES)}, got {size!r}")
     m = MAPS[name]
     axes = {k: list(v) for k, v in m.axes[size].items()}
+    if seeds is not None:
+        if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
+            raise ConfigError(f"seeds must be a positive integer (seeds a noisy cell), got {seeds!r}")
+        if "seed" in axes:
+            axes["seed"] = axes["seed"][:seeds]
     y: str | None = m.y
     if m.y == "alpha" and not _takes_alpha(learner):
         del axes["alpha"]  # a trial-wise learner takes no alpha: its map is one row over x
@@ -142,7 +150,8 @@ def atlas_grid(name: str, learner: str, size: str = "full", *, trials: int = 10)
 
 def run_atlas_map(name: str, out: str | pathlib.Path, *, learners: Sequence[str] = DEFAULT_LEARNERS,
                   size: str = "full", trials: int = 10, cluster: str | None = "local", workers: int | None = None,
-                  chunk_size: int | None = None, resume: bool = False, progress=False) -> dict[str, Any]:
+                  chunk_size: int | None = None, resume: bool = False, progress=False,
+                  seeds: int | None = None) -> dict[str, Any]:
     """Run one atlas map: a sweep per learner into ``out/<learner>/``, on Dask distributed by default.
 
     Every learner's grid is validated before the first sweep starts. ``cluster="local"`` starts one
@@ -171,7 +180,7 @@ def run_atlas_map(name: str, out: str | pathlib.Path, *, learners: Sequence[str]
     from fel_mj.sweep.grid import plan_chunks
     from fel_mj.sweep.store import SweepFolder
 
-    grids = {L: atlas_grid(name, L, size, trials=trials) for L in learners}  # every grid before any runs
+    grids = {L: atlas_grid(name, L, size, trials=trials, seeds=seeds) for L in learners}  # every grid before any runs
     runner = "zero-shot" if name.startswith("zero-shot-") else "batch"
     out = pathlib.Path(out)
     local = None
@@ -198,7 +207,8 @@ def run_atlas_map(name: str, out: str | pathlib.Path, *, learners: Sequence[str]
             t1 = time.perf_counter()
             results[L] = run_sweep(grid, out / L, chunk_size=size_, min_chunk=1, runner=runner, cluster=cluster,
                                    workers=workers, resume=resume, progress=progress, pairs=pairs,
-                                   tags={"atlas_map": name, "atlas_size": size})
+                                   tags={"atlas_map": name, "atlas_size": size,
+                                         **({} if seeds is None else {"atlas_seeds": seeds})})
             per[L] = {"runs": sum(chunks[i][1] - chunks[i][0] for i in pending), "runs_total": grid.n_runs,
                       "wall_time_s": time.perf_counter() - t1}
     finally:
@@ -207,7 +217,7 @@ def run_atlas_map(name: str, out: str | pathlib.Path, *, learners: Sequence[str]
     figure = atlas_figure(out)
     wall = time.perf_counter() - t0
     runs = sum(v["runs"] for v in per.values())
-    record = {"map": name, "size": size, "trials": trials, "runner": runner, "learners": per, "runs": runs,
+    record = {"map": name, "size": size, "seeds": seeds, "trials": trials, "runner": runner, "learners": per, "runs": runs,
               "runs_total": sum(v["runs_total"] for v in per.values()), "wall_time_s": wall,
               "per_run_s": wall / runs if runs else None, "started_utc": started, "cpu_count": os.cpu_count(),
               "loadavg_start": list(load0), "loadavg_end": list(os.getloadavg()), "workers": workers,
