@@ -49,6 +49,11 @@ def test_the_medium_size_is_the_full_axes_with_three_seeds():
         for k in full:
             assert med[k] == (full[k][:3] if k == "seed" else full[k])
     assert atlas_grid("encoder-noise", "nl-mimo-fel", "medium")[0].n_runs == 8 * 6 * 3
+    one, _ = atlas_grid("zero-shot-lag-jitter", "nl-mimo-fel", "full", seeds=1)  # --seeds 1
+    assert one.axes["seed"] == (0,) and one.n_runs == 6 * 7
+    assert atlas_grid("tool-alpha", "mimo-fel", "full", seeds=1)[0].n_runs == 63  # no seed axis: unchanged
+    with pytest.raises(ConfigError, match="seeds must be a positive integer"):
+        atlas_grid("lag-jitter", "mimo-fel", seeds=0)
 
 
 def test_unknown_maps_and_sizes_are_one_line_errors():
@@ -139,6 +144,7 @@ def test_the_command_lists_runs_and_reads_the_envelope(tmp_path, capsys):
     (["tool-alpha", "--learners", "nobody"], "controller must be one of"),
     (["envelope", "/no/such/atlas"], "no sweep folder under /no/such/atlas"),
     (["tool-alpha", "--trials", "0"], "--trials must be >= 1"),
+    (["tool-alpha", "--seeds", "0"], "--seeds must be >= 1"),
 ])
 def test_bad_input_is_one_line_and_exit_2(argv, match, capsys, tmp_path):
     atlas = _script()
