@@ -49,7 +49,8 @@ def parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     import pathlib
 
-    from fel_mj.sweep.atlas import MAPS, atlas_figure, atlas_grid, envelope, envelope_markdown, run_atlas_map
+    from fel_mj.sweep.atlas import (DEFAULT_LEARNERS, MAPS, atlas_figure, atlas_grid, envelope, envelope_markdown,
+                                    run_atlas_map)
 
     p = parser()
     args = p.parse_args(argv)
@@ -69,10 +70,18 @@ def main(argv=None) -> int:
             return EXIT_OK
         if args.map == "envelope":
             roots = [pathlib.Path(f) for f in (args.folders or [args.out])]
-            found = sorted({m.parent for r in roots for m in r.rglob("manifest.json")})
+            folders = sorted({m.parent for r in roots for m in r.rglob("manifest.json")})
+            found = [f for f in folders if (f / "results.parquet").is_file()]
             if not found:
-                raise FileNotFoundError(f"no sweep folder under {', '.join(map(str, roots))}")
-            print(envelope_markdown(envelope(found, args.bound), args.bound))
+                raise FileNotFoundError(f"no finished sweep folder under {', '.join(map(str, roots))}")
+            unfinished = [str(f) for f in folders if f not in found]
+            if unfinished:  # a map still running (or interrupted: --resume): said, not read
+                print(f"atlas.py: note: {len(unfinished)} unfinished sweep folder(s) left out: {', '.join(unfinished)}",
+                      file=sys.stderr)
+            rows = envelope(found, args.bound)
+            order, rank = list(MAPS), {L: i for i, L in enumerate(DEFAULT_LEARNERS)}  # map by map, as listed
+            rows.sort(key=lambda r: (order.index(r["map"]), rank.get(r["learner"], len(rank)), r["learner"]))
+            print(envelope_markdown(rows, args.bound))
             return EXIT_OK
         if args.map == "figure":
             roots = [pathlib.Path(f) for f in (args.folders or [args.out])]

@@ -142,7 +142,7 @@ def test_the_command_lists_runs_and_reads_the_envelope(tmp_path, capsys):
 @pytest.mark.parametrize("argv, match", [
     (["nomap"], "unknown atlas map 'nomap'"),
     (["tool-alpha", "--learners", "nobody"], "controller must be one of"),
-    (["envelope", "/no/such/atlas"], "no sweep folder under /no/such/atlas"),
+    (["envelope", "/no/such/atlas"], "no finished sweep folder under /no/such/atlas"),
     (["tool-alpha", "--trials", "0"], "--trials must be >= 1"),
     (["tool-alpha", "--seeds", "0"], "--seeds must be >= 1"),
 ])

@@ -392,8 +392,9 @@ def envelope(folders: Sequence[str | pathlib.Path], bound: float = ENVELOPE_PCT)
 
 def envelope_markdown(rows: Sequence[Mapping[str, Any]], bound: float = ENVELOPE_PCT) -> str:
     """The envelope as a Markdown table: per learner and map, where the learner stays <= ``bound`` % of PD."""
-    lines = [f"| learner | map | panel | cells at most {bound:g} % of PD | largest x that holds | y that hold there |",
-             "|---|---|---|---|---|---|"]
+    lines = [f"| learner | map | panel | cells at most {bound:g} % of PD | x at which a cell holds | "
+             f"largest x that holds | y that hold there |",
+             "|---|---|---|---|---|---|---|"]
     for r in rows:
         panel = ", ".join(f"{k}={v}" for k, v in r["panel"].items()) or "-"
         if r["x_max"] is None:
@@ -402,7 +403,9 @@ def envelope_markdown(rows: Sequence[Mapping[str, Any]], bound: float = ENVELOPE
             yl = r["by_x"][r["x_max"]]
             there = "-" if r["y"] is None else f"{r['y']} in [{min(yl):g}, {max(yl):g}]"
         xm = "none" if r["x_max"] is None else f"{r['x']} = {r['x_max']:g}"
-        lines.append(f"| {r['learner']} | {r['map']} | {panel} | {r['holding']} / {r['cells']} | {xm} | {there} |")
+        xs = ", ".join(f"{xv:g}" for xv, yl in r["by_x"].items() if yl) or "none"
+        lines.append(f"| {r['learner']} | {r['map']} | {panel} | {r['holding']} / {r['cells']} | {xs} | {xm} | "
+                     f"{there} |")
     return "\n".join(lines)
 
 
