@@ -7,6 +7,7 @@
     python scripts/atlas.py all --out logs/atlas                   # every map, one after the other
     python scripts/atlas.py envelope logs/atlas                    # where each learner stays <= 5 % of PD
     python scripts/atlas.py figure logs/atlas                      # (re)draw each map's figure
+    python scripts/atlas.py timing logs/atlas                      # the maps' timing records, and in all
 
 Each map writes ``<out>/<map>/<learner>/`` (a sweep folder: manifest, Parquet table, maps); a map
 that was interrupted goes on with ``--resume`` (the rate printed counts only the arm-runs run then).
@@ -27,8 +28,8 @@ def parser() -> argparse.ArgumentParser:
 
     p = Parser(prog="atlas.py", description=__doc__.splitlines()[0],
                epilog="maps: " + ", ".join(MAPS) + "; 'all' runs every map", formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("map", help="a map (see 'list'), 'all', 'list', 'envelope' or 'figure'")
-    p.add_argument("folders", nargs="*", help="with 'envelope' or 'figure': atlas folders to read (default: --out)")
+    p.add_argument("map", help="a map (see 'list'), 'all', 'list', 'envelope', 'figure' or 'timing'")
+    p.add_argument("folders", nargs="*", help="with 'envelope', 'figure' or 'timing': atlas folders to read (default: --out)")
     p.add_argument("--out", default="logs/atlas", help="the atlas folder (default logs/atlas)")
     p.add_argument("--size", default="full", choices=SIZES, help="the map's size: small proves the command")
     p.add_argument("--learners", default=",".join(DEFAULT_LEARNERS),
@@ -46,7 +47,26 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
+def timing_markdown(records) -> str:
+    """The timing records of atlas maps as a Markdown table, and their sum."""
+    lines = ["| map | size | started (UTC) | arm-runs run | wall [s] | per arm-run [ms] | per learner: runs, wall [s] "
+             "| load average at start, end (1 min) |", "|---|---|---|---|---|---|---|---|"]
+    for r in records:
+        per = "; ".join(f"{L} {v['runs']}, {v['wall_time_s']:.0f}" for L, v in r["learners"].items())
+        size = r["size"] + (f", {r['seeds']} seed(s)" if r.get("seeds") else "")
+        ms = "-" if not r["runs"] else f"{1e3 * r['wall_time_s'] / r['runs']:.0f}"
+        lines.append(f"| {r['map']} | {size} | {r['started_utc']} | {r['runs']} | {r['wall_time_s']:.1f} | {ms} | "
+                     f"{per} | {r['loadavg_start'][0]:.1f}, {r['loadavg_end'][0]:.1f} |")
+    runs = sum(r["runs"] for r in records)
+    wall = sum(r["wall_time_s"] for r in records)
+    if runs:
+        lines.append(f"| **all** | | | **{runs}** | **{wall:.1f}** | **{1e3 * wall / runs:.0f}** | "
+                     f"10,000 arm-runs at this rate: {wall / runs * 1e4 / 60:.1f} min | |")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
+    import json
     import pathlib
 
     from fel_mj.sweep.atlas import (DEFAULT_LEARNERS, MAPS, atlas_figure, atlas_grid, envelope, envelope_markdown,
@@ -82,6 +102,14 @@ def main(argv=None) -> int:
             order, rank = list(MAPS), {L: i for i, L in enumerate(DEFAULT_LEARNERS)}  # map by map, as listed
             rows.sort(key=lambda r: (order.index(r["map"]), rank.get(r["learner"], len(rank)), r["learner"]))
             print(envelope_markdown(rows, args.bound))
+            return EXIT_OK
+        if args.map == "timing":
+            roots = [pathlib.Path(f) for f in (args.folders or [args.out])]
+            records = sorted((json.loads(t.read_text()) for r in roots for t in r.rglob("timing-*.json")),
+                             key=lambda x: x["started_utc"])
+            if not records:
+                raise FileNotFoundError(f"no timing record under {', '.join(map(str, roots))}")
+            print(timing_markdown(records))
             return EXIT_OK
         if args.map == "figure":
             roots = [pathlib.Path(f) for f in (args.folders or [args.out])]

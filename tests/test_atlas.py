@@ -137,6 +137,12 @@ def test_the_command_lists_runs_and_reads_the_envelope(tmp_path, capsys):
     assert "tool-alpha: 2 arm-runs in" in out and "10,000 would take" in out
     assert atlas.main(["envelope", str(tmp_path)]) == 0
     assert "| ilc | tool-alpha |" in capsys.readouterr().out
+    assert atlas.main(["timing", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "| tool-alpha | small |" in out and "| **all** | | | **2** |" in out
+    (tmp_path / "tool-alpha" / "atlas_tool-alpha.png").unlink()
+    assert atlas.main(["figure", str(tmp_path)]) == 0
+    assert (tmp_path / "tool-alpha" / "atlas_tool-alpha.png").is_file()
 
 
 @pytest.mark.parametrize("argv, match", [
