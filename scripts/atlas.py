@@ -49,18 +49,19 @@ def parser() -> argparse.ArgumentParser:
 
 def timing_markdown(records) -> str:
     """The timing records of atlas maps as a Markdown table, and their sum."""
-    lines = ["| map | size | started (UTC) | arm-runs run | wall [s] | per arm-run [ms] | per learner: runs, wall [s] "
-             "| load average at start, end (1 min) |", "|---|---|---|---|---|---|---|---|"]
+    lines = ["| map | size | started (UTC) | arm-runs run | wall [s] | per arm-run [ms] | CPU [s] | per learner: runs, "
+             "wall [s] | load average at start, end (1 min) |", "|---|---|---|---|---|---|---|---|---|"]
     for r in records:
         per = "; ".join(f"{L} {v['runs']}, {v['wall_time_s']:.0f}" for L, v in r["learners"].items())
         size = r["size"] + (f", {r['seeds']} seed(s)" if r.get("seeds") else "")
         ms = "-" if not r["runs"] else f"{1e3 * r['wall_time_s'] / r['runs']:.0f}"
-        lines.append(f"| {r['map']} | {size} | {r['started_utc']} | {r['runs']} | {r['wall_time_s']:.1f} | {ms} | "
+        cpu = f"{r['cpu_s']:.0f}" if r.get("cpu_s") is not None else "-"
+        lines.append(f"| {r['map']} | {size} | {r['started_utc']} | {r['runs']} | {r['wall_time_s']:.1f} | {ms} | {cpu} | "
                      f"{per} | {r['loadavg_start'][0]:.1f}, {r['loadavg_end'][0]:.1f} |")
     runs = sum(r["runs"] for r in records)
     wall = sum(r["wall_time_s"] for r in records)
     if runs:
-        lines.append(f"| **all** | | | **{runs}** | **{wall:.1f}** | **{1e3 * wall / runs:.0f}** | "
+        lines.append(f"| **all** | | | **{runs}** | **{wall:.1f}** | **{1e3 * wall / runs:.0f}** | | "
                      f"10,000 arm-runs at this rate: {wall / runs * 1e4 / 60:.1f} min | |")
     return "\n".join(lines)
 

@@ -229,6 +229,7 @@ def test_a_resumed_map_counts_only_the_runs_it_ran_and_draws_one_figure(tmp_path
     assert again["per_run_s"] == pytest.approx(again["wall_time_s"] / 1)
     records = [json.loads(p.read_text()) for p in sorted(out.glob("timing-*.json"))]
     assert records and records[-1]["runs"] == 1 and records[-1]["map"] == "tool-alpha"
+    assert 0 < records[-1]["cpu_s"] < 10 * records[-1]["wall_time_s"] + 10
     assert [p.name for p in out.glob("atlas_*.png")] == ["atlas_tool-alpha.png"] == [again["figure"].name]
     assert again["figure"].stat().st_size > 1000
 

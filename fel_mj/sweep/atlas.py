@@ -161,7 +161,8 @@ def run_atlas_map(name: str, out: str | pathlib.Path, *, learners: Sequence[str]
 
     The rate counts only the arm-runs run now: a resumed map's finished chunks are not in it.
     At the end the map's figure (:func:`atlas_figure`) and a timing record
-    ``timing-<UTC time>.json`` (runs, wall time, the load average) are written into ``out``.
+    ``timing-<UTC time>.json`` (runs, wall time, CPU time of this process and of the local
+    cluster's workers once closed, the load average) are written into ``out``.
 
     Returns
     -------
@@ -185,6 +186,7 @@ def run_atlas_map(name: str, out: str | pathlib.Path, *, learners: Sequence[str]
     out = pathlib.Path(out)
     local = None
     load0 = os.getloadavg()
+    cpu0 = _cpu_s()
     started = time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime())
     t0 = time.perf_counter()
     per: dict[str, dict[str, Any]] = {}
@@ -219,13 +221,21 @@ def run_atlas_map(name: str, out: str | pathlib.Path, *, learners: Sequence[str]
     runs = sum(v["runs"] for v in per.values())
     record = {"map": name, "size": size, "seeds": seeds, "trials": trials, "runner": runner, "learners": per, "runs": runs,
               "runs_total": sum(v["runs_total"] for v in per.values()), "wall_time_s": wall,
-              "per_run_s": wall / runs if runs else None, "started_utc": started, "cpu_count": os.cpu_count(),
+              "per_run_s": wall / runs if runs else None, "cpu_s": _cpu_s() - cpu0, "started_utc": started, "cpu_count": os.cpu_count(),
               "loadavg_start": list(load0), "loadavg_end": list(os.getloadavg()), "workers": workers,
               "cluster": "local" if local is not None else (cluster or "in-process")}
     stamp = started.replace(":", "").replace("-", "")
     write_text_atomic(out / f"timing-{stamp}.json", json.dumps(record, indent=2) + "\n")
     return {"results": results, "runs": runs, "runs_total": record["runs_total"], "wall_time_s": wall,
             "per_run_s": record["per_run_s"], "learners": per, "figure": figure}
+
+
+def _cpu_s() -> float:
+    """User + system CPU seconds of this process and its finished children (a closed local cluster's workers)."""
+    import resource
+
+    a, b = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return a.ru_utime + a.ru_stime + b.ru_utime + b.ru_stime
 
 
 # ---------------------------------------------------------------- the zero-shot runner
