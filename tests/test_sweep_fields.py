@@ -33,9 +33,6 @@ def test_every_registered_runner_is_asked_for_every_field():
     assert set(REGISTERED) == set(RUNNERS) | {"zero-shot"}  # zero-shot: test_zero_shot_runner_... below
 
 
-@pytest.mark.xfail(strict=True, reason="issue 18: the atlas's zero-shot runner (fel_mj/sweep/atlas.py, not this "
-                                       "helper's file) passes load_params, freeze and baselines=false to run_batch, "
-                                       "which ignores them; it needs run_zero_shot.check = refusing them")
 @pytest.mark.parametrize("field", ["load_params", "freeze", "baselines"])
 def test_zero_shot_runner_applies_or_refuses_the_fields_run_batch_does_not_take(field, params_file, tmp_path):
     from fel_mj.errors import ConfigError

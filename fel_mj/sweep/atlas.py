@@ -305,7 +305,17 @@ def run_zero_shot(runs: Sequence[ArmRun], *, nthread: int | None = None) -> list
     return rows
 
 
+def _check_zero_shot(grid) -> None:
+    """What the zero-shot runner cannot do, refused at validation (before the sweep folder exists): it trains
+    from zero, learning, beside the PD baselines (no load_params, freeze or baselines=false)."""
+    from fel_mj.sweep.runner import batch_threads, refuse_fields
+
+    batch_threads()
+    refuse_fields(grid, ("load_params", "freeze", "baselines"), "zero-shot")
+
+
 run_zero_shot.uses_all_cores = True  # type: ignore[attr-defined]
+run_zero_shot.check = _check_zero_shot  # type: ignore[attr-defined]
 run_zero_shot.columns = ZERO_SHOT_COLUMNS  # type: ignore[attr-defined]
 
 
