@@ -2,7 +2,7 @@
 """The learners on real sensors: issue 14's target table, measured through the generalization study.
 
     python scripts/learner_targets.py                                  # nl-mimo-fel, every case
-    python scripts/learner_targets.py --learner direct-inverse --learner "direct-inverse velocity=angle"
+    python scripts/learner_targets.py --learner direct-inverse --learner "nl-mimo-fel basis=rff"
     python scripts/learner_targets.py --cases ideal,desktop --json out.json
 
 For each case (a sensor or hardware profile, and seeds), each learner learns the 8 for 10 trials and
