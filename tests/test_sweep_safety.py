@@ -326,8 +326,8 @@ def test_a_read_only_folder_is_one_line_exit_4_before_anything(finished, tmp_pat
 # ----------------------------------------------------- 5. validation before anything exists
 @pytest.mark.parametrize("grid, says", [
     (["--grid", "trials=2", "--grid", "return_duration=1e9"], "grid field return_duration: the return path of 1e+09 s"),
-    (["--grid", "trials=1e12"], "grid field trials: a run of 1,000,000,000,000 trials"),
-    (["--grid", "trials=2000000"], "grid field trials: a run of 2,000,000 trials"),
+    (["--grid", "trials=1e12"], "grid field trials: a run of the sweep keeps about 4 KB per trial until its end: 1000000000000 trials"),
+    (["--grid", "trials=2000000"], "grid field trials: a run of the sweep keeps about 4 KB per trial until its end: 2000000 trials"),
     (["--grid", "trials=1", "--grid", "duration=1e9"], "the task of 1e+09 s"),
 ])
 def test_budgets_refuse_in_one_line_before_the_folder(tmp_path, capsys, grid, says):

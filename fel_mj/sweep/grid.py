@@ -44,7 +44,7 @@ from dataclasses import dataclass
 from typing import Any, Iterable, Iterator, Mapping, Sequence
 
 from fel_mj.arm.api import RunConfig, build_learner
-from fel_mj.arm.budget import Budget
+from fel_mj.arm.budget import MEMORY_PER_TRIAL, Budget  # bytes a run keeps per trial (one figure for every entry point)
 from fel_mj.arm.hardware import HardwareProfile, load_profile
 from fel_mj.arm.supervisor import Supervisor
 from fel_mj.arm.variants import VARIANT_FIELDS, ModelVariant
@@ -59,9 +59,6 @@ MIN_CHUNK = 100
 #: Most checks :meth:`Grid.validate` runs (RunConfigs, variants, tasks; about 0.2 ms each): a larger grid is
 #: refused in one line before any check, so that validation stays within seconds.
 MAX_CHECKS = 50_000
-#: Bytes a run keeps per trial until the end of its chunk (its per-trial metrics, the row's per-trial
-#: errors), with a margin (docs/sweep.md).
-MEMORY_PER_TRIAL = 4096
 #: Bytes of one row of the table in memory (0.66-0.73 KB measured on 70 columns, docs/sweep.md), with a
 #: margin; plus 8 per trial.
 MEMORY_PER_ROW = 2048
@@ -543,11 +540,7 @@ def _check_budget(grid: "Grid", refs) -> None:
             for rd in grid.values("return_duration", RunConfig.__dataclass_fields__["return_duration"].default):
                 for dt in sorted({ref.dt for ref in refs.values()}):
                     budget.check_segment(float(rd), dt, "the return path")
-        need = trials * MEMORY_PER_TRIAL / 1e6
-        if need > budget.memory_mb:
-            raise ConfigError(f"a run of {trials:,} trials keeps about {need:,.0f} MB of per-trial results, over "
-                              f"the {budget.memory_mb:g} MB memory budget: give at most "
-                              f"{int(budget.memory_mb * 1e6 // MEMORY_PER_TRIAL):,} trials")
+        budget.check_trials(trials, "a run of the sweep")
     except ConfigError as exc:
         raise GridError(f"grid field {'return_duration' if 'return path' in str(exc) else 'trials'}: {exc}") \
             from None
