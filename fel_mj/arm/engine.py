@@ -33,7 +33,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from fel_mj.arm.learners.base import Learner, TrialSignals
-from fel_mj.arm.learners.contract import check_ff, check_plan, check_state, check_targets
+from fel_mj.arm.learners.contract import check_ff, check_plan, check_state, check_targets, mark_step
 from fel_mj.errors import ConfigError, PhysicsError
 
 __all__ = ["Group", "OneArm", "ManyArms", "Engine", "Segment", "Stop"]
@@ -410,10 +410,7 @@ class Engine:
                     ph.only(self.alive)
             return k1
         except BaseException as exc:
-            try:
-                exc.fel_mj_step = k
-            except AttributeError:
-                pass
+            mark_step(exc, k)
             raise
 
     def _learn(self, g: Group, k: int, fb: np.ndarray, u: np.ndarray) -> None:

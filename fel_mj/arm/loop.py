@@ -49,7 +49,7 @@ from fel_mj.arm.hardware import ArmStages, HardwareProfile, load_profile
 from fel_mj.arm.kinematics import forward
 from fel_mj.arm.learners.base import Learner, TrialSignals
 from fel_mj.arm.learners.contract import (annotate, check_plan, check_state, check_targets, first_u_ff,
-                                          first_u_ff_learn)
+                                          first_u_ff_learn, mark_step)
 from fel_mj.arm.metrics import trial_metrics
 from fel_mj.arm.sensors import SensorOptions, check_delay
 from fel_mj.arm.supervisor import ROW, Supervisor, SupervisorWatch
@@ -163,7 +163,7 @@ def run_segment(arm, learner: Learner, feedback: PDFeedback, reference: Referenc
         watch.physics(len(rows) // ROW, exc)
         _act(watch, learner)  # a non-finite physics state always stops the run
     except BaseException as exc:  # the learner's own error (or a broken contract): say at which step
-        _step_of(exc, len(rows) // ROW)
+        mark_step(exc, len(rows) // ROW)
         raise
     m = len(rows) // ROW
     if m == n and watch is not None and watch.trip is None and not watch.stop and watch.checks \
@@ -330,14 +330,6 @@ def _steps_fast(arm, learner, feedback, targets, ff_rows, online, n, rows, norms
             break  # the supervisor ended the segment
     finally:
         sensors._i = i
-
-
-def _step_of(exc: BaseException, step: int) -> None:
-    """Record on ``exc`` the step of the segment it was raised in."""
-    try:
-        exc.fel_mj_step = int(step)
-    except AttributeError:
-        pass
 
 
 def _raised_by_the_loop(exc: BaseException) -> bool:

@@ -224,6 +224,14 @@ def first_u_ff_learn(learner):
     return checked_own
 
 
+def mark_step(exc: BaseException, step: int) -> None:
+    """Record on ``exc`` the step of the segment it was raised in (read back by the loop's report)."""
+    try:
+        exc.fel_mj_step = int(step)
+    except AttributeError:  # an exception type without a __dict__
+        pass
+
+
 def where_of(exc: BaseException) -> dict[str, Any] | None:
     """Where a run stopped on ``exc`` (set by :func:`annotate`), or None."""
     return getattr(exc, "fel_mj_stopped_at", None)
